@@ -1,0 +1,138 @@
+"""Factor of safety by strength reduction: the largest RF at which the static problem is feasible.
+
+The search brackets the critical RF and narrows the bracket to `tolerance`. Where the
+backend reports a margin (the conic backends' load multiplier λ = 1 + margin, associated
+flow) the next trial is the root of log λ interpolated linearly in log RF (λ falls
+roughly as a power of RF), flanked at ±0.4·tolerance so that an accurate estimate
+closes the bracket in two solves; otherwise it bisects. Every
+trial is a full stability check by the backend, so the bracket is always verified.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .contracts import Stability
+from .model import Model
+
+
+@dataclass
+class FosResult:
+    fos: float
+    bracket: tuple[float, float]
+    solves: int
+    wall_s: float
+    trials: list[dict] = field(default_factory=list)
+    critical: Stability | None = None  # the stability check at the last stable RF
+    critical_rf: float | None = None
+    found: bool = True
+    detail: str = ""
+
+
+def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
+    if mode == "both":
+        return rf, rf
+    if mode == "c":
+        return rf, rff0
+    return rfc0, rf
+
+
+def factor_of_safety(model: Model, progress=None) -> FosResult:
+    cfg = model.scene.strength_reduction
+    red = model.scene.reduction
+    tol = cfg.tolerance
+    t0 = time.perf_counter()
+    trials: list[dict] = []
+    checks: dict[float, Stability] = {}
+    solves = 0
+    sigma0 = None
+    if not model.law.associated:
+        # non-associated: reduce from the gravity-balanced state with the unreduced strength
+        grav = model.backend.solve(model.increment(1.0, 1.0))
+        solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
+        sigma0 = grav.sigma if grav.status == "solved" else None
+    guess = {"sigma": None, "rf": None}
+
+    def check(rf: float) -> Stability:
+        nonlocal solves
+        rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess["sigma"]))
+        if st.stable and st.sigma is not None and not model.law.associated:
+            guess["sigma"] = st.sigma  # warm start for the next trial
+        solves += st.solves
+        checks[rf] = st
+        trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})
+        if progress:
+            progress(f"RF {rf:.4f}: {'stable' if st.stable else 'unstable'} ({st.detail})")
+        return st
+
+    lo = hi = None
+    rf = cfg.rf_start
+    st = check(rf)
+    while lo is None or hi is None:
+        if st.stable:
+            lo = rf
+            if st.margin is not None and math.isinf(st.margin):
+                break
+            grow = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > 0 else 1.25
+            rf = rf * min(max(grow, 1.0 + 2 * tol), 2.0)
+            if hi is not None and rf >= hi:
+                break
+            if rf > cfg.rf_max:
+                break
+        else:
+            hi = rf
+            shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else 0.8
+            rf = rf * min(max(shrink, 0.5), 1.0 - 2 * tol)
+            if rf < 1e-3:
+                break
+        if lo is not None and hi is not None:
+            break
+        st = check(rf)
+
+    if lo is None or hi is None:
+        wall = time.perf_counter() - t0
+        if lo is None:
+            detail = f"unstable down to RF = {hi:.4g}"
+            return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail)
+        detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"
+        return FosResult(math.inf, (lo, math.inf), solves, wall, trials, checks[lo], lo, False, detail)
+
+    last_end, repeats = None, 0
+
+    def narrow(rf: float) -> str:
+        nonlocal lo, hi
+        if check(rf).stable:
+            lo = rf
+            return "lo"
+        hi = rf
+        return "hi"
+
+    while hi - lo > tol:
+        known = [(r, c.margin) for r, c in checks.items()
+                 if c.margin is not None and np.isfinite(c.margin) and c.margin > -1]
+        usable = len(known) >= 2
+        if usable:
+            # secant of log λ against log RF through the two trials nearest the root
+            (r1, m1), (r2, m2) = sorted(known, key=lambda rm: abs(math.log1p(rm[1])))[:2]
+            l1, l2 = math.log1p(m1), math.log1p(m2)
+            usable = l1 != l2 and r1 != r2
+        if usable and repeats < 2:
+            root = math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
+            clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
+            if hi - lo < 20 * tol:
+                end_moved = narrow(clamp(root - 0.4 * tol))
+                if end_moved == "lo" and hi - lo > tol:
+                    end_moved = narrow(clamp(root + 0.4 * tol))
+            else:
+                end_moved = narrow(clamp(root))
+        else:
+            end_moved = narrow(0.5 * (lo + hi))
+        repeats = repeats + 1 if end_moved == last_end else 0
+        last_end = end_moved
+    wall = time.perf_counter() - t0
+    return FosResult(0.5 * (lo + hi), (lo, hi), solves, wall, trials, checks[lo], lo, True, "")

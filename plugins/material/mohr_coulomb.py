@@ -1,0 +1,75 @@
+"""Mohr–Coulomb in plane strain (σz the intermediate principal stress), associated or not.
+
+Yield: sqrt((σx−σy)² + (2τxy)²) ≤ 2c cosφ − (σx+σy) sinφ, one cone Q³ per stress node.
+Non-associated flow (ψ < φ) follows Krabbenhoft et al. (2012): with a frozen stress σ̃,
+
+    sqrt((σx−σy)² + 4τxy²) + (σx+σy) sinψ ≤ 2c cosφ − (σ̃x+σ̃y)(sinφ − sinψ),
+
+an associated cone of friction ψ whose apex moves with σ̃; at σ = σ̃ it is the true
+yield condition, while the flow is normal to the ψ cone. The right side is clipped at
+zero (no strength beyond the apex).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from pfemkit.contracts import Cone, MaterialLaw, PluginSettings
+from pfemkit.hookspecs import hookimpl
+
+from .strength import reduced_strength
+
+
+class MohrCoulombSettings(PluginSettings):
+    c: float = Field(ge=0.0, description="cohesion, Pa")
+    phi: float = Field(ge=0.0, lt=90.0, description="friction angle, degrees")
+    psi: float = Field(0.0, ge=0.0, lt=90.0, description="dilation angle, degrees; psi == phi is associated flow")
+
+    @model_validator(mode="after")
+    def _psi_not_above_phi(self):
+        if self.psi > self.phi:
+            raise ValueError(f"psi ({self.psi}) must not exceed phi ({self.phi})")
+        return self
+
+
+class MohrCoulomb(MaterialLaw):
+    name = "mohr-coulomb"
+    Settings = MohrCoulombSettings
+    n_components = 3
+    forms = frozenset({"cone", "return_mapping"})
+
+    @property
+    def associated(self) -> bool:
+        return self.settings.psi == self.settings.phi
+
+    def strength(self, rfc, rff):
+        s = self.settings
+        return reduced_strength(s.c, s.phi, s.psi, rfc, rff)
+
+    def cones(self, rfc, rff, sigma_frozen=None):
+        c, phi, psi = self.strength(rfc, rff)
+        n = np.broadcast_shapes(np.shape(c), np.shape(phi))
+        c, phi, psi = (np.broadcast_to(a, n) for a in (c, phi, psi))
+        if sigma_frozen is None or self.associated:
+            friction = np.sin(phi)
+            h0 = 2 * c * np.cos(phi)
+        else:
+            friction = np.sin(psi)
+            frozen_sum = sigma_frozen[:, 0] + sigma_frozen[:, 1]
+            h0 = np.maximum(2 * c * np.cos(phi) - frozen_sum * (np.sin(phi) - np.sin(psi)), 0.0)
+        G = np.zeros(n + (3, 3))
+        G[:, 0, 0] = friction
+        G[:, 0, 1] = friction
+        G[:, 1, 0] = -1.0
+        G[:, 1, 1] = 1.0
+        G[:, 2, 2] = -2.0
+        h = np.zeros(n + (3,))
+        h[:, 0] = h0
+        return [Cone(G=G, h=h)]
+
+
+@hookimpl
+def pfemkit_material(name):
+    if name == MohrCoulomb.name:
+        return MohrCoulomb

@@ -1,0 +1,167 @@
+"""Conic backend: the incremental problem as an SOCP, handed to Clarabel directly.
+
+P, q, A, b and the cone list are assembled with scipy.sparse (`conic_program`); cvxpy is
+not on this path. Infeasibility of the static problem is a result ("unstable"), found
+either from Clarabel's certificate or, for strength reduction, from the limit-analysis
+load multiplier λ (stable ⇔ λ ≥ 1), which stays a well-posed bounded problem right up
+to collapse where an infeasibility certificate is least reliable.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from pfemkit.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.errors import NumericalFailure
+from pfemkit.hookspecs import hookimpl
+
+from . import conic_program
+from .nonassociated import solve_nonassociated
+
+
+class ClarabelSettings(PluginSettings):
+    tol_gap_abs: float = Field(1e-8, gt=0, description="Clarabel absolute duality-gap tolerance (scaled units)")
+    tol_gap_rel: float = Field(1e-8, gt=0, description="Clarabel relative duality-gap tolerance")
+    tol_feas: float = Field(1e-8, gt=0, description="Clarabel feasibility tolerance")
+    tol_infeas_abs: float = Field(1e-8, gt=0, description="Clarabel infeasibility-certificate tolerance")
+    max_iter: int = Field(200, ge=1, description="Clarabel interior-point iteration limit")
+    direct_solve_method: Literal["qdldl", "faer"] = Field(
+        "qdldl", description="sparse LDLᵀ factorization; qdldl was faster on 2 cores"
+    )
+    equilibrate: bool = Field(True, description="Clarabel's Ruiz equilibration")
+    time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
+    verbose: bool = False
+    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
+    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
+    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
+
+
+def _status_name(status) -> str:
+    return str(status).split(".")[-1]
+
+
+class ClarabelBackend(SolverBackend):
+    name = "clarabel"
+    Settings = ClarabelSettings
+    requires = "cone"
+
+    def _settings(self):
+        import clarabel
+
+        s = self.settings
+        st = clarabel.DefaultSettings()
+        st.verbose = s.verbose
+        st.tol_gap_abs = s.tol_gap_abs
+        st.tol_gap_rel = s.tol_gap_rel
+        st.tol_feas = s.tol_feas
+        st.tol_infeas_abs = s.tol_infeas_abs
+        st.max_iter = s.max_iter
+        st.direct_solve_method = s.direct_solve_method
+        st.equilibrate_enable = s.equilibrate
+        if s.time_limit > 0:
+            st.time_limit = s.time_limit
+        return st
+
+    def _run(self, prog: conic_program.ConicProgram):
+        import clarabel
+
+        cones = [clarabel.ZeroConeT(prog.n_eq)]
+        # consecutive cones of one size are merged into the list as they come
+        cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
+        t0 = time.perf_counter()
+        solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, self._settings())
+        sol = solver.solve()
+        wall = time.perf_counter() - t0
+        return sol, _status_name(sol.status), wall
+
+    # ------------------------------------------------------------------ increments
+    def _solve_associated(self, problem: Increment, sigma_frozen=None) -> IncrementResult:
+        law = problem.law
+        cones = law.cones(problem.rfc, problem.rff, sigma_frozen)
+        kind = "static" if problem.dt is None else "dynamic"
+        prog = conic_program.build(problem, cones, kind)
+        sol, status, wall = self._run(prog)
+        info = {"clarabel_status": status, "solve_s": wall}
+        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
+            return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
+        if status not in ("Solved", "AlmostSolved"):
+            raise NumericalFailure(
+                f"clarabel ended {status} after {sol.iterations} iterations on a {kind} increment "
+                f"({prog.A.shape[1]} variables, tolerances {self.settings.tol_gap_rel:g}/{self.settings.tol_feas:g}); "
+                "tried: scaled stresses, equilibration"
+            )
+        x = np.asarray(sol.x)
+        z = np.asarray(sol.z)
+        if not np.all(np.isfinite(x)):
+            raise NumericalFailure(f"clarabel returned non-finite values ({status}) on a {kind} increment")
+        ns = problem.ops.n_components
+        sigma = prog.sigma(x, ns)
+        n_dofs = problem.load.size
+        du = prog.displacement(x, n_dofs) if kind == "dynamic" else prog.displacement_from_dual(z, n_dofs)
+        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=sol.iterations, info=info)
+
+    def solve(self, problem: Increment) -> IncrementResult:
+        if problem.law.associated:
+            return self._solve_associated(problem)
+        s = self.settings
+        result, _ = solve_nonassociated(problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson)
+        return result
+
+    # ------------------------------------------------------------------ stability
+    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
+        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
+        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
+        prog = conic_program.build(problem, cones, "limit")
+        sol, status, wall = self._run(prog)
+        info = {"clarabel_status": status, "solve_s": wall, "iterations": sol.iterations}
+        if status in ("DualInfeasible", "AlmostDualInfeasible"):
+            return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
+        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
+            return Stability(False, margin=-1.0, detail="no admissible stress field at any load", info=info)
+        if status not in ("Solved", "AlmostSolved"):
+            raise NumericalFailure(f"clarabel ended {status} after {sol.iterations} iterations on the limit problem")
+        x = np.asarray(sol.x)
+        lam = float(x[-1])
+        n_dofs = problem.load.size
+        mechanism = prog.displacement_from_dual(np.asarray(sol.z), n_dofs)
+        info["load_multiplier"] = lam
+        return Stability(
+            lam >= 1.0,
+            margin=lam - 1.0,
+            detail=f"load multiplier {lam:.5f}",
+            sigma=prog.sigma(x, problem.ops.n_components),
+            mechanism=mechanism,
+            info=info,
+        )
+
+    def stability(self, problem: Increment) -> Stability:
+        if problem.law.associated:
+            return self.load_multiplier(problem)
+        s = self.settings
+        result, history = solve_nonassociated(
+            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+        )
+        info = dict(result.info)
+        detail = info.pop("detail", f"non-associated iteration converged in {len(history)} iterations")
+        stable = result.status == "solved"
+        # the displacement from the initial state to the reduced one shows the mechanism forming
+        mechanism = result.du if stable else None
+        return Stability(
+            stable,
+            margin=None,
+            solves=len(history),
+            detail=detail,
+            sigma=result.sigma,
+            mechanism=mechanism,
+            info=info,
+        )
+
+
+@hookimpl
+def pfemkit_solver(name):
+    if name == ClarabelBackend.name:
+        return ClarabelBackend

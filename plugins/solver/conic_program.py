@@ -1,0 +1,143 @@
+"""The incremental Hellinger–Reissner problem as a conic program, in scaled units.
+
+Shared by the conic backends. Variables are x = [σ̂ (n_s·ns), ŵ (n_free) if dynamic,
+λ if limit analysis], with σ = S σ̂ (S the problem's stress scale). Rows: equilibrium
+(zero cone), then one second-order cone per stress node and cone block, in the order
+Clarabel wants (rows follow the cone list). With h̄ a typical element size and c̄ the
+mean diagonal of C:
+
+    static   min ½ (σ̂−σ̂₀)ᵀ Ĉ (σ̂−σ̂₀)            s.t. B̂ᵀσ̂ = f̂
+    dynamic  min ½ ŵᵀ M̂ ŵ + ½ (σ̂−σ̂₀)ᵀ Ĉ (σ̂−σ̂₀)  s.t. M̂ ŵ + B̂ᵀσ̂ = p̂
+    limit    max λ                               s.t. B̂ᵀσ̂ = λ f̂
+
+with Ĉ = C/c̄, B̂ = B/h̄, f̂ = f/(S h̄), and Δu = U ŵ, U = S c̄ / h̄ (an elastic displacement
+scale). In the dynamic problem M̂ = (M/Δt²)·U/(S h̄) in the equality and (M/Δt²)·U²/(S² c̄)
+in the objective: the same matrix in two scalings, so the KKT point is the physical one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from pfemkit.contracts import Cone, Increment
+
+
+@dataclass
+class ConicProgram:
+    P: sp.csc_matrix
+    q: np.ndarray
+    A: sp.csc_matrix
+    b: np.ndarray
+    n_eq: int
+    cone_dims: list[int]  # one entry per stress node and cone block, in row order
+    n_sigma: int
+    n_w: int
+    has_lambda: bool
+    S: float  # stress scale, Pa
+    U: float  # displacement scale, m
+    h_bar: float
+    c_bar: float
+    free: np.ndarray  # indices of the free dofs
+
+    def sigma(self, x: np.ndarray, ns: int) -> np.ndarray:
+        return (self.S * x[: self.n_sigma]).reshape(-1, ns)
+
+    def displacement_from_dual(self, z: np.ndarray, n_dofs: int) -> np.ndarray:
+        """Δu from the equilibrium multipliers (static problem), m."""
+        du = np.zeros(n_dofs)
+        du[self.free] = -z[: self.n_eq] * self.S * self.c_bar / self.h_bar
+        return du
+
+    def displacement(self, x: np.ndarray, n_dofs: int) -> np.ndarray:
+        du = np.zeros(n_dofs)
+        du[self.free] = self.U * x[self.n_sigma : self.n_sigma + self.n_w]
+        return du
+
+
+def cone_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, row0: int, n_cols: int):
+    """A and b rows of s = ĥ − Ĝσ̂ ∈ Q for every node of every cone block, node-major per block."""
+    rows, cols, vals, b, dims = [], [], [], [], []
+    r = row0
+    for cone in cones:
+        k = cone.dim
+        G = cone.G_per_node(n_nodes)  # (n, k, ns)
+        node_rows = r + np.arange(n_nodes)[:, None, None] * k + np.arange(k)[None, :, None]
+        node_cols = np.arange(n_nodes)[:, None, None] * ns + np.arange(ns)[None, None, :]
+        R, Cc = np.broadcast_arrays(node_rows, node_cols)
+        rows.append(R.ravel())
+        cols.append(Cc.ravel())
+        vals.append(np.ascontiguousarray(G).ravel())
+        b.append((cone.h / S).ravel())
+        dims.extend([k] * n_nodes)
+        r += n_nodes * k
+    A = sp.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows) - row0, np.concatenate(cols))), shape=(r - row0, n_cols)
+    )
+    return A, np.concatenate(b), dims
+
+
+def build(problem: Increment, cones: list[Cone], kind: str) -> ConicProgram:
+    """kind: "static", "dynamic" or "limit"."""
+    ops = problem.ops
+    ns = ops.n_components
+    n_nodes = ops.n_stress_nodes
+    n_sigma = n_nodes * ns
+    free = np.flatnonzero(problem.free)
+    S = float(problem.stress_scale)
+    h_bar = float(np.sqrt(np.mean(ops.areas)))
+    c_bar = float(ops.C.diagonal().mean())
+    U = S * c_bar / h_bar
+    Bt = (ops.B.T.tocsr()[free] / h_bar).tocsc()  # (n_free, n_sigma)
+    n_free = free.size
+    n_w = n_free if kind == "dynamic" else 0
+    has_lambda = kind == "limit"
+    n_cols = n_sigma + n_w + int(has_lambda)
+
+    C_hat = (ops.C / c_bar).tocsc()
+    sigma0_hat = problem.sigma0.ravel() / S
+    if kind == "limit":
+        P = sp.csc_matrix((n_cols, n_cols))
+        q = np.zeros(n_cols)
+        q[-1] = -1.0
+        f_hat = problem.load[free] / (S * h_bar)
+        A_eq = sp.hstack([Bt, sp.csc_matrix(-f_hat[:, None])], format="csc")
+        b_eq = np.zeros(n_free)
+    else:
+        q_sigma = -(C_hat @ sigma0_hat)
+        if kind == "dynamic":
+            dt = problem.dt
+            M_free = ops.M.tocsr()[free][:, free] / dt**2
+            p = problem.load[free] + (ops.M @ problem.v0)[free] / dt
+            M_eq = M_free * (U / (S * h_bar))
+            M_obj = M_free * (U**2 / (S**2 * c_bar))
+            P = sp.block_diag([C_hat, M_obj], format="csc")
+            q = np.concatenate([q_sigma, np.zeros(n_w)])
+            A_eq = sp.hstack([Bt, M_eq], format="csc")
+            b_eq = p / (S * h_bar)
+        else:
+            P = C_hat
+            q = q_sigma
+            A_eq = Bt
+            b_eq = problem.load[free] / (S * h_bar)
+    A_cone, b_cone, dims = cone_rows(cones, n_nodes, ns, S, 0, n_cols)
+    A = sp.vstack([A_eq, A_cone], format="csc")
+    b = np.concatenate([b_eq, b_cone])
+    return ConicProgram(
+        P=sp.triu(P, format="csc"),
+        q=q,
+        A=A,
+        b=b,
+        n_eq=n_free,
+        cone_dims=dims,
+        n_sigma=n_sigma,
+        n_w=n_w,
+        has_lambda=has_lambda,
+        S=S,
+        U=U,
+        h_bar=h_bar,
+        c_bar=c_bar,
+        free=free,
+    )

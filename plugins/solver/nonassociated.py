@@ -1,0 +1,89 @@
+"""Non-associated flow for conic backends: a sequence of associated problems.
+
+Krabbenhoft, Karim, Lyamin & Sloan (2012): freeze part of the friction at a stress σ̃,
+solve the associated problem of the substitute cone, and update σ̃ from the answer
+until it stops changing. The fixed-point map σ̃ ↦ σ(σ̃) is accelerated with Anderson
+mixing (depth `anderson`), which cut the iterations from about 40 to about 10 on the
+seed's Case 1. How one associated problem is solved is the backend's business; this
+module owns the iteration and its convergence report.
+
+Feasibility of a non-associated static problem is judged as: the iteration starts from
+the associated answer (which satisfies the first substitute cone exactly), every
+substitute problem in the sequence is feasible, and the relative change
+‖σ − σ̃‖₂ / ‖σ‖₂ falls below `tol` within `max_iter` iterations. A substitute that is
+infeasible means the slope cannot stand with the frozen confinement; a sequence that
+does not settle is reported unstable too, with the last change in the detail, in the
+way displacement-based SSR codes take non-convergence as failure. On Case 1 the change
+stalls near 1e-3 (the accuracy floor of the map, solver tolerance included) where the
+slope stands, and grows to 1e-2 and beyond before infeasibility where it does not;
+the default tol = 2e-3 sits between.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from pfemkit.contracts import Increment
+
+
+def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5):
+    """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
+
+    Returns (result, history), history being the relative change of each iteration.
+    """
+    history: list[float] = []
+    total_iterations = 0
+    frozen = problem.sigma_guess
+    if frozen is None:
+        first = solve_associated(problem, None)
+        total_iterations += first.iterations
+        if first.status != "solved":
+            first.info.update(
+                nonassociated_iterations=0,
+                nonassociated_history=history,
+                detail="the associated problem that starts the iteration is infeasible",
+            )
+            return first, history
+        frozen = first.sigma
+    shape = frozen.shape
+    x = frozen.ravel()
+    F_hist: list[np.ndarray] = []
+    R_hist: list[np.ndarray] = []
+    result = None
+    for k in range(1, max_iter + 1):
+        result = solve_associated(problem, x.reshape(shape))
+        total_iterations += result.iterations
+        if result.status != "solved":
+            result.info.update(
+                nonassociated_iterations=k,
+                nonassociated_history=history,
+                detail=f"associated substitute {k} is infeasible",
+            )
+            result.iterations = total_iterations
+            return result, history
+        F = result.sigma.ravel()
+        residual = F - x
+        change = float(np.linalg.norm(residual) / max(np.linalg.norm(F), 1e-300))
+        history.append(change)
+        if change < tol:
+            break
+        F_hist = (F_hist + [F])[-(anderson + 1) :]
+        R_hist = (R_hist + [residual])[-(anderson + 1) :]
+        if anderson > 0 and len(R_hist) > 1:
+            dR = np.diff(np.array(R_hist), axis=0).T
+            dF = np.diff(np.array(F_hist), axis=0).T
+            gamma = np.linalg.lstsq(dR, residual, rcond=None)[0]
+            x = F - dF @ gamma
+        else:
+            x = F
+    else:
+        result = replace(result, status="unstable")
+        result.info = dict(
+            result.info,
+            detail=f"non-associated iteration did not converge: change {history[-1]:.2e} after {max_iter} iterations",
+        )
+    result.iterations = total_iterations
+    result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
+    return result, history
