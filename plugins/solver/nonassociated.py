@@ -31,8 +31,22 @@ from pfemkit.contracts import Increment
 def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5):
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
-    Returns (result, history), history being the relative change of each iteration.
+    A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first; if it leads to
+    an infeasible substitute, the iteration restarts from the associated answer, whose
+    first substitute is feasible by construction. Returns (result, history), history
+    being the relative change of each iteration.
     """
+    if problem.sigma_guess is not None:
+        result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
+        if result.status == "solved":
+            return result, history
+        cold, cold_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson)
+        cold.iterations += result.iterations
+        return cold, history + cold_history
+    return _iterate(problem, solve_associated, tol, max_iter, anderson)
+
+
+def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int):
     history: list[float] = []
     total_iterations = 0
     frozen = problem.sigma_guess
