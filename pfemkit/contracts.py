@@ -232,10 +232,14 @@ class WeakeningLaw(ABC):
     def __init__(self, settings: PluginSettings):
         self.settings = settings
 
+    def bind(self, law: MaterialLaw) -> None:
+        """Called by the run loop with the material before the first `factors` (a law whose
+        settings are absolute strengths, e.g. a residual cohesion in Pa, needs it). Default: nothing."""
+
     @abstractmethod
     def factors(self, t: float, peeq: np.ndarray, rfc: float, rff: float) -> tuple[np.ndarray, np.ndarray]:
         """Reduction factors (rfc, rff) per stress node at time t (s) after the gravity balance.
 
         `peeq` is the equivalent plastic strain at each stress node; `rfc`, `rff` are the
-        scene's `[reduction]` factors.
+        scene's `[reduction]` factors. t < 0 (the gravity balance) gives the unreduced strength (1, 1).
         """

@@ -76,9 +76,9 @@ def factor_of_safety(model: Model, progress=None) -> FosResult:
     while lo is None or hi is None:
         if st.stable:
             lo = rf
-            if st.margin is not None and math.isinf(st.margin):
-                break
-            grow = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > 0 else 1.25
+            # an unbounded load multiplier (λ = ∞: e.g. φ above the slope angle) says only "stable here"
+            informative = st.margin is not None and 0 < st.margin < math.inf
+            grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
             rf = rf * min(max(grow, 1.0 + 2 * tol), 2.0)
             if hi is not None and rf >= hi:
                 break

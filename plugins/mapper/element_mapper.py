@@ -1,0 +1,144 @@
+"""Element mapper: carry a PFEM state from the old mesh to the new one (seed Fig. 1).
+
+Every target point (a new node or a new stress node) is located in the old mesh: the old
+element that contains it, or, when it lies in none (the new domain pokes out of the old
+one), the old element whose centroid is closest. The value there is that element's own
+field, evaluated with its shape functions at the point, i.e. interpolated inside and
+extrapolated outside:
+
+- nodal fields (velocity, displacement) with the quadratic P2 field of the element, so a
+  quadratic field maps exactly;
+- stress-node fields (stress, PEEQ, ...) with the linear field of the element's three
+  stress nodes, so a linear field maps exactly.
+
+Mapped stresses can leave the yield set (the linear field of one element evaluated at a
+point of another, and extrapolation, are not convex combinations of admissible states in
+general). This mapper does not correct them: the run loop returns them onto the yield set
+with `MaterialLaw.project` of the scene's material, at the mapped reduction factors.
+
+Point location is vectorized: a k-d tree over the old centroids gives the `candidates`
+nearest elements of every point and a barycentric test picks the nearest one that
+contains it; the few points found in none are retried with more candidates before they
+fall back to the nearest centroid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+from scipy.spatial import cKDTree
+
+from pfemkit.contracts import Mapper, PluginSettings
+from pfemkit.element import p2_shape
+from pfemkit.hookspecs import hookimpl
+from pfemkit.mesh import Mesh
+
+# Barycentric slack for "inside": points on a shared edge or vertex must count as inside
+# one of the elements despite round-off.
+INSIDE_TOL = 1e-10
+# Stress nodes sit on element corners shared by several old elements; searching from a
+# point this fraction of the way towards the new element's centroid picks the old element
+# that overlaps the new one at that corner, so an unchanged mesh maps the discontinuous
+# stress field onto itself.
+CORNER_NUDGE = 1e-6
+
+
+def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (..., 3) of points (..., 2) in triangles (..., 3, 2).
+
+    Valid for either orientation and outside the triangle (then some are negative).
+    """
+    a, b, c = corners[..., 0, :], corners[..., 1, :], corners[..., 2, :]
+    v0, v1, w = b - a, c - a, points - a
+    det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+    l1 = (w[..., 0] * v1[..., 1] - w[..., 1] * v1[..., 0]) / det
+    l2 = (v0[..., 0] * w[..., 1] - v0[..., 1] * w[..., 0]) / det
+    return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, candidates: int = 8):
+    """`locate` on plain arrays: triangles (m, 3) indexing vertices (v, 2)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    tri = np.asarray(triangles)[:, :3]
+    m, p = tri.shape[0], points.shape[0]
+    element = np.zeros(p, dtype=np.int64)
+    bary = np.zeros((p, 3))
+    inside = np.zeros(p, dtype=bool)
+    if p == 0:
+        return element, bary, inside
+    if m == 0:
+        raise ValueError("cannot locate points in a mesh without triangles")
+    corners = vertices[tri]  # (m, 3, 2)
+    tree = cKDTree(corners.mean(axis=1))
+    todo = np.arange(p)
+    k = min(max(int(candidates), 1), m)
+    while True:
+        _, idx = tree.query(points[todo], k=k)
+        idx = idx.reshape(len(todo), k)
+        L = barycentric(corners[idx], points[todo][:, None, :])  # (q, k, 3)
+        hit = np.all(L >= -INSIDE_TOL, axis=2)
+        found = hit.any(axis=1)
+        first = np.argmax(hit, axis=1)  # nearest centroid among the containing ones
+        rows = np.arange(len(todo))
+        ok = todo[found]
+        element[ok] = idx[rows, first][found]
+        bary[ok] = L[rows, first][found]
+        inside[ok] = True
+        # nearest centroid as the fallback; overwritten if a wider search finds a container
+        miss = todo[~found]
+        element[miss] = idx[~found, 0]
+        bary[miss] = L[~found, 0]
+        todo = miss
+        if len(todo) == 0 or k == m or k >= 64:
+            break
+        k = min(4 * k, m)
+    return element, bary, inside
+
+
+def locate(old: Mesh, points: np.ndarray, candidates: int = 8):
+    """Old element of every point (p, 2): (element (p,), barycentric (p, 3), inside (p,)).
+
+    `inside[i]` is False when point i lies in no element (searched among up to 64 nearest
+    centroids); then `element[i]` is the element with the nearest centroid and
+    `barycentric[i]` extrapolates its fields to the point.
+    """
+    return locate_in(old.nodes, old.corner_triangles, points, candidates)
+
+
+class ElementMapperSettings(PluginSettings):
+    candidates: int = Field(
+        8, ge=1, le=64, description="number of nearest old element centroids tested for containing a point, 1"
+    )
+
+
+class ElementMapper(Mapper):
+    name = "element"
+    Settings = ElementMapperSettings
+
+    def map_nodal(self, old: Mesh, new: Mesh, values: np.ndarray) -> np.ndarray:
+        """Nodal field (n_old, d) -> (n_new, d) with the P2 field of the containing old element."""
+        values = np.asarray(values, dtype=float)
+        squeeze = values.ndim == 1
+        values = values.reshape(old.n_nodes, -1)
+        element, L, _ = locate(old, new.nodes, self.settings.candidates)
+        out = np.einsum("pi,pid->pd", p2_shape(L), values[old.triangles[element]])
+        return out[:, 0] if squeeze else out
+
+    def map_stress_nodes(self, old: Mesh, new: Mesh, values: np.ndarray) -> np.ndarray:
+        """Stress-node field (3 m_old, d) -> (3 m_new, d) with the old elements' linear fields."""
+        values = np.asarray(values, dtype=float)
+        squeeze = values.ndim == 1
+        values = values.reshape(old.n_triangles, 3, -1)
+        corners = new.nodes[new.corner_triangles]  # (m_new, 3, 2)
+        target = corners.reshape(-1, 2)
+        search = (corners + CORNER_NUDGE * (corners.mean(axis=1, keepdims=True) - corners)).reshape(-1, 2)
+        element, _, _ = locate(old, search, self.settings.candidates)
+        L = barycentric(old.nodes[old.corner_triangles[element]], target)
+        out = np.einsum("pj,pjd->pd", L, values[element])
+        return out[:, 0] if squeeze else out
+
+
+@hookimpl
+def pfemkit_mapper(name):
+    if name == ElementMapper.name:
+        return ElementMapper
