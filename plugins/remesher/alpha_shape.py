@@ -1,0 +1,260 @@
+"""Alpha-shape remesher: find the deformed domain from its particles and mesh it again.
+
+PFEM step 2-3 (seed Fig. 1, formulation notes §5):
+
+1. Delaunay triangulation of the particles (the old corner nodes, moved).
+2. Alpha shape: delete every Delaunay triangle whose circumradius exceeds α·h, with h the
+   characteristic spacing (the mean edge length of the old mesh in its current, moved
+   configuration, or a per-triangle local value). What is left is the domain; its boundary
+   is the set of edges of exactly one kept triangle.
+3. No new mass (unless `merge`): a kept triangle whose three vertices are all on the old
+   boundary is also deleted when its centroid lies outside the old deformed mesh. The plain
+   alpha shape fills re-entrant corners sharper than ~100° with one triangle (a right-angle
+   notch has circumradius 0.71 h, no larger than a good interior triangle) and would close
+   free-surface gaps: mass that was never there.
+4. Fixed particles stay: a particle fixed by the boundary conditions (base, sides) that the
+   alpha shape left without a triangle gets back its smallest incident Delaunay triangle.
+5. Remesh (`refine`): Triangle meshes the kept domain at the scene's element size, with
+   all particles as vertices and the boundary edges as segments, and no Steiner point on
+   the boundary (`Y`), so the boundary and the area of the alpha shape are kept exactly.
+   Without `refine` the kept Delaunay triangles are the mesh.
+
+Particles are the nodes and carry their state, so the new mesh's first `len(particles)`
+corner nodes are the particles in their given order; Steiner points Triangle adds inside
+the domain come after them (new particles: map their state), then the mid-side nodes.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+from scipy.spatial import Delaunay
+
+from pfemkit.contracts import PluginSettings, Remesher, RemeshResult
+from pfemkit.element import EDGES
+from pfemkit.errors import NumericalFailure
+from pfemkit.hookspecs import hookimpl
+from pfemkit.mesh import Mesh, quadratic_mesh
+from pfemkit_plugins.mapper.element_mapper import locate_in
+
+
+def _area(corners: np.ndarray) -> np.ndarray:
+    """Unsigned areas of triangles (m, 3, 2)."""
+    d1, d2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+
+
+def circumradius(corners: np.ndarray) -> np.ndarray:
+    """R = abc / 4A of triangles (m, 3, 2); inf for degenerate (flat) ones."""
+    a = np.linalg.norm(corners[:, 1] - corners[:, 2], axis=1)
+    b = np.linalg.norm(corners[:, 2] - corners[:, 0], axis=1)
+    c = np.linalg.norm(corners[:, 0] - corners[:, 1], axis=1)
+    area = _area(corners)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = a * b * c / (4.0 * area)
+    return np.where(np.isfinite(r), r, np.inf)
+
+
+def unique_edges(triangles: np.ndarray):
+    """Sorted unique corner edges (e, 2) of triangles (m, >=3) and how many triangles share each."""
+    edges = np.sort(triangles[:, :3][:, EDGES].reshape(-1, 2), axis=1)
+    return np.unique(edges, axis=0, return_counts=True)
+
+
+def boundary_edges(triangles: np.ndarray) -> np.ndarray:
+    """Edges (b, 2) that belong to exactly one triangle."""
+    if len(triangles) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    edges, counts = unique_edges(triangles)
+    return edges[counts == 1]
+
+
+def nodal_spacing(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Mean length of the edges at each point (n,); NaN at points in no triangle."""
+    edges, _ = unique_edges(triangles)
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    n = points.shape[0]
+    total = np.bincount(edges.ravel(), weights=np.repeat(length, 2), minlength=n)
+    count = np.bincount(edges.ravel(), minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return total / count
+
+
+def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
+    """Drop the corner nodes no triangle uses (detached particles), keeping the order.
+
+    Returns the new mesh and `index` (n_kept,): kept node k was node `index[k]`, so
+    per-node data follows as `data[index]`.
+    """
+    used = np.zeros(mesh.n_nodes, dtype=bool)
+    used[mesh.triangles.ravel()] = True
+    index = np.flatnonzero(used)
+    renumber = np.full(mesh.n_nodes, -1, dtype=np.int64)
+    renumber[index] = np.arange(index.size)
+    n_corners = int(used[: mesh.n_corners].sum())
+    return Mesh(nodes=mesh.nodes[index], triangles=renumber[mesh.triangles], n_corners=n_corners), index
+
+
+class AlphaShapeSettings(PluginSettings):
+    alpha: float = Field(
+        1.3, ge=1.0, le=3.0, description="circumradius threshold as a multiple of the characteristic spacing h, 1"
+    )
+    spacing: Literal["mean", "local"] = Field(
+        "mean",
+        description="h: 'mean' edge length of the current mesh, or 'local' (per triangle, the mean edge "
+        "length at its three vertices), m",
+    )
+    refine: bool = Field(
+        True,
+        description="remesh the detected domain with Triangle at the scene's element size; false keeps the "
+        "alpha-shape Delaunay triangles of the particles as the mesh",
+    )
+    min_angle: float = Field(25.0, ge=0.0, le=34.0, description="minimum angle of the refined mesh, degrees")
+    merge: bool = Field(
+        False,
+        description="keep alpha-shape triangles outside the previous deformed domain (free surfaces in contact "
+        "merge, but re-entrant corners sharper than ~100 degrees fill up)",
+    )
+
+
+class AlphaShapeRemesher(Remesher):
+    name = "alpha-shape"
+    Settings = AlphaShapeSettings
+
+    def remesh(self, particles: np.ndarray, mesh: Mesh, element_size: float, fixed: np.ndarray | None = None):
+        """New mesh of the domain the particles (n, 2) occupy; `mesh` is the old mesh.
+
+        `particles` must be the old corner nodes in their current positions (n ==
+        mesh.n_corners). `element_size` is the maximum triangle area (m²) for `refine`.
+        `fixed` (2 n_old_nodes,) bool marks the fixed dofs of the old mesh; particles with a
+        fixed dof are never detached. None: no such guard.
+
+        Returns RemeshResult(mesh, detached, info). `detached` are the indices of the
+        particles no kept triangle uses (moved away from the body, or duplicates). They are
+        still corner nodes of the new mesh, in their place, but belong to no element: the
+        caller drops them from the domain (e.g. with `compact`) and reports their count;
+        they are no longer part of the deforming body.
+        """
+        start = time.perf_counter()
+        s = self.settings
+        x = np.asarray(particles, dtype=float)
+        n = x.shape[0]
+        if x.ndim != 2 or x.shape[1] != 2:
+            raise ValueError(f"particles must be (n, 2), got {x.shape}")
+        if n != mesh.n_corners:
+            raise ValueError(f"expected the {mesh.n_corners} corner nodes of the old mesh as particles, got {n}")
+        if not np.all(np.isfinite(x)):
+            raise NumericalFailure("remesh: a particle position is not finite")
+        old_tri = mesh.corner_triangles
+
+        try:
+            simplices = Delaunay(x).simplices
+        except Exception as exc:  # qhull: too few or all collinear particles
+            raise NumericalFailure(f"remesh: Delaunay triangulation of {n} particles failed: {exc}") from exc
+        corners = x[simplices]
+        radius = circumradius(corners)
+
+        h_node = nodal_spacing(x, old_tri)
+        h_mean = float(np.nanmean(h_node)) if np.any(np.isfinite(h_node)) else float(np.sqrt(element_size))
+        if s.spacing == "local":
+            h = np.nanmean(h_node[simplices], axis=1)
+            h = np.where(np.isfinite(h), h, h_mean)
+        else:
+            h = h_mean
+        keep = radius <= s.alpha * h
+        n_alpha_removed = int((~keep).sum())
+
+        n_outside = 0
+        if not s.merge:
+            # old boundary: corners of old boundary edges, plus particles in no old element
+            on_boundary = np.ones(n, dtype=bool)
+            on_boundary[old_tri.ravel()] = False
+            on_boundary[boundary_edges(old_tri).ravel()] = True
+            suspect = np.flatnonzero(keep & on_boundary[simplices].all(axis=1))
+            if suspect.size:
+                _, _, inside = locate_in(x, old_tri, corners[suspect].mean(axis=1))
+                keep[suspect[~inside]] = False
+                n_outside = int((~inside).sum())
+
+        n_restored = 0
+        if fixed is not None and np.size(fixed) == 2 * mesh.n_nodes:
+            fixed = np.asarray(fixed, dtype=bool)
+            pinned = fixed[0 : 2 * n : 2] | fixed[1 : 2 * n : 2]
+            used = np.zeros(n, dtype=bool)
+            used[simplices[keep]] = True
+            orphan = pinned & ~used
+            if orphan.any():
+                # smallest-circumradius Delaunay triangle at each orphan, all orphans at once
+                vertex = simplices.ravel()
+                tri_id = np.repeat(np.arange(len(simplices)), 3)
+                sel = orphan[vertex] & np.isfinite(radius[tri_id])
+                vertex, tri_id = vertex[sel], tri_id[sel]
+                order = np.lexsort((radius[tri_id], vertex))
+                vertex, tri_id = vertex[order], tri_id[order]
+                first = np.r_[True, vertex[1:] != vertex[:-1]]
+                keep[tri_id[first]] = True
+                n_restored = int(first.sum())
+
+        kept = simplices[keep]
+        used = np.zeros(n, dtype=bool)
+        used[kept] = True
+        detached = np.flatnonzero(~used)
+        segments = boundary_edges(kept)
+
+        if s.refine and len(kept):
+            points, tris = self._refine(x, kept, segments, element_size)
+        else:
+            points, tris = x, kept
+        new = quadratic_mesh(points, tris)
+        info = {
+            "h": h_mean,
+            "delaunay_triangles": int(len(simplices)),
+            "alpha_removed": n_alpha_removed,
+            "outside_removed": n_outside,
+            "restored_fixed": n_restored,
+            "boundary_edges": int(len(segments)),
+            "new_particles": int(points.shape[0] - n),
+            "detached": int(detached.size),
+            "area": new.area(),
+            "seconds": time.perf_counter() - start,
+        }
+        return RemeshResult(mesh=new, detached=detached, info=info)
+
+    def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float):
+        """Triangle on the PSLG (all particles, alpha-shape boundary), no boundary Steiner points."""
+        import triangle
+
+        if not element_size > 0:
+            raise ValueError(f"element_size must be a positive area (m²), got {element_size}")
+        n = x.shape[0]
+        flags = f"pq{self.settings.min_angle:g}a{element_size:.12g}YQ"
+        try:
+            out = triangle.triangulate({"vertices": x, "segments": segments}, flags)
+        except Exception as exc:
+            raise NumericalFailure(f"remesh: Triangle failed with flags {flags!r}: {exc}") from exc
+        points, tris = out["vertices"], out["triangles"]
+        if points.shape[0] < n or not np.array_equal(points[:n], x):
+            raise NumericalFailure(f"remesh: Triangle reordered or moved the particles (flags {flags!r})")
+        # Triangle eats the outside from the convex hull inwards but fills closed voids of the
+        # alpha shape; each output triangle is wholly inside or outside (segments are kept),
+        # so its centroid decides. Only needed when the area says a void was filled.
+        p = points[tris]
+        if _area(p).sum() > _area(x[kept]).sum() * (1 + 1e-9):
+            _, _, inside = locate_in(x, kept, p.mean(axis=1))
+            tris = tris[inside]
+            # drop the Steiner points of filled voids; particles keep their places
+            used = np.zeros(points.shape[0], dtype=bool)
+            used[tris] = True
+            used[:n] = True
+            renumber = np.cumsum(used) - 1
+            points, tris = points[used], renumber[tris]
+        return points, tris
+
+
+@hookimpl
+def pfemkit_remesher(name):
+    if name == AlphaShapeRemesher.name:
+        return AlphaShapeRemesher

@@ -1,0 +1,172 @@
+"""Alpha-shape remesher: domain and particles kept, detachment, re-entrant corners."""
+
+import numpy as np
+import pytest
+import triangle
+from pydantic import ValidationError
+
+from pfemkit.boundary import default_fixed_dofs
+from pfemkit.geometry import seed_slope
+from pfemkit.mesh import quadratic_mesh, triangulate_polygon
+from pfemkit_plugins.mapper.element_mapper import ElementMapper, locate
+from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher, circumradius, compact
+
+SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+L_SHAPE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]])
+SLOPE = seed_slope(7, 20, 2, 5, 5)
+
+
+def remesher(**kw):
+    return AlphaShapeRemesher(AlphaShapeRemesher.Settings(**kw))
+
+
+def particles(mesh):
+    return mesh.nodes[: mesh.n_corners].copy()
+
+
+def check_valid(mesh, x):
+    """Particles first and in order, every triangle counter-clockwise and non-degenerate."""
+    np.testing.assert_array_equal(mesh.nodes[: len(x)], x)
+    assert mesh.n_corners >= len(x)
+    assert np.all(mesh.areas() > 0)
+    mids = mesh.nodes[mesh.triangles[:, 3:]]
+    ends = mesh.nodes[mesh.triangles[:, [0, 1, 2]]]
+    np.testing.assert_allclose(mids, 0.5 * (ends + np.roll(ends, -1, axis=1)), atol=1e-12)
+
+
+def test_circumradius_of_known_triangles():
+    tris = np.array([[[0, 0], [1, 0], [0, 1]], [[0, 0], [1, 0], [0.5, np.sqrt(3) / 2]], [[0, 0], [1, 0], [2, 0]]])
+    np.testing.assert_allclose(circumradius(tris.astype(float)), [np.sqrt(2) / 2, 1 / np.sqrt(3), np.inf])
+
+
+@pytest.mark.parametrize("polygon,size", [(SQUARE, 0.01), (SLOPE, 0.5)])
+@pytest.mark.parametrize("refine", [True, False])
+def test_unchanged_mesh_keeps_domain_and_every_particle(polygon, size, refine):
+    old = triangulate_polygon(polygon, size)
+    x = particles(old)
+    result = remesher(refine=refine).remesh(x, old, size, default_fixed_dofs(old))
+    assert result.detached.size == 0
+    assert abs(result.mesh.area() - old.area()) <= 1e-9 * old.area()
+    check_valid(result.mesh, x)
+    used = np.zeros(result.mesh.n_corners, dtype=bool)
+    used[result.mesh.corner_triangles] = True
+    assert used.all()
+    if not refine:
+        assert result.mesh.n_corners == len(x)
+
+
+def test_far_particle_is_detached_and_compact_drops_it():
+    old = triangulate_polygon(SQUARE, 0.01)
+    x = particles(old)
+    top = np.flatnonzero((np.abs(x[:, 1] - 1) < 1e-12) & (x[:, 0] > 0.3) & (x[:, 0] < 0.7))[0]
+    x[top] += [0.0, 5.0]
+    result = remesher().remesh(x, old, 0.01, default_fixed_dofs(old))
+    assert result.detached.tolist() == [top]
+    check_valid(result.mesh, x)
+    # its neighbours on the straight top edge close the gap it leaves
+    assert abs(result.mesh.area() - 1.0) <= 1e-9
+    slim, index = compact(result.mesh)
+    assert slim.n_corners == result.mesh.n_corners - 1
+    assert top not in index
+    np.testing.assert_array_equal(slim.nodes, result.mesh.nodes[index])
+    assert abs(slim.area() - result.mesh.area()) < 1e-12
+
+
+def test_fixed_particle_is_never_detached():
+    old = triangulate_polygon(SQUARE, 0.01)
+    x = particles(old)
+    base = np.flatnonzero((np.abs(x[:, 1]) < 1e-12) & (x[:, 0] > 0.3) & (x[:, 0] < 0.7))[0]
+    x[base] -= [0.0, 1.0]  # far below: every Delaunay triangle at it fails the alpha test
+    assert base in remesher().remesh(x, old, 0.01, None).detached
+    result = remesher().remesh(x, old, 0.01, default_fixed_dofs(old))
+    assert base not in result.detached
+    assert result.info["restored_fixed"] == 1
+    check_valid(result.mesh, x)
+
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_re_entrant_corner_is_not_filled(refine):
+    old = triangulate_polygon(L_SHAPE, 0.02)
+    x = particles(old)
+    result = remesher(refine=refine).remesh(x, old, 0.02, None)
+    assert abs(result.mesh.area() - 3.0) <= 1e-9 * 3.0
+    _, _, inside = locate(result.mesh, np.array([[1.0 + 1e-3, 1.0 + 1e-3]]))
+    assert not inside[0]
+    # the plain alpha shape (merge) does fill it: the guard is what keeps the corner
+    merged = remesher(refine=refine, merge=True).remesh(x, old, 0.02, None)
+    assert merged.mesh.area() > 3.0 + 1e-3
+
+
+def test_local_spacing_keeps_a_graded_mesh():
+    # fine along the base, coarse at the top: one mean spacing would cut the coarse part away
+    bottom = np.column_stack([np.linspace(0, 4, 81)[:-1], np.zeros(80)])
+    polygon = np.vstack([bottom, [[4, 0], [4, 4], [0, 4]]])
+    n = len(polygon)
+    out = triangle.triangulate(
+        {"vertices": polygon, "segments": np.column_stack([np.arange(n), (np.arange(n) + 1) % n])}, "pq30Q"
+    )
+    old = quadratic_mesh(out["vertices"], out["triangles"])
+    result = remesher(spacing="local", refine=False).remesh(particles(old), old, 1.0, None)
+    assert result.detached.size == 0
+    assert abs(result.mesh.area() - 16.0) <= 1e-9 * 16.0
+    assert remesher(spacing="mean", refine=False).remesh(particles(old), old, 1.0, None).mesh.area() < 15.0
+
+
+def moved(mesh, x):
+    """The old mesh in its current configuration: corners at x, mid-side nodes between them."""
+    nodes = mesh.nodes.copy()
+    nodes[: mesh.n_corners] = x
+    tri = mesh.triangles
+    for k, (i, j) in enumerate([(0, 1), (1, 2), (2, 0)]):
+        nodes[tri[:, 3 + k]] = 0.5 * (x[tri[:, i]] + x[tri[:, j]])
+    return type(mesh)(nodes=nodes, triangles=tri, n_corners=mesh.n_corners)
+
+
+def perturbed(mesh, rng, scale):
+    """Corner positions moved at random, except along fixed directions."""
+    x = particles(mesh)
+    fixed = default_fixed_dofs(mesh)[: 2 * mesh.n_corners].reshape(-1, 2)
+    return x + np.where(fixed, 0.0, rng.uniform(-scale, scale, size=x.shape))
+
+
+def test_case2_area_is_conserved_over_ten_cycles_and_uniform_fields_survive():
+    size = 0.16
+    mesh = triangulate_polygon(SLOPE, size)
+    area0 = mesh.area()
+    rng = np.random.default_rng(7)
+    rem, mapper = remesher(), ElementMapper(ElementMapper.Settings())
+    h = np.sqrt(size)
+    for _ in range(10):
+        x = perturbed(mesh, rng, 0.05 * h)
+        result = rem.remesh(x, mesh, size, default_fixed_dofs(mesh))
+        assert result.detached.size == 0
+        check_valid(result.mesh, x)
+        # the remesh itself neither adds nor loses area: the alpha shape is the moved old domain
+        old = moved(mesh, x)
+        moved_area = old.area()
+        assert abs(result.mesh.area() - moved_area) <= 1e-9 * moved_area
+        # a uniform state is carried over unchanged
+        v = np.tile([0.3, -1.2], (mesh.n_nodes, 1))
+        s = np.tile([-1e4, -2e4, 5e2], (3 * mesh.n_triangles, 1))
+        new = result.mesh
+        np.testing.assert_allclose(mapper.map_nodal(old, new, v), np.broadcast_to(v[:1], (new.n_nodes, 2)), rtol=1e-13)
+        np.testing.assert_allclose(
+            mapper.map_stress_nodes(old, new, s), np.broadcast_to(s[:1], (3 * new.n_triangles, 3)), rtol=1e-13
+        )
+        mesh = result.mesh
+    assert abs(mesh.area() - area0) < 0.005 * area0
+
+
+def test_settings_ranges():
+    with pytest.raises(ValidationError):
+        AlphaShapeRemesher.Settings(alpha=0.5)
+    with pytest.raises(ValidationError):
+        AlphaShapeRemesher.Settings(spacing="median")
+    with pytest.raises(ValidationError):
+        AlphaShapeRemesher.Settings(every=2)
+
+
+def test_particles_must_be_the_old_corners():
+    old = triangulate_polygon(SQUARE, 0.05)
+    with pytest.raises(ValueError, match="corner nodes"):
+        remesher().remesh(particles(old)[:-1], old, 0.05, None)
