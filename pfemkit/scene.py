@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, ValidationInfo, field_validator,
+                      model_validator)
 
 from .errors import SceneError
 from .geometry import normalize_polygon, seed_slope
@@ -51,23 +52,53 @@ class SlopeBuilder(Section):
 class GeometrySection(Section):
     polygon: list[tuple[float, float]] | None = Field(None, description="closed ground profile, m")
     slope: SlopeBuilder | None = Field(None, description="the seed's Fig. 2 slope, built from its lengths")
+    profile: str | None = Field(None, description="ground-surface CSV (x,y), path relative to the scene file; "
+                                "the domain is the area under it down to base_y")
+    base_y: float | None = Field(None, description="elevation of the horizontal base under 'profile', m")
+    _profile_vertices: np.ndarray | None = PrivateAttr(None)
+
+    @field_validator("profile")
+    @classmethod
+    def _read_profile(cls, v, info: ValidationInfo):
+        if v is None:
+            return v
+        from .profiles import ProfileError, read_profile
+
+        base = Path((info.context or {}).get("base_dir") or Path.cwd())
+        path = Path(v) if Path(v).is_absolute() else base / v
+        try:
+            read_profile(path)
+        except ProfileError as exc:
+            raise ValueError(str(exc)) from None
+        return str(path)
 
     @model_validator(mode="after")
     def _one_source(self):
-        given = [k for k in ("polygon", "slope") if getattr(self, k) is not None]
+        given = [k for k in ("polygon", "slope", "profile") if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError("give exactly one of 'polygon' or 'slope'")
+            raise ValueError("give exactly one of 'polygon', 'slope' or 'profile'")
         if self.polygon is not None:
             try:
                 normalize_polygon(self.polygon)
             except ValueError as exc:
                 raise ValueError(f"polygon {exc}") from None
+        if (self.base_y is None) != (self.profile is None):
+            raise ValueError("'base_y' goes with 'profile' (the base the ground profile is closed down to)")
+        if self.profile is not None:
+            from .profiles import polygon_under, read_profile
+
+            try:
+                self._profile_vertices = normalize_polygon(polygon_under(read_profile(self.profile), self.base_y))
+            except ValueError as exc:
+                raise ValueError(f"profile {self.profile}: {exc}") from None
         return self
 
     def vertices(self) -> np.ndarray:
         if self.slope is not None:
             s = self.slope
             return normalize_polygon(seed_slope(s.La, s.Lb, s.Lc, s.Ld, s.Le))
+        if self.profile is not None:
+            return self._profile_vertices.copy()
         return normalize_polygon(self.polygon)
 
 
@@ -266,9 +297,10 @@ def read_scene_data(path: str | Path) -> dict:
         raise SceneError("not a text file", file=str(path)) from None
 
 
-def validate_data(data: dict, file: str | None = None) -> Scene:
+def validate_data(data: dict, file: str | None = None, base_dir: str | Path | None = None) -> Scene:
+    """`base_dir`: where relative paths in the scene (geometry.profile) are looked up (default: cwd)."""
     try:
-        return Scene.model_validate(data)
+        return Scene.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
         _raise(exc, Scene, file)
 
@@ -341,6 +373,6 @@ def load_scene(path: str | Path | None, overrides: list[str] | None = None, kind
     except SceneError as exc:
         exc.file = file
         raise
-    scene = validate_data(data, file)
+    scene = validate_data(data, file, base)
     loaded = LoadedScene(scene=scene, file=file, base_dir=base, raw=data)
     return resolve(loaded, kinds)
