@@ -145,6 +145,8 @@ class StrengthReductionSection(Section):
 class RemeshSection(PluginSection):
     method: str = Field("alpha-shape", description="remesher plugin name")
     every: int = Field(1, ge=1, description="remesh every this many steps")
+    enabled: bool = Field(True, description="remesh in dynamic runs; false keeps the initial connectivity "
+                          "(updated-Lagrangian FEM without PFEM remeshing)")
 
 
 class MappingSection(PluginSection):

@@ -1,0 +1,292 @@
+"""The PFEM time loop: gravity balance, then implicit dynamic steps until the slide stops.
+
+One step (seed Fig. 1, formulation notes §1 and §5), from a complete `RunState`:
+
+1. assemble the operators on the current mesh, boundary conditions from the bounds of
+   the *initial* mesh (the lateral walls and the base stay where they were);
+2. reduction factors from the weakening law at the end of the step, t + Δt (backward
+   Euler evaluates the material there), and the PEEQ reached so far;
+3. solve the dynamic increment (backward Euler with inertia) for σ and Δu, v = Δu/Δt;
+4. PEEQ += equivalent plastic strain of ε(Δu) − D⁻¹Δσ at the stress nodes;
+5. move every mesh node by Δu (updated Lagrangian) and accumulate the displacement;
+6. every `remesh.every` steps: remesh the particles, map velocity and displacement (P2
+   nodal fields) and stress and PEEQ (stress-node fields), drop nodes left without an
+   element (detached particles), and return mapped stresses that left the yield set
+   onto it with the material's `project` at the factors of the new state.
+
+The run stops when the mean speed of the moving particles falls below
+`time.stop_velocity` (after at least one step) or when t reaches `time.t_end`.
+Nothing here is random and nothing outside the `RunState` carries over between steps,
+so a run resumed from a checkpoint repeats the uninterrupted one exactly. Outputs
+observe the loop through the (state, record) pairs that `run` yields.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Callable, Iterator
+
+import numpy as np
+
+from .assembly import assemble
+from .boundary import default_fixed_dofs
+from .contracts import IncrementResult, Mapper, Remesher
+from .errors import NumericalFailure, SceneError
+from .fields import equivalent_strain, plastic_strain
+from .mesh import Mesh
+from .model import Model, build_model
+from .scene import LoadedScene
+from .state import RunState, mean_displacement, max_displacement, mean_velocity
+
+# A mapped stress counts as outside the yield set above this violation (relative to the
+# stress scale): the solver's own answers sit on the surface to about 1e-8.
+PROJECT_TOL = 1e-6
+
+
+@dataclass
+class Loop:
+    """What the steps of one run share: the scene's plugins and settings (no state)."""
+
+    loaded: LoadedScene
+    model: Model  # law, backend and compliance; its mesh is replaced at every step
+    factors: Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    remesher: Remesher | None
+    mapper: Mapper | None
+    weakening_name: str
+
+    @property
+    def scene(self):
+        return self.loaded.scene
+
+    @property
+    def time(self):
+        return self.scene.time
+
+    @property
+    def element_size(self) -> float:
+        """Typical element edge (m) of the scene's mesh: the equilateral triangle of area max_area."""
+        return math.sqrt(4.0 * self.scene.mesh.max_area / math.sqrt(3.0))
+
+
+def weakening(loaded: LoadedScene, law) -> tuple[Callable, str]:
+    """factors(t, peeq) -> (rfc, rff) per stress node, from the `[weakening]` plugin."""
+    red = loaded.scene.reduction
+    name = loaded.scene.weakening.law
+    try:
+        plugin = loaded.plugin("weakening").instance()
+    except SceneError:
+        if name != "sudden":
+            raise
+        plugin = None  # built-in fallback while the plugin is not installed: the [reduction] factors
+    if plugin is not None and hasattr(plugin, "bind"):
+        plugin.bind(law)
+
+    def factors(t: float, peeq: np.ndarray):
+        n = peeq.shape[0]
+        if plugin is None:
+            return np.full(n, float(red.rfc)), np.full(n, float(red.rff))
+        rfc, rff = plugin.factors(t, peeq, red.rfc, red.rff)
+        return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
+                np.broadcast_to(np.asarray(rff, float), (n,)).copy())
+
+    return factors, name if plugin is not None else "sudden (built-in)"
+
+
+def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
+    if loaded.scene.time is None:
+        raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time",
+                         file=loaded.file)
+    model = build_model(loaded, mesh)
+    factors, wname = weakening(loaded, model.law)
+    remesher = mapper = None
+    if loaded.scene.remesh.enabled:
+        try:
+            remesher = loaded.plugin("remesher").instance()
+            mapper = loaded.plugin("mapper").instance()
+        except SceneError as exc:
+            exc.message += " (set remesh.enabled=false to run without remeshing)"
+            raise
+    return Loop(loaded, model, factors, remesher, mapper, wname)
+
+
+def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
+    return default_fixed_dofs(mesh, x_bounds=(float(bounds[0]), float(bounds[1])), y_min=float(bounds[2]))
+
+
+def operators(loop: Loop, mesh: Mesh, step: int):
+    m = loop.scene.material
+    try:
+        return assemble(mesh, loop.model.compliance, m.rho, loop.scene.gravity.g)
+    except ValueError as exc:
+        hint = "" if loop.remesher is not None else " (remeshing is off: enable it or use a smaller time.dt)"
+        raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
+
+
+def _checked(res: IncrementResult, what: str) -> IncrementResult:
+    if res.sigma is None or res.du is None or not (np.all(np.isfinite(res.sigma)) and np.all(np.isfinite(res.du))):
+        detail = res.info.get("detail", res.status)
+        raise NumericalFailure(f"{what}: the solver returned no usable answer ({detail})")
+    return res
+
+
+def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
+    """Step 0: the static stresses under gravity at the unreduced strength, from zero stress."""
+    model = loop.model
+    t0 = time.perf_counter()
+    res = model.backend.solve(model.increment(1.0, 1.0))
+    solve_s = time.perf_counter() - t0
+    if res.status != "solved" and res.sigma is None:
+        raise NumericalFailure("gravity balance: the static problem at the unreduced strength (rfc = rff = 1) "
+                               f"has no solution ({res.info.get('detail', res.status)}): the slope does not stand "
+                               "under its own weight, so there is no initial state to weaken")
+    res = _checked(res, "gravity balance")
+    mesh = model.mesh
+    n = mesh.n_nodes
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    state = RunState(
+        mesh=mesh,
+        sigma=res.sigma,
+        velocity=np.zeros((n, 2)),
+        displacement=np.zeros((n, 2)),
+        peeq=np.zeros(model.n_stress_nodes),
+        t=0.0,
+        step=0,
+        initial_polygon=np.asarray(loop.scene.geometry.vertices(), dtype=float),
+        bounds=np.array([x.min(), x.max(), y.min()]),
+        area_initial=mesh.area(),
+        stress_scale=float(model.stress_scale),
+        unconverged=int(res.status != "solved"),
+    )
+    record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
+    record["wall_s"] = time.perf_counter() - t0
+    return state, record
+
+
+def _record(state: RunState, res: IncrementResult, times: dict, detached: int, projected: int) -> dict:
+    return {
+        "t": state.t,
+        "step": state.step,
+        "mean_velocity": mean_velocity(state),
+        "D": mean_displacement(state),
+        "max_displacement": max_displacement(state),
+        "area": state.mesh.area(),
+        "solver_iterations": int(res.iterations),
+        "nonassociated_iterations": int(res.info.get("nonassociated_iterations", 0)),
+        "converged": res.status == "solved",
+        "assembly_s": times.get("assembly_s", 0.0),
+        "solve_s": times.get("solve_s", 0.0),
+        "remesh_s": times.get("remesh_s", 0.0),
+        "map_s": times.get("map_s", 0.0),
+        "n_triangles": state.mesh.n_triangles,
+        "detached": detached,
+        "projected": projected,
+    }
+
+
+def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
+    """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
+    used = np.zeros(mesh.n_nodes, dtype=bool)
+    used[mesh.triangles.ravel()] = True
+    if used.all():
+        return mesh, np.arange(mesh.n_nodes)
+    keep = np.flatnonzero(used)  # ascending: corners stay first
+    new_index = np.full(mesh.n_nodes, -1, dtype=np.int64)
+    new_index[keep] = np.arange(keep.size)
+    n_corners = int(np.count_nonzero(used[: mesh.n_corners]))
+    return Mesh(nodes=mesh.nodes[keep], triangles=new_index[mesh.triangles], n_corners=n_corners), keep
+
+
+def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, stress_scale: float):
+    """New mesh of the particles with the fields mapped onto it; returns (mesh, fields, detached, projected, times)."""
+    t0 = time.perf_counter()
+    result = loop.remesher.remesh(mesh.nodes[: mesh.n_corners], mesh, loop.element_size, fixed)
+    new = result.mesh
+    t1 = time.perf_counter()
+    mp = loop.mapper
+    velocity = mp.map_nodal(mesh, new, fields["velocity"])
+    displacement = mp.map_nodal(mesh, new, fields["displacement"])
+    k = mesh.n_corners
+    if new.n_corners >= k and np.array_equal(new.nodes[:k], mesh.nodes[:k]):
+        # the particles are the old corners: they carry their own values, not interpolated ones
+        velocity[:k] = fields["velocity"][:k]
+        displacement[:k] = fields["displacement"][:k]
+    sigma = mp.map_stress_nodes(mesh, new, fields["sigma"])
+    # linear extrapolation can undershoot; an accumulated plastic strain is never negative
+    peeq = np.maximum(mp.map_stress_nodes(mesh, new, fields["peeq"]), 0.0)
+    new, keep = compact(new)
+    velocity, displacement = velocity[keep], displacement[keep]
+    law = loop.model.law
+    rfc, rff = loop.factors(t, peeq)
+    outside = law.yield_function(sigma, rfc, rff) > PROJECT_TOL * stress_scale
+    if np.any(outside):
+        sigma = sigma.copy()
+        sigma[outside] = law.project(sigma[outside], rfc[outside], rff[outside])
+    t2 = time.perf_counter()
+    out = {"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq}
+    return new, out, int(len(result.detached)), int(np.count_nonzero(outside)), {"remesh_s": t1 - t0, "map_s": t2 - t1}
+
+
+def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
+    """One dynamic step from a complete state to the next one (the input is not modified)."""
+    tw = time.perf_counter()
+    dt = loop.time.dt
+    step = s.step + 1
+    ops = operators(loop, s.mesh, step)
+    fixed = fixed_dofs(s.mesh, s.bounds)
+    times = {"assembly_s": time.perf_counter() - tw}
+    t_new = s.t + dt
+    rfc, rff = loop.factors(t_new, s.peeq)
+    model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale)
+    t0 = time.perf_counter()
+    res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel()))
+    times["solve_s"] = time.perf_counter() - t0
+    res = _checked(res, f"step {step} (t = {t_new:g} s)")
+    du = res.du.reshape(-1, 2)
+    peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
+    mesh = Mesh(nodes=s.mesh.nodes + du, triangles=s.mesh.triangles, n_corners=s.mesh.n_corners)
+    fields = {"velocity": du / dt, "displacement": s.displacement + du, "sigma": res.sigma, "peeq": peeq}
+    detached = projected = 0
+    if loop.remesher is not None and step % loop.scene.remesh.every == 0:
+        mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, s.stress_scale)
+        times.update(rt)
+    new = replace(
+        s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
+        peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
+        unconverged=s.unconverged + int(res.status != "solved"), stop_reason="",
+    )
+    mv = mean_velocity(new)
+    if mv > new.peak_mean_velocity:
+        new = replace(new, peak_mean_velocity=mv, t_peak=t_new)
+    record = _record(new, res, times, detached, projected)
+    record["wall_s"] = time.perf_counter() - tw
+    return new, record
+
+
+def stop_reason(loop: Loop, state: RunState, steps_taken: int) -> str:
+    if steps_taken >= 1 and mean_velocity(state) < loop.time.stop_velocity:
+        return "velocity"
+    if state.t >= loop.time.t_end - 1e-9 * loop.time.dt:
+        return "t_end"
+    return ""
+
+
+def run(loop: Loop, state: RunState) -> Iterator[tuple[RunState, dict]]:
+    """Steps from `state` until a stop criterion; yields every new (state, record).
+
+    The velocity criterion is checked only after a step of this call, so a run resumed
+    from a state at rest (say, with new reduction factors) moves on.
+    """
+    if stop_reason(loop, state, 0):
+        return
+    taken = 0
+    while True:
+        state, record = advance(loop, state)
+        taken += 1
+        reason = stop_reason(loop, state, taken)
+        if reason:
+            state = replace(state, stop_reason=reason)
+        yield state, record
+        if reason:
+            return
