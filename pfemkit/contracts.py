@@ -112,8 +112,15 @@ class MaterialLaw(ABC):
             out[bad] += np.einsum("nij,nj->ni", np.linalg.pinv(G[bad]), s[bad] - target)
         return out
 
-    def return_mapping(self, strain_trial, sigma_old, compliance, rfc, rff):
-        """Closest-point return in the compliance metric with its consistent tangent (Newton)."""
+    def return_mapping(self, sigma_trial, compliance, rfc, rff):
+        """Return of trial stresses (n, ns) onto K at every stress node: closest point in the
+        compliance metric for associated flow, along the plastic potential otherwise.
+
+        Returns (σ (n, ns), consistent tangent dσ/dσ_trial (n, ns, ns), plastic multiplier (n,)).
+        Laws that offer it may also offer `return_cones(rfc, rff) -> (G_y, h, G_f)` (yield cone
+        h − G_y σ ∈ Q and flow directions G_fᵀ z), which the Newton backend uses for the
+        element-coupled return of the T6/3 element.
+        """
         raise NotImplementedError(f"material {self.name!r} provides no return mapping")
 
 

@@ -37,6 +37,14 @@ _G_DEV = np.array(
     ]
 )
 _I1 = np.array([1.0, 1.0, 0.0, 1.0])
+_S12 = 1 / np.sqrt(12.0)
+_G_DEV_SQUARE = np.array(  # −(σx−σy)/2, −(σx+σy−2σz)/(2√3), −τxy: the same √J2 with 3 rows
+    [
+        [-0.5, 0.5, 0.0, 0.0],
+        [-_S12, -_S12, 0.0, 2 * _S12],
+        [0.0, 0.0, -1.0, 0.0],
+    ]
+)
 
 
 class DruckerPragerSettings(PluginSettings):
@@ -101,6 +109,29 @@ class DruckerPrager(MaterialLaw):
         h = np.zeros(n + (5,))
         h[:, 0] = h0
         return [Cone(G=G, h=h)]
+
+    def return_cones(self, rfc, rff):
+        """(G_y (n, 4, 4), h (n, 4), G_f (n, 4, 4)) for return mapping: √J2 + αI1 ≤ k written
+        with an orthonormal deviatoric basis, √J2 = ‖((σx−σy)/2, (σx+σy−2σz)/(2√3), τxy)‖,
+        so that G is square; the flow cone has β in place of α."""
+        alpha, k, beta = (np.atleast_1d(a) for a in self.parameters(rfc, rff))
+        n = np.broadcast_shapes(alpha.shape, k.shape, beta.shape)
+        alpha, k, beta = (np.broadcast_to(a, n) for a in (alpha, k, beta))
+        Gy = np.zeros(n + (4, 4))
+        Gy[:, 0, :] = alpha[:, None] * _I1
+        Gy[:, 1:, :] = _G_DEV_SQUARE
+        Gf = Gy.copy()
+        Gf[:, 0, :] = beta[:, None] * _I1
+        h = np.zeros(n + (4,))
+        h[:, 0] = k
+        return Gy, h, Gf
+
+    def return_mapping(self, sigma_trial, compliance, rfc, rff):
+        """Closest point in the D⁻¹ metric (β = α) or along the plastic potential √J2 + βI1,
+        apex included: (σ (n, 4), consistent tangent dσ/dσ_trial (n, 4, 4), multiplier (n,))."""
+        from pfemkit_plugins.solver.return_mapping import node_return
+
+        return node_return(self, sigma_trial, compliance, rfc, rff)
 
 
 @hookimpl

@@ -68,6 +68,23 @@ class MohrCoulomb(MaterialLaw):
         h[:, 0] = h0
         return [Cone(G=G, h=h)]
 
+    def return_cones(self, rfc, rff):
+        """(G_y (n, 3, 3), h (n, 3), G_f (n, 3, 3)) for return mapping: the yield cone and the cone
+        of the plastic potential sqrt((σx−σy)² + 4τ²) + (σx+σy) sinψ (flow direction G_fᵀ z)."""
+        cone = self.cones(rfc, rff)[0]
+        Gy, h = np.array(cone.G), np.array(cone.h)
+        _, _, psi = self.strength(rfc, rff)
+        Gf = Gy.copy()
+        Gf[:, 0, 0] = Gf[:, 0, 1] = np.broadcast_to(np.sin(psi), Gy.shape[:1])
+        return Gy, h, Gf
+
+    def return_mapping(self, sigma_trial, compliance, rfc, rff):
+        """Closest point in the D⁻¹ metric (associated) or along the plastic potential (ψ < φ),
+        apex included: (σ (n, 3), consistent tangent dσ/dσ_trial (n, 3, 3), multiplier (n,))."""
+        from pfemkit_plugins.solver.return_mapping import node_return
+
+        return node_return(self, sigma_trial, compliance, rfc, rff)
+
 
 @hookimpl
 def pfemkit_material(name):

@@ -1,0 +1,320 @@
+"""Newton backend: the incremental Hellinger–Reissner problem from the displacement side.
+
+The same discrete problem as the conic backends (T6/3 element, stress nodes, C, B, M, f).
+Stationarity of the functional with respect to σ, element by element, with
+W_e = A_e·LINEAR_MASS and ε = (W⁻¹ ⊗ I) B Δu the exact strain at the stress nodes:
+
+    (W ⊗ D⁻¹)(σ − σ₀) − (W ⊗ I) ε + n = 0,    n_j ∈ N_K(σ_j)  (flow set of node j)
+
+so σ = σ_trial − (W⁻¹ ⊗ D) n with σ_trial = σ₀ + D ε. Because W⁻¹ is not diagonal the
+three stress nodes of an element are returned together (`return_mapping.return_map`
+with L = LINEAR_MASS⁻¹); a node-by-node return (`local = "node"`) solves the
+stress-node-lumped problem instead, which is not the conic backends' problem once
+plastic. Then, on the free dofs,
+
+    R(Δu) = Bᵀσ(Δu) + (M/Δt²)Δu − f − M v₀/Δt       (static: no mass terms)
+    J     = Bᵀ blockdiag(∂σ/∂σ_trial (I ⊗ D)(W⁻¹ ⊗ I)) B + M/Δt²
+
+with the consistent tangent of the coupled return (non-symmetric for ψ < φ; sparse LU).
+
+Convergence: ‖R‖ ≤ tol·‖f‖ (f the load on the free dofs, or the dynamic right side if
+larger) and the last correction ‖δ‖ ≤ du_tol·‖Δu‖. Line search: backtracking on ‖R‖
+(Armijo on the residual norm), halving the step up to `ls_max` times.
+
+Stability (strength reduction): the static problem at the given factors, solved from the
+gravity-balanced state σ₀ (`problem.sigma0`; for an associated law with σ₀ = 0 the
+backend computes the gravity state at rfc = rff = 1 itself and caches it), is taken as
+unstable when Newton does not reach the tolerance within `max_iter` iterations, when the
+line search stalls (no step reduces ‖R‖) for `stall_max` consecutive iterations, or
+when ‖Δu‖∞ exceeds `blowup` times the elastic gravity displacement ‖u_el‖∞. This
+detects collapse by non-convergence, as displacement-based SSR codes do, so the FOS it
+brackets sits at or slightly below the conic backends' (the static problem just below
+collapse needs ever more iterations).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Literal
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from pydantic import Field
+
+from pfemkit.assembly import LINEAR_MASS, Operators
+from pfemkit.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.errors import NumericalFailure
+from pfemkit.fields import strain_at_stress_nodes
+from pfemkit.hookspecs import hookimpl
+
+from .return_mapping import return_map
+
+_L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
+_L_NODE = np.ones((1, 1))
+
+
+class NewtonSettings(PluginSettings):
+    tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
+    du_tol: float = Field(1e-6, gt=0, lt=1, description="relative displacement correction ‖δ‖/‖Δu‖ to stop")
+    max_iter: int = Field(60, ge=1, description="Newton iteration limit per increment")
+    ls_max: int = Field(12, ge=0, description="line search: largest number of step halvings")
+    ls_c: float = Field(1e-4, ge=0, lt=1, description="line search: Armijo constant on ‖R‖")
+    stall_max: int = Field(8, ge=1, description="consecutive iterations without residual decrease that mean failure")
+    blowup: float = Field(1e3, gt=1, description="collapse when ‖Δu‖∞ exceeds this multiple of the elastic gravity displacement")
+    local: Literal["element", "node"] = Field(
+        "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
+    )
+    local_tol: float = Field(1e-12, gt=0, description="return mapping: scaled residual to stop")
+    local_max_iter: int = Field(60, ge=1, description="return mapping: semismooth-Newton iteration limit")
+
+
+class _Setup:
+    """What one set of operators gives, computed once: free-dof slices, D, elastic data."""
+
+    def __init__(self, ops: Operators, free: np.ndarray):
+        self.ops = ops
+        self.free_mask = free.copy()
+        self.free = np.flatnonzero(free)
+        ns = ops.n_components
+        block = ops.C[:ns, :ns].toarray()
+        self.compliance = block / (ops.areas[0] * LINEAR_MASS[0, 0])
+        self.D = np.linalg.inv(self.compliance)
+        self.B = ops.B.tocsr()
+        self.BT = self.B.T.tocsr()
+        self.M_ff = ops.M.tocsr()[self.free][:, self.free]
+        self._u_el = None
+
+    def same(self, ops, free) -> bool:
+        return ops is self.ops and np.array_equal(free, self.free_mask)
+
+
+class NewtonBackend(SolverBackend):
+    name = "newton"
+    Settings = NewtonSettings
+    requires = "return_mapping"
+
+    def __init__(self, settings):
+        super().__init__(settings)
+        self._setup: _Setup | None = None
+        self._gravity: dict = {}
+
+    def check_material(self, law):
+        reason = super().check_material(law)
+        if reason is None and not hasattr(law, "return_cones"):
+            return f"backend {self.name!r} needs `return_cones` of material {law.name!r}"
+        return reason
+
+    # ------------------------------------------------------------------ pieces
+    def _get_setup(self, problem: Increment) -> _Setup:
+        if self._setup is None or not self._setup.same(problem.ops, problem.free):
+            self._setup = _Setup(problem.ops, problem.free)
+            self._gravity = {}
+        return self._setup
+
+    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones):
+        """Stresses, element tangent blocks and multipliers at displacement increment du."""
+        ops = st.ops
+        ns = ops.n_components
+        m = ops.areas.size
+        eps = strain_at_stress_nodes(ops, du)
+        trial = problem.sigma0 + eps @ st.D.T
+        Gy, h, Gf = cones
+        s = self.settings
+        if s.local == "element":
+            p, L = 3, _L_ELEMENT
+        else:
+            p, L = 1, _L_NODE
+        g = ops.n_stress_nodes // p
+        k = h.shape[-1]
+        sigma, T, z, its = return_map(
+            trial.reshape(g, p, ns),
+            st.D,
+            L,
+            Gy.reshape(g, p, k, ns),
+            h.reshape(g, p, k),
+            Gf.reshape(g, p, k, ns),
+            S=problem.stress_scale,
+            z0=z0,
+            tol=s.local_tol,
+            max_iter=s.local_max_iter,
+            apex_flow=not problem.law.associated,
+        )
+        T = T.reshape(m, 3 // p, p * ns, p * ns)
+        if p == 1:  # node blocks -> element block diagonal
+            Te = np.zeros((m, 3, ns, 3, ns))
+            Te[:, np.arange(3), :, np.arange(3), :] = T.transpose(1, 0, 2, 3)
+            T = Te.reshape(m, 3 * ns, 3 * ns)
+        else:
+            T = T[:, 0]
+        return sigma.reshape(-1, ns), T, z, its
+
+    def _jacobian(self, st: _Setup, T: np.ndarray, mass_factor: float | None) -> sp.csc_matrix:
+        ops = st.ops
+        ns = ops.n_components
+        m = ops.areas.size
+        # element block: dσ/dε (W⁻¹ ⊗ I) with dσ/dε = T (I ⊗ D)
+        right = np.kron(_L_ELEMENT, st.D)  # (I ⊗ D)(W⁻¹ ⊗ I)·A
+        blocks = (T @ right) / ops.areas[:, None, None]
+        k = 3 * ns
+        base = (np.arange(m) * k)[:, None, None]
+        r, c = np.broadcast_arrays(base + np.arange(k)[None, :, None], base + np.arange(k)[None, None, :])
+        G = sp.csr_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(m * k, m * k))
+        K = (st.BT @ (G @ st.B)).tocsr()[st.free][:, st.free]
+        if mass_factor is not None:
+            K = K + mass_factor * st.M_ff
+        return K.tocsc()
+
+    def _elastic_displacement(self, st: _Setup) -> np.ndarray:
+        if st._u_el is None:
+            ns = st.ops.n_components
+            m = st.ops.areas.size
+            T = np.broadcast_to(np.eye(3 * ns), (m, 3 * ns, 3 * ns))
+            K = self._jacobian(st, T, None)
+            u = np.zeros(st.ops.f.size)
+            u[st.free] = spla.spsolve(K, st.ops.f[st.free])
+            st._u_el = u
+        return st._u_el
+
+    # ------------------------------------------------------------------ Newton
+    def _newton(self, problem: Increment, du0=None) -> IncrementResult:
+        t0 = time.perf_counter()
+        s = self.settings
+        st = self._get_setup(problem)
+        ops = st.ops
+        free = st.free
+        cones = problem.law.return_cones(problem.rfc, problem.rff)
+        dynamic = problem.dt is not None
+        if dynamic:
+            mass_factor = 1.0 / problem.dt**2
+            v0 = np.zeros_like(problem.load) if problem.v0 is None else problem.v0
+            rhs = problem.load[free] + (ops.M @ v0)[free] / problem.dt
+        else:
+            mass_factor = None
+            rhs = problem.load[free]
+        ref = max(np.linalg.norm(problem.load[free]), np.linalg.norm(rhs), 1e-300)
+        u_el = np.max(np.abs(self._elastic_displacement(st)))
+
+        def evaluate(du, z0):
+            sigma, T, z, its = self._local(st, problem, du, z0, cones)
+            R = (st.BT @ sigma.ravel())[free] - rhs
+            if dynamic:
+                R = R + mass_factor * (st.M_ff @ du[free])
+            return sigma, T, z, R, its
+
+        du = np.zeros(problem.load.size) if du0 is None else du0.copy()
+        sigma, T, z, R, local_its = evaluate(du, None)
+        res = np.linalg.norm(R) / ref
+        history = [res]
+        corr = np.inf
+        stalls = 0
+        status, reason = "unstable", ""
+        it = 0
+        factorizations = 0
+        for it in range(1, s.max_iter + 1):
+            K = self._jacobian(st, T, mass_factor)
+            try:
+                d = spla.splu(K).solve(-R)
+            except RuntimeError as exc:  # singular tangent: a mechanism
+                reason = f"singular tangent at iteration {it} ({exc})"
+                break
+            factorizations += 1
+            if not np.all(np.isfinite(d)):
+                reason = f"non-finite Newton correction at iteration {it}"
+                break
+            alpha, best = 1.0, None
+            for _ in range(s.ls_max + 1):
+                trial_du = du.copy()
+                trial_du[free] += alpha * d
+                try:
+                    cand = evaluate(trial_du, z)
+                except NumericalFailure:
+                    alpha *= 0.5
+                    continue
+                r_new = np.linalg.norm(cand[3]) / ref
+                if best is None or r_new < best[0]:
+                    best = (r_new, alpha, trial_du, cand)
+                if r_new <= (1 - s.ls_c * alpha) * res:
+                    break
+                alpha *= 0.5
+            if best is None:
+                reason = f"return mapping failed along the whole line search at iteration {it}"
+                break
+            r_new, alpha, du, (sigma, T, z, R, li) = best
+            local_its = max(local_its, li)
+            stalls = stalls + 1 if r_new >= res else 0
+            res = r_new
+            history.append(res)
+            corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), 1e-300)
+            if np.max(np.abs(du)) > s.blowup * u_el:
+                reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
+                break
+            if res <= s.tol and corr <= s.du_tol:
+                status = "solved"
+                break
+            if stalls >= s.stall_max:
+                reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
+                break
+        else:
+            reason = f"no convergence in {s.max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+        if status == "solved":
+            reason = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+        info = {
+            "newton_iterations": it,
+            "factorizations": factorizations,
+            "residual_history": history,
+            "local_max_iterations": local_its,
+            "plastic_nodes": int(np.count_nonzero(np.any(z.reshape(ops.n_stress_nodes, -1) != 0, axis=1))),
+            "solve_s": time.perf_counter() - t0,
+            "detail": reason,
+        }
+        return IncrementResult(status=status, sigma=sigma, du=du, iterations=it, info=info)
+
+    def solve(self, problem: Increment) -> IncrementResult:
+        result = self._newton(problem)
+        if result.status != "solved" and problem.dt is not None:
+            raise NumericalFailure(
+                f"Newton did not converge on a dynamic increment: {result.info['detail']}; "
+                f"tried: line search (≤ {self.settings.ls_max} halvings), {self.settings.max_iter} iterations"
+            )
+        return result
+
+    # ------------------------------------------------------------------ stability
+    def _gravity_state(self, problem: Increment) -> np.ndarray | None:
+        """Static gravity state at rfc = rff = 1 from σ = 0, cached per operators and law."""
+        key = (id(problem.law), repr(problem.law.settings))
+        if key not in self._gravity:
+            n = problem.ops.n_stress_nodes
+            grav = self._newton(
+                replace(problem, rfc=np.ones(n), rff=np.ones(n), sigma0=np.zeros_like(problem.sigma0), dt=None)
+            )
+            self._gravity[key] = grav.sigma if grav.status == "solved" else None
+        return self._gravity[key]
+
+    def stability(self, problem: Increment) -> Stability:
+        static = replace(problem, dt=None, v0=None)
+        self._get_setup(static)
+        solves = 0
+        if problem.law.associated and not np.any(problem.sigma0):
+            sigma0 = self._gravity_state(static)
+            solves += 1
+            if sigma0 is not None:
+                static = replace(static, sigma0=sigma0)
+        result = self._newton(static)
+        stable = result.status == "solved"
+        return Stability(
+            stable,
+            margin=None,
+            solves=solves + 1,
+            detail=result.info["detail"],
+            sigma=result.sigma,
+            mechanism=result.du,
+            info={k: v for k, v in result.info.items() if k != "detail"},
+        )
+
+
+@hookimpl
+def pfemkit_solver(name):
+    if name == NewtonBackend.name:
+        return NewtonBackend

@@ -1,0 +1,188 @@
+"""Return mapping onto second-order cones, node by node or coupled over an element.
+
+The yield set at a stress node is K = {σ : s = h − G_y σ ∈ Q} (Q the second-order cone
+‖s[1:]‖ ≤ s[0]), the flow direction is G_fᵀ z with z ∈ Q (G_f = G_y for associated flow;
+the cone of the plastic potential otherwise). For a group of p stress nodes sharing one
+metric (p = 1: a single node; p = 3: the stress nodes of a T6/3 element) the return is
+
+    σ_j = σ_trial,j − D Σ_k L_jk G_f,kᵀ z_k,     s_j ∈ Q, z_j ∈ Q, s_jᵀ z_j = 0,
+
+with L = 1 (p = 1: the classic closest point in the D⁻¹ metric for associated flow) or
+L = LINEAR_MASS⁻¹ (p = 3: the stationarity of the Hellinger–Reissner functional, whose
+compliance term A·LINEAR_MASS ⊗ D⁻¹ couples the three stress nodes of an element; this
+is the local condition of the conic backends' discrete problem). σ is eliminated, so the
+unknowns are z; complementarity is written with the natural residual
+Φ(z) = z − P_Q(z − s(z)) = 0, piecewise linear in z, solved by semismooth Newton
+(elastic, smooth-surface and apex states all fall out of P_Q, no case enumeration) with
+a Levenberg–Marquardt term (the apex of a ψ = 0 cone leaves z[0] undetermined) and
+backtracking on ‖Φ‖. Units are scaled (stress by `S`, D by its largest entry).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfemkit.errors import NumericalFailure
+
+
+def soc_projection(w: np.ndarray):
+    """Projection onto Q of w (..., k) and its (generalized) Jacobian (..., k, k)."""
+    t = w[..., 0]
+    x = w[..., 1:]
+    r = np.linalg.norm(x, axis=-1)
+    k = w.shape[-1]
+    inside = r <= t
+    polar = r <= -t
+    mid = ~(inside | polar)
+    P = np.where(inside[..., None], w, 0.0)
+    dP = np.where(inside[..., None, None], np.eye(k), 0.0)
+    if np.any(mid):
+        tm, xm, rm = t[mid], x[mid], r[mid]
+        xh = xm / rm[:, None]
+        a = 0.5 * (1.0 + tm / rm)
+        Pm = np.empty((tm.size, k))
+        Pm[:, 0] = a * rm
+        Pm[:, 1:] = a[:, None] * xm
+        J = np.empty((tm.size, k, k))
+        J[:, 0, 0] = 0.5
+        J[:, 0, 1:] = 0.5 * xh
+        J[:, 1:, 0] = 0.5 * xh
+        J[:, 1:, 1:] = a[:, None, None] * np.eye(k - 1) - 0.5 * (tm / rm)[:, None, None] * np.einsum(
+            "ni,nj->nij", xh, xh
+        )
+        P[mid] = Pm
+        dP[mid] = J
+    return P, dP
+
+
+def _projection(w: np.ndarray, k: int):
+    """Projection onto Q^k (× R₊ for an extra last entry, the apex flow) and its Jacobian."""
+    if w.shape[-1] == k:
+        return soc_projection(w)
+    P, dP = soc_projection(w[..., :k])
+    Pa = np.concatenate([P, np.maximum(w[..., k:], 0.0)], axis=-1)
+    dPa = np.zeros(w.shape + (w.shape[-1],))
+    dPa[..., :k, :k] = dP
+    dPa[..., k, k] = w[..., k] > 0
+    return Pa, dPa
+
+
+def _block_diag_batch(G: np.ndarray) -> np.ndarray:
+    """(g, p, a, b) -> (g, p·a, p·b) block diagonal."""
+    g, p, a, b = G.shape
+    out = np.zeros((g, p, a, p, b))
+    idx = np.arange(p)
+    out[:, idx, :, idx, :] = G.transpose(1, 0, 2, 3)
+    return out.reshape(g, p * a, p * b)
+
+
+def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter=60, tangent=True, apex_flow=False):
+    """Coupled return of groups of p stress nodes.
+
+    `apex_flow` (non-associated flow): the cone of the plastic potential has no direction
+    that reduces the mean stress when ψ = 0, so a trial stress beyond the apex could not be
+    returned at all. An extra multiplier y ≥ 0, complementary to s[0] ≥ 0, adds the flow
+    y·G_y[0]ᵀ; s[0] = 0 only at the apex, so elsewhere the flow is the plastic potential's.
+
+    sigma_trial (g, p, ns) Pa; D (ns, ns) stiffness; L (p, p); Gy, Gf (g, p, k, ns); h (g, p, k) Pa;
+    S a stress scale (Pa); z0 (g, p, k) warm start in scaled units.
+    Returns sigma (g, p, ns), dsigma/dsigma_trial (g, p·ns, p·ns) or None, z (g, p, k) (scaled:
+    the plastic strain is D̄⁻¹·S·Σ_k L_jk G_fᵀ z_k with D̄ = max|D|), iterations.
+    """
+    g, p, ns = sigma_trial.shape
+    k_cone = h.shape[-1]
+    if apex_flow:
+        Gy = np.concatenate([Gy, Gy[:, :, :1]], axis=2)
+        Gf = np.concatenate([Gf, Gy[:, :, :1]], axis=2)
+        h = np.concatenate([h, h[:, :, :1]], axis=2)
+    k = h.shape[-1]
+    d_bar = float(np.max(np.abs(D)))
+    Dh = D / d_bar
+    st = sigma_trial / S
+    hh = h / S
+    # A maps z (g, p·k) to the stress correction: σ̂ = σ̂_tr − A z; A_(j,k) = L_jk D̂ G_f,kᵀ
+    DGf = np.einsum("ab,gpkb->gpak", Dh, Gf)  # (g, p, ns, k): D̂ G_fᵀ per node
+    # A[g, j, a, kk, c] = L[j, kk] · DGf[g, kk, a, c]
+    A = (L[None, :, None, :, None] * DGf.transpose(0, 2, 1, 3)[:, None]).reshape(g, p * ns, p * k)
+    Gyb = _block_diag_batch(Gy)  # (g, p·k, p·ns)
+    H = Gyb @ A  # s = s_tr + H z
+    s_tr = (hh - np.einsum("gpkn,gpn->gpk", Gy, st)).reshape(g, p * k)
+    z = np.zeros((g, p * k)) if z0 is None else z0.reshape(g, p * k).copy()
+    eye = np.eye(p * k)
+
+    def residual(z):
+        w = (z - s_tr - np.einsum("gij,gj->gi", H, z)).reshape(g, p, k)
+        P, dP = _projection(w, k_cone)
+        return z - P.reshape(g, p * k), dP
+
+    scale = np.maximum(1.0, np.linalg.norm(s_tr, axis=1))
+    Phi, dP = residual(z)
+    norm = np.linalg.norm(Phi, axis=1)
+    it = 0
+    for it in range(1, max_iter + 1):
+        active = norm > tol * scale
+        if not np.any(active):
+            it -= 1
+            break
+        a = np.flatnonzero(active)
+        dPb = _block_diag_batch(dP[a])
+        J = eye - dPb @ (eye - H[a])
+        mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None] + 1e-30
+        JT = J.transpose(0, 2, 1)
+        step = -np.linalg.solve(JT @ J + mu * eye, np.einsum("gji,gj->gi", J, Phi[a])[..., None])[..., 0]
+        alpha = np.ones(a.size)
+        z_a = z[a]
+        for _ in range(30):
+            z_try = z_a + alpha[:, None] * step
+            w = (z_try - s_tr[a] - np.einsum("gij,gj->gi", H[a], z_try)).reshape(a.size, p, k)
+            P, dP_try = _projection(w, k_cone)
+            Phi_try = z_try - P.reshape(a.size, p * k)
+            n_try = np.linalg.norm(Phi_try, axis=1)
+            ok = (n_try <= (1 - 1e-4 * alpha) * norm[a]) | (n_try <= tol * scale[a])
+            if np.all(ok):
+                break
+            alpha = np.where(ok, alpha, 0.5 * alpha)
+        z[a] = z_try
+        Phi[a] = Phi_try
+        dP[a] = dP_try
+        norm[a] = n_try
+    else:
+        if np.any(norm > tol * scale * 1e3):
+            worst = float(np.max(norm / scale))
+            raise NumericalFailure(
+                f"return mapping did not converge in {max_iter} semismooth-Newton iterations "
+                f"(worst scaled residual {worst:.2e}); tried: Levenberg–Marquardt term, backtracking"
+            )
+    sigma = S * (st.reshape(g, p * ns) - np.einsum("gij,gj->gi", A, z)).reshape(g, p, ns)
+    T = None
+    if tangent:
+        # dΦ = J dz − dP G_y dσ̂_tr = 0  ->  dσ̂ = (I − A J⁺ dP G_y) dσ̂_tr (J⁺: the ψ = 0 apex
+        # leaves z[0] free, a null direction of J that A maps to zero)
+        dPb = _block_diag_batch(dP)
+        J = eye - dPb @ (eye - H)
+        plastic = np.flatnonzero(np.any(np.abs(dPb).reshape(g, -1) > 0, axis=1))
+        T = np.broadcast_to(np.eye(p * ns), (g, p * ns, p * ns)).copy()
+        if plastic.size:
+            Jp = np.linalg.pinv(J[plastic], rcond=1e-12)
+            T[plastic] -= A[plastic] @ Jp @ dPb[plastic] @ Gyb[plastic]
+    return sigma, T, z.reshape(g, p, k), it
+
+
+def node_return(law, sigma_trial, compliance, rfc, rff):
+    """Node-by-node return (p = 1, L = 1) for `MaterialLaw.return_mapping`.
+
+    Returns (σ (n, ns), dσ/dσ_trial (n, ns, ns), plastic multiplier (n,)): the multiplier
+    is z[0] of the flow cone in strain units (the length of the plastic strain is
+    proportional to it; 0 where the trial stress is admissible).
+    """
+    sigma_trial = np.asarray(sigma_trial, float)
+    n, ns = sigma_trial.shape
+    Gy, h, Gf = law.return_cones(np.broadcast_to(rfc, (n,)), np.broadcast_to(rff, (n,)))
+    D = np.linalg.inv(compliance)
+    S = max(float(np.max(np.abs(h[:, 0]))), float(np.max(np.abs(sigma_trial))), 1e-300)
+    sigma, T, z, _ = return_map(
+        sigma_trial[:, None, :], D, np.ones((1, 1)), Gy[:, None], h[:, None], Gf[:, None], S=S,
+        apex_flow=not law.associated,
+    )
+    multiplier = z[:, 0, 0] * S / float(np.max(np.abs(D)))
+    return sigma[:, 0], T, multiplier
