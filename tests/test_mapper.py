@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from pfemkit.boundary import default_fixed_dofs
 from pfemkit.geometry import seed_slope
-from pfemkit.mesh import triangulate_polygon
+from pfemkit.mesh import Mesh, quadratic_mesh, triangulate_polygon
+from pfemkit_plugins.mapper import element_mapper
 from pfemkit_plugins.mapper.element_mapper import ElementMapper, barycentric, locate
+from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 
@@ -71,11 +74,61 @@ def test_stress_node_linear_field_is_exact(meshes):
     np.testing.assert_allclose(out, linear(new.stress_node_coordinates()), rtol=0, atol=1e-11)
 
 
+def renumbered(mesh, rng):
+    """The same mesh with its corner nodes numbered differently."""
+    n = mesh.n_corners
+    perm = rng.permutation(n)  # new corner k is old corner perm[k]
+    inverse = np.argsort(perm)
+    nodes = mesh.nodes.copy()
+    nodes[:n] = mesh.nodes[perm]
+    tri = mesh.triangles.copy()
+    tri[:, :3] = inverse[mesh.triangles[:, :3]]
+    return Mesh(nodes=nodes, triangles=tri, n_corners=n)
+
+
 def test_discontinuous_stress_field_maps_onto_itself():
-    # each element's own corner values, not a neighbour's at the shared vertex
+    # each element's own corner values, not a neighbour's at the shared vertex; the
+    # renumbered copy goes through point location, the mesh itself through the shortcut
+    rng = np.random.default_rng(1)
     old = triangulate_polygon(seed_slope(7, 20, 2, 5, 5), 0.5)
-    values = np.random.default_rng(1).normal(size=(3 * old.n_triangles, 4))
+    values = rng.normal(size=(3 * old.n_triangles, 4))
     np.testing.assert_array_equal(mapper().map_stress_nodes(old, old, values), values)
+    np.testing.assert_allclose(mapper().map_stress_nodes(old, renumbered(old, rng), values), values, atol=1e-12)
+
+
+def remeshed_slope(rng):
+    """A slope mesh, its corners moved at random (the old mesh now) and its alpha-shape remesh."""
+    size = 0.3
+    mesh = triangulate_polygon(seed_slope(7, 20, 2, 5, 5), size)
+    fixed = default_fixed_dofs(mesh)
+    x = mesh.nodes[: mesh.n_corners].copy()
+    free = ~fixed[: 2 * mesh.n_corners].reshape(-1, 2)
+    x += np.where(free, rng.uniform(-0.15, 0.15, size=x.shape), 0.0)
+    old = quadratic_mesh(x, mesh.corner_triangles)
+    new = AlphaShapeRemesher(AlphaShapeRemesher.Settings()).remesh(x, old, size, None).mesh
+    assert new.n_corners > old.n_corners  # Steiner points: some nodes need locating
+    return old, new
+
+
+def test_remeshed_polynomial_fields_are_exact():
+    old, new = remeshed_slope(np.random.default_rng(3))
+    m = mapper()
+    np.testing.assert_allclose(m.map_nodal(old, new, quadratic(old.nodes)), quadratic(new.nodes), atol=1e-9)
+    stress = m.map_stress_nodes(old, new, linear(old.stress_node_coordinates()))
+    np.testing.assert_allclose(stress, linear(new.stress_node_coordinates()), atol=1e-11)
+
+
+def test_shortcut_agrees_with_point_location(monkeypatch):
+    old, new = remeshed_slope(np.random.default_rng(4))
+    rng = np.random.default_rng(5)
+    nodal = rng.normal(size=(old.n_nodes, 2))
+    stress = rng.normal(size=(3 * old.n_triangles, 3))
+    m = mapper()
+    fast = m.map_nodal(old, new, nodal), m.map_stress_nodes(old, new, stress)
+    monkeypatch.setattr(element_mapper, "_same_particles", lambda old, new: False)
+    slow = m.map_nodal(old, new, nodal), m.map_stress_nodes(old, new, stress)
+    np.testing.assert_allclose(fast[0], slow[0], atol=1e-10)
+    np.testing.assert_allclose(fast[1], slow[1], atol=1e-10)
 
 
 def test_one_dimensional_values_keep_their_shape(meshes):

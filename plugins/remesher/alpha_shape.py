@@ -60,8 +60,13 @@ def circumradius(corners: np.ndarray) -> np.ndarray:
 
 def unique_edges(triangles: np.ndarray):
     """Sorted unique corner edges (e, 2) of triangles (m, >=3) and how many triangles share each."""
-    edges = np.sort(triangles[:, :3][:, EDGES].reshape(-1, 2), axis=1)
-    return np.unique(edges, axis=0, return_counts=True)
+    edges = np.sort(triangles[:, :3][:, EDGES].reshape(-1, 2), axis=1).astype(np.int64)
+    if edges.size == 0:
+        return edges, np.zeros(0, dtype=np.int64)
+    # one integer per edge: a 1-D unique is ~50x faster than np.unique(axis=0), same order
+    base = int(edges.max()) + 1
+    keys, counts = np.unique(edges[:, 0] * base + edges[:, 1], return_counts=True)
+    return np.column_stack([keys // base, keys % base]), counts
 
 
 def boundary_edges(triangles: np.ndarray) -> np.ndarray:
