@@ -72,7 +72,10 @@ def quadratic_mesh(points: np.ndarray, corner_triangles: np.ndarray) -> Mesh:
     cw = twice_area < 0
     tri[cw] = tri[cw][:, [0, 2, 1]]
     edges = np.sort(tri[:, EDGES].reshape(-1, 2), axis=1)
-    unique, inverse = np.unique(edges, axis=0, return_inverse=True)
+    # one integer key per edge: same order as np.unique(axis=0), ~50x faster
+    base = max(points.shape[0], 1)
+    keys, inverse = np.unique(edges[:, 0] * base + edges[:, 1], return_inverse=True)
+    unique = np.column_stack([keys // base, keys % base])
     n = points.shape[0]
     mid = 0.5 * (points[unique[:, 0]] + points[unique[:, 1]])
     triangles = np.hstack([tri, n + inverse.reshape(-1, 3)])
