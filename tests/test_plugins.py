@@ -1,0 +1,146 @@
+"""Plugin discovery and lazy loading: only the plugins a scene names are imported."""
+
+import json
+import subprocess
+import sys
+import types
+
+import pytest
+
+from conftest import REPO, last_json, run_pfemkit
+from pfemkit import registry
+from pfemkit.contracts import MaterialLaw, PluginSettings, SolverBackend
+from pfemkit.errors import SceneError
+from pfemkit.hookspecs import hookimpl
+from pfemkit.scene import LoadedScene, resolve, validate_data
+
+BUILT_IN = {
+    "material": {"mohr-coulomb", "drucker-prager"},
+    "solver": {"clarabel"},
+    "remesher": {"alpha-shape"},
+    "mapper": {"element"},
+    "weakening": {"sudden"},
+}
+
+
+def test_plugins_json_lists_five_kinds_with_the_built_ins():
+    proc = run_pfemkit("plugins", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = last_json(proc.stdout)
+    assert set(registry.KINDS) <= set(out)
+    for kind, names in BUILT_IN.items():
+        assert names <= set(out[kind]), kind
+        for name in names:
+            assert out["distributions"][kind][name] == "pfemkit"
+
+
+def python_modules_after(code: str) -> set[str]:
+    """Run `code` in a fresh interpreter and return the pfemkit_plugins modules it imported."""
+    probe = code + "\nimport sys, json\nprint(json.dumps(sorted(m for m in sys.modules if m.startswith('pfemkit_plugins'))))"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return set(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+
+def test_loading_one_material_imports_only_its_module():
+    mods = python_modules_after("from pfemkit import registry\nregistry.load('material', 'mohr-coulomb')")
+    assert "pfemkit_plugins.material.mohr_coulomb" in mods
+    assert "pfemkit_plugins.material.drucker_prager" not in mods
+    assert not any(m.startswith("pfemkit_plugins.solver") for m in mods)
+
+
+def test_static_fos_imports_no_remesher_mapper_or_other_backend():
+    code = (
+        "from pfemkit import cli\n"
+        "assert cli.main(['fos', 'examples/case2.toml', '--no-files', '--json',"
+        " '--set', 'mesh.max_area=4.0', '--set', 'strength_reduction.tolerance=0.05']) == 0\n"
+    )
+    mods = python_modules_after(code)
+    assert "pfemkit_plugins.material.mohr_coulomb" in mods
+    assert "pfemkit_plugins.solver.clarabel_backend" in mods
+    for kind in ("remesher", "mapper", "weakening"):
+        assert not any(m.startswith(f"pfemkit_plugins.{kind}.") for m in mods), (kind, mods)
+    assert "pfemkit_plugins.material.drucker_prager" not in mods
+    assert not {"pfemkit_plugins.solver.cvxpy_backend", "pfemkit_plugins.solver.osqp_backend",
+                "pfemkit_plugins.solver.newton"} & mods
+
+
+def test_unknown_name_lists_what_is_installed():
+    with pytest.raises(SceneError) as info:
+        registry.load("material", "no-such-law", key="material.law")
+    assert info.value.key == "material.law"
+    assert "'mohr-coulomb'" in str(info.value) and "'no-such-law'" in str(info.value)
+
+
+# ------------------------------------------------- a plugin registered by hand (no packaging)
+
+
+class _Settings(PluginSettings):
+    c: float
+
+
+class _ConeOnly(MaterialLaw):
+    name = "test-cone-only"
+    Settings = _Settings
+
+    def cones(self, rfc, rff, sigma_frozen=None):
+        raise AssertionError("not called at validation")
+
+
+class _Settings2(PluginSettings):
+    pass
+
+
+class _NeedsReturnMapping(SolverBackend):
+    name = "test-needs-return-mapping"
+    Settings = _Settings2
+    requires = "return_mapping"
+
+    def solve(self, problem):
+        raise AssertionError
+
+    def stability(self, problem):
+        raise AssertionError
+
+
+def _module():
+    mod = types.ModuleType("test_plugins_by_hand")
+
+    @hookimpl
+    def pfemkit_material(name):
+        return _ConeOnly if name == _ConeOnly.name else None
+
+    @hookimpl
+    def pfemkit_solver(name):
+        return _NeedsReturnMapping if name == _NeedsReturnMapping.name else None
+
+    mod.pfemkit_material = pfemkit_material
+    mod.pfemkit_solver = pfemkit_solver
+    return mod
+
+
+def _scene(**material):
+    return {
+        "geometry": {"polygon": [[0, 0], [1, 0], [1, 1], [0, 1]]},
+        "mesh": {"max_area": 0.5},
+        "material": {"law": "test-cone-only", "E": 1e7, "nu": 0.3, "rho": 2000.0, **material},
+        "solver": {"backend": "test-needs-return-mapping"},
+    }
+
+
+def test_registered_module_settings_and_form_check():
+    registry.register(_module(), name="test:by-hand")
+    data = _scene(c=1e4)
+    loaded = LoadedScene(validate_data(data, "t.toml"), "t.toml", REPO, data)
+    resolve(loaded, ["material"])
+    assert loaded.plugins["material"].cls is _ConeOnly
+    assert loaded.plugins["material"].settings.c == 1e4
+    # the backend needs a form the material does not offer: refused at validation, naming the key
+    with pytest.raises(SceneError) as info:
+        resolve(loaded, ["solver"])
+    assert info.value.key == "solver.backend" and "'return_mapping'" in str(info.value)
+
+    bad = _scene(c="soft")
+    with pytest.raises(SceneError) as info:
+        resolve(LoadedScene(validate_data(bad, "t.toml"), "t.toml", REPO, bad), ["material"])
+    assert "material.c must be a number" in str(info.value) and "t.toml" in str(info.value)
