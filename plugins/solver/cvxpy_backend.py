@@ -1,0 +1,248 @@
+"""Conic backend through cvxpy: the same SOCP as `clarabel`, with a selectable solver.
+
+The program comes from `conic_program.build` (scaled units, the clarabel backend's rows)
+and is written as a cvxpy problem with constant data, one per solve. cvxpy Parameters for
+the parts that change between solves (load, cone offsets h of the non-associated
+iteration) were measured and not used: cvxpy's parametrized tensor grows with
+(variables × parameter entries) (its CSC index array alone has one entry per pair),
+1.3 GB for one h vector at 4,275 stress nodes against 0.18 GB with constants, and the
+full set at 8,472 nodes exhausted 24 GB; canonicalization with constants is cheaper than
+that saves. Each run of equal-size cones is one vectorized `cp.SOC(t, X, axis=0)`
+(column i of X is node i), not one constraint per node. Canonicalization and solve
+times are reported apart (`canon_s`, `solve_s`).
+
+cvxpy is imported only when this backend is used.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from pydantic import Field, field_validator
+
+from pfemkit.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.errors import NumericalFailure
+from pfemkit.hookspecs import hookimpl
+
+from . import conic_program
+from .nonassociated import solve_nonassociated
+
+# options the backend sets unless the scene gives its own (`solver_options`)
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    # qdldl explicitly: cvxpy's automatic choice switched to faer at larger sizes, which was
+    # slower on 2 cores and ended optimal_inaccurate
+    "CLARABEL": {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
+                 "max_iter": 200},
+    "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000},
+    "ECOS": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8, "max_iters": 200},
+}
+
+
+def soc_solvers() -> list[str]:
+    """Installed cvxpy solvers that accept second-order cones."""
+    import cvxpy as cp
+    from cvxpy.constraints import SOC
+    from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
+
+    return [s for s in cp.installed_solvers() if s in SOLVER_MAP_CONIC and SOC in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS]
+
+
+class CvxpySettings(PluginSettings):
+    solver: str = Field("CLARABEL", description="cvxpy solver name (CLARABEL, SCS, ECOS, MOSEK, ... where installed)")
+    solver_options: dict[str, Any] = Field(
+        default_factory=dict, description="keyword options for the solver, over the backend's defaults"
+    )
+    verbose: bool = False
+    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
+    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
+    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
+
+    @field_validator("solver")
+    @classmethod
+    def _installed(cls, v: str) -> str:
+        name = v.upper()
+        ok = soc_solvers()
+        if name not in ok:
+            raise ValueError(f"{v!r} is not an installed cvxpy solver for second-order cones (installed: {', '.join(ok)})")
+        return name
+
+
+def cvxpy_problem(prog: conic_program.ConicProgram):
+    """The conic program as a cvxpy problem: (problem, x, equilibrium constraint).
+
+    Each run of equal-size cones is one `cp.SOC(t, X, axis=0)`: rows are node-major
+    (node i, component j at row i·k + j), so row slices with step k give t and X.
+    """
+    import cvxpy as cp
+
+    A = prog.A.tocsr()
+    x = cp.Variable(A.shape[1])
+    eq = A[: prog.n_eq] @ x == prog.b[: prog.n_eq]
+    constraints = [eq]
+    dims = np.asarray(prog.cone_dims)
+    starts = np.flatnonzero(np.r_[True, dims[1:] != dims[:-1]])
+    r = prog.n_eq
+    for i, j in zip(starts, np.r_[starts[1:], dims.size]):
+        k, n = int(dims[i]), int(j - i)
+        rows, b = A[r : r + n * k], prog.b[r : r + n * k]
+        parts = [b[c::k] - rows[c::k] @ x for c in range(k)]
+        constraints.append(cp.SOC(parts[0], cp.vstack(parts[1:]), axis=0))
+        r += n * k
+    cost = prog.q @ x
+    if prog.P.nnz:
+        P = prog.P + prog.P.T - sp.diags(prog.P.diagonal())  # conic_program stores the upper triangle
+        cost = 0.5 * cp.quad_form(x, cp.psd_wrap(P.tocsc())) + cost
+    return cp.Problem(cp.Minimize(cost), constraints), x, eq
+
+
+class CvxpyBackend(SolverBackend):
+    name = "cvxpy"
+    Settings = CvxpySettings
+    requires = "cone"
+
+    def __init__(self, settings):
+        super().__init__(settings)
+        self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
+
+    def _options(self) -> dict[str, Any]:
+        s = self.settings
+        return {**DEFAULT_OPTIONS.get(s.solver, {}), **s.solver_options}
+
+    def _run(self, prog: conic_program.ConicProgram, kind: str):
+        """Solve; returns (status, x, eq dual, info)."""
+        import cvxpy as cp
+
+        s = self.settings
+        t0 = time.perf_counter()
+        problem, x, eq = cvxpy_problem(prog)
+        build_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():  # "may be inaccurate": the status goes to info instead
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=s.solver, verbose=s.verbose, **self._options())
+        except cp.error.SolverError as exc:
+            raise NumericalFailure(
+                f"cvxpy solver {s.solver} failed on a {kind} increment ({prog.A.shape[1]} variables, "
+                f"options {self._options()}): {exc}; tried: scaled stresses (conic_program)"
+            ) from exc
+        wall = time.perf_counter() - t1
+        canon = float(problem.compilation_time or 0.0)
+        stats = problem.solver_stats
+        iterations = int(stats.num_iters or 0) if stats is not None else 0
+        info = {
+            "cvxpy_status": problem.status,
+            "solver": s.solver,
+            "canon_s": build_s + canon,  # building the expressions + cvxpy's compilation
+            "solve_s": wall - canon,  # the solver with its interface
+        }
+        self._clock["canon_s"] += info["canon_s"]
+        self._clock["solve_s"] += info["solve_s"]
+        self._clock["solves"] += 1
+        return problem.status, x.value, eq.dual_value, iterations, info
+
+    def _failure(self, status, kind, prog):
+        return NumericalFailure(
+            f"cvxpy solver {self.settings.solver} ended {status!r} on a {kind} problem ({prog.A.shape[1]} variables, "
+            f"options {self._options()}); tried: scaled stresses (conic_program)"
+        )
+
+    # ------------------------------------------------------------------ increments
+    def _solve_associated(self, problem: Increment, sigma_frozen=None) -> IncrementResult:
+        import cvxpy as cp
+
+        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
+        kind = "static" if problem.dt is None else "dynamic"
+        prog = conic_program.build(problem, cones, kind)
+        status, x, y, iterations, info = self._run(prog, kind)
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return IncrementResult(status="unstable", iterations=iterations, info=info)
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
+            raise self._failure(status, kind, prog)
+        n_dofs = problem.load.size
+        sigma = prog.sigma(x, problem.ops.n_components)
+        if kind == "dynamic":
+            du = prog.displacement(x, n_dofs)
+        else:
+            # cvxpy's dual of `A x == b` enters the Lagrangian as +yᵀ(A x − b), Clarabel's z
+            # as −zᵀ(b − A x): the same sign, so z = y
+            du = prog.displacement_from_dual(np.asarray(y), n_dofs)
+        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
+
+    def solve(self, problem: Increment) -> IncrementResult:
+        self._reset_clock()
+        if problem.law.associated:
+            result = self._solve_associated(problem)
+        else:
+            s = self.settings
+            result, _ = solve_nonassociated(
+                problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+            )
+        result.info.update(self._totals())
+        return result
+
+    def _reset_clock(self):
+        self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
+
+    def _totals(self) -> dict:
+        c = self._clock
+        return {"canon_s": c["canon_s"], "solve_s": c["solve_s"], "cvxpy_solves": c["solves"]}
+
+    # ------------------------------------------------------------------ stability
+    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
+        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
+        import cvxpy as cp
+
+        self._reset_clock()
+        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
+        prog = conic_program.build(problem, cones, "limit")
+        status, x, y, iterations, info = self._run(prog, "limit")
+        info["iterations"] = iterations
+        if status in (cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE):
+            return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return Stability(False, margin=-1.0, detail="no admissible stress field at any load", info=info)
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
+            raise self._failure(status, "limit", prog)
+        lam = float(x[-1])
+        info["load_multiplier"] = lam
+        return Stability(
+            lam >= 1.0,
+            margin=lam - 1.0,
+            detail=f"load multiplier {lam:.5f}",
+            sigma=prog.sigma(x, problem.ops.n_components),
+            mechanism=prog.displacement_from_dual(np.asarray(y), problem.load.size),
+            info=info,
+        )
+
+    def stability(self, problem: Increment) -> Stability:
+        if problem.law.associated:
+            return self.load_multiplier(problem)
+        self._reset_clock()
+        s = self.settings
+        result, history = solve_nonassociated(
+            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+        )
+        info = dict(result.info)
+        info.update(self._totals())
+        detail = info.pop("detail", f"non-associated iteration converged in {len(history)} iterations")
+        stable = result.status == "solved"
+        return Stability(
+            stable,
+            margin=None,
+            solves=len(history),
+            detail=detail,
+            sigma=result.sigma,
+            mechanism=result.du if stable else None,
+            info=info,
+        )
+
+
+@hookimpl
+def pfemkit_solver(name):
+    if name == CvxpyBackend.name:
+        return CvxpyBackend
