@@ -170,3 +170,33 @@ def test_particles_must_be_the_old_corners():
     old = triangulate_polygon(SQUARE, 0.05)
     with pytest.raises(ValueError, match="corner nodes"):
         remesher().remesh(particles(old)[:-1], old, 0.05, None)
+
+
+def test_body_pulled_apart_separates_into_two_pieces():
+    old = triangulate_polygon(SQUARE, 0.01)
+    x = particles(old)
+    right = x[:, 0] > 0.5
+    x[right, 0] += 1.0  # a gap of many element sizes
+    result = remesher().remesh(x, old, 0.01, None)
+    assert result.detached.size == 0
+    corners = result.mesh.nodes[result.mesh.corner_triangles]
+    on_right = corners[:, :, 0] > 1.0
+    assert np.all(on_right.all(axis=1) | (~on_right).all(axis=1)), "a triangle bridges the gap"
+    assert 0.5 < result.mesh.area() <= 1.0 + 1e-9
+
+
+def test_duplicate_particle_is_detached():
+    old = triangulate_polygon(SQUARE, 0.02)
+    x = particles(old)
+    inner = np.flatnonzero(np.all((x > 0.2) & (x < 0.8), axis=1))[:2]
+    x[inner[1]] = x[inner[0]]
+    for refine in (True, False):
+        result = remesher(refine=refine).remesh(x, old, 0.02, None)
+        assert result.detached.size == 1 and result.detached[0] in inner
+        check_valid(result.mesh, x)
+
+
+def test_fixed_mask_must_match_the_old_mesh():
+    old = triangulate_polygon(SQUARE, 0.05)
+    with pytest.raises(ValueError, match="fixed"):
+        remesher().remesh(particles(old), old, 0.05, np.zeros(7, dtype=bool))

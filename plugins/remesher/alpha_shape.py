@@ -185,8 +185,10 @@ class AlphaShapeRemesher(Remesher):
                 n_outside = int((~inside).sum())
 
         n_restored = 0
-        if fixed is not None and np.size(fixed) == 2 * mesh.n_nodes:
-            fixed = np.asarray(fixed, dtype=bool)
+        if fixed is not None:
+            fixed = np.asarray(fixed, dtype=bool).ravel()
+            if fixed.size not in (2 * mesh.n_nodes, 2 * n):
+                raise ValueError(f"fixed must mark the {2 * mesh.n_nodes} dofs of the old mesh, got {fixed.size}")
             pinned = fixed[0 : 2 * n : 2] | fixed[1 : 2 * n : 2]
             used = np.zeros(n, dtype=bool)
             used[simplices[keep]] = True
@@ -204,15 +206,15 @@ class AlphaShapeRemesher(Remesher):
                 n_restored = int(first.sum())
 
         kept = simplices[keep]
-        used = np.zeros(n, dtype=bool)
-        used[kept] = True
-        detached = np.flatnonzero(~used)
         segments = boundary_edges(kept)
-
         if s.refine and len(kept):
             points, tris = self._refine(x, kept, segments, element_size)
         else:
             points, tris = x, kept
+        # from the final triangles: Triangle also drops duplicate particles
+        used = np.zeros(points.shape[0], dtype=bool)
+        used[tris] = True
+        detached = np.flatnonzero(~used[:n])
         new = quadratic_mesh(points, tris)
         info = {
             "h": h_mean,
