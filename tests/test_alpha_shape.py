@@ -200,3 +200,17 @@ def test_fixed_mask_must_match_the_old_mesh():
     old = triangulate_polygon(SQUARE, 0.05)
     with pytest.raises(ValueError, match="fixed"):
         remesher().remesh(particles(old), old, 0.05, np.zeros(7, dtype=bool))
+
+
+@pytest.mark.parametrize("refine", [True, False])
+def test_interior_void_stays_open(refine):
+    outer = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [0.0, 3.0]])
+    inner = np.array([[1.0, 1.0], [1.0, 2.0], [2.0, 2.0], [2.0, 1.0]])  # clockwise: a hole
+    vertices = np.vstack([outer, inner])
+    segments = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4]])
+    out = triangle.triangulate({"vertices": vertices, "segments": segments, "holes": [[1.5, 1.5]]}, "pq30a0.02Q")
+    old = quadratic_mesh(out["vertices"], out["triangles"])
+    result = remesher(refine=refine).remesh(particles(old), old, 0.02, None)
+    assert abs(result.mesh.area() - 8.0) <= 1e-9 * 8.0
+    assert result.detached.size == 0
+    check_valid(result.mesh, particles(old))

@@ -138,7 +138,7 @@ class AlphaShapeRemesher(Remesher):
         fixed dof are never detached. None: no such guard.
 
         Returns RemeshResult(mesh, detached, info). `detached` are the indices of the
-        particles no kept triangle uses (moved away from the body, or duplicates). They are
+        particles no triangle of the new mesh uses (moved away from the body, or duplicates). They are
         still corner nodes of the new mesh, in their place, but belong to no element: the
         caller drops them from the domain (e.g. with `compact`) and reports their count;
         they are no longer part of the deforming body.
@@ -165,8 +165,10 @@ class AlphaShapeRemesher(Remesher):
         h_node = nodal_spacing(x, old_tri)
         h_mean = float(np.nanmean(h_node)) if np.any(np.isfinite(h_node)) else float(np.sqrt(element_size))
         if s.spacing == "local":
-            h = np.nanmean(h_node[simplices], axis=1)
-            h = np.where(np.isfinite(h), h, h_mean)
+            hv = h_node[simplices]
+            known = np.isfinite(hv)
+            count = known.sum(axis=1)
+            h = np.where(count > 0, np.where(known, hv, 0.0).sum(axis=1) / np.maximum(count, 1), h_mean)
         else:
             h = h_mean
         keep = radius <= s.alpha * h
