@@ -23,7 +23,6 @@ observe the loop through the (state, record) pairs that `run` yields.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, replace
 from typing import Callable, Iterator
@@ -40,8 +39,13 @@ from .model import Model, build_model
 from .scene import LoadedScene
 from .state import RunState, mean_displacement, max_displacement, mean_velocity
 
-# A mapped stress counts as outside the yield set above this violation (relative to the
-# stress scale): the solver's own answers sit on the surface to about 1e-8.
+# A mapped stress counts as outside the yield set when its violation exceeds both this
+# (relative to the stress scale) and the largest violation of the solver's own answer in
+# that step: the conic solver's stresses sit on the surface to about 1e-8, but a
+# non-associated answer (Krabbenhoft's frozen-stress cone) misses the true yield surface
+# by up to its iteration tolerance and more near the apex. Interpolating inside an old
+# element cannot exceed the old nodes' largest violation (the yield function is convex),
+# so what is corrected is what mapping created: extrapolation and changed factors.
 PROJECT_TOL = 1e-6
 
 
@@ -66,8 +70,8 @@ class Loop:
 
     @property
     def element_size(self) -> float:
-        """Typical element edge (m) of the scene's mesh: the equilateral triangle of area max_area."""
-        return math.sqrt(4.0 * self.scene.mesh.max_area / math.sqrt(3.0))
+        """The remesher's element size: the scene's maximum triangle area (m²), kept at every remesh."""
+        return self.scene.mesh.max_area
 
 
 def weakening(loaded: LoadedScene, law) -> tuple[Callable, str]:
@@ -160,6 +164,8 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         unconverged=int(res.status != "solved"),
     )
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
+    f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
+    record["yield_violation"] = max(float(np.max(f)), 0.0) / state.stress_scale
     record["wall_s"] = time.perf_counter() - t0
     return state, record
 
@@ -182,6 +188,9 @@ def _record(state: RunState, res: IncrementResult, times: dict, detached: int, p
         "n_triangles": state.mesh.n_triangles,
         "detached": detached,
         "projected": projected,
+        # particles below the fixed base: only possible when a remesh removed the elements on it
+        "below_base": int(np.count_nonzero(state.particles[:, 1] < state.bounds[2] - 1e-9 * max(
+            float(np.ptp(state.initial_polygon[:, 0])), 1.0))),
     }
 
 
@@ -198,7 +207,7 @@ def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     return Mesh(nodes=mesh.nodes[keep], triangles=new_index[mesh.triangles], n_corners=n_corners), keep
 
 
-def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, stress_scale: float):
+def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, tolerance: float):
     """New mesh of the particles with the fields mapped onto it; returns (mesh, fields, detached, projected, times)."""
     t0 = time.perf_counter()
     result = loop.remesher.remesh(mesh.nodes[: mesh.n_corners], mesh, loop.element_size, fixed)
@@ -219,7 +228,7 @@ def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, st
     velocity, displacement = velocity[keep], displacement[keep]
     law = loop.model.law
     rfc, rff = loop.factors(t, peeq)
-    outside = law.yield_function(sigma, rfc, rff) > PROJECT_TOL * stress_scale
+    outside = law.yield_function(sigma, rfc, rff) > tolerance
     if np.any(outside):
         sigma = sigma.copy()
         sigma[outside] = law.project(sigma[outside], rfc[outside], rff[outside])
@@ -247,9 +256,11 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     mesh = Mesh(nodes=s.mesh.nodes + du, triangles=s.mesh.triangles, n_corners=s.mesh.n_corners)
     fields = {"velocity": du / dt, "displacement": s.displacement + du, "sigma": res.sigma, "peeq": peeq}
+    violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     if loop.remesher is not None and step % loop.scene.remesh.every == 0:
-        mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, s.stress_scale)
+        tolerance = max(PROJECT_TOL * s.stress_scale, violation)
+        mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
         times.update(rt)
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
@@ -260,6 +271,7 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
     if mv > new.peak_mean_velocity:
         new = replace(new, peak_mean_velocity=mv, t_peak=t_new)
     record = _record(new, res, times, detached, projected)
+    record["yield_violation"] = violation / s.stress_scale
     record["wall_s"] = time.perf_counter() - tw
     return new, record
 

@@ -114,7 +114,7 @@ def main(args) -> int:
     totals = {"assembly_s": 0.0, "solve_s": 0.0, "remesh_s": 0.0, "map_s": 0.0}
     steps_here = 0
     bar = _bar(loop, state)
-    interrupted = False
+    interrupted = warned = False
     try:
         for new, record in run(loop, state):
             state = new
@@ -123,6 +123,10 @@ def main(args) -> int:
                 totals[k] += record[k]
             record["elapsed_s"] = time.perf_counter() - wall0
             history.append(record)
+            if record["below_base"] and not warned:
+                warned = True
+                progress(f"warning: step {state.step}: {record['below_base']} particles below the fixed base "
+                         "(the remesher removed elements on it); results past this step are not physical")
             if cfg.vtu and (state.step % cfg.every == 0 or state.stop_reason):
                 _frame(out, state, frames)
             if state.step % cfg.checkpoint_every == 0 or state.stop_reason:

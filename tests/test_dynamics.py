@@ -1,0 +1,97 @@
+"""The dynamic time loop on Case 2 with a coarse mesh (max_area = 1 m², 142 triangles)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pfemkit import dynamics
+from pfemkit.errors import SceneError
+from pfemkit.scene import load_scene
+from pfemkit.state import mean_displacement, mean_velocity
+
+CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+COARSE = ["mesh.max_area=1.0"]
+
+
+def run_all(overrides):
+    loop = dynamics.setup(load_scene(CASE2, COARSE + overrides))
+    state, record0 = dynamics.gravity_balance(loop)
+    steps = list(dynamics.run(loop, state))
+    return loop, state, record0, steps
+
+
+@pytest.mark.parametrize("psi, rel", [(0.0, 1e-3), (30.0, 1e-4)])
+def test_stable_slope_stays_put_and_stops_at_once(psi, rel):
+    # RF = 1 (FOS about 2): the gravity balance is already the dynamic equilibrium from rest,
+    # so the first step has Δu = 0 up to solver accuracy, and the run stops on the velocity.
+    # Scale: the elastic settlement under gravity, ρ g H² / E = 0.03 m. The non-associated
+    # iteration (psi = 0) stops at a relative stress change of 2e-3, hence its looser bound.
+    loop, s0, _, steps = run_all(["reduction.rfc=1", "reduction.rff=1", "time.t_end=5", f"material.psi={psi}"])
+    assert len(steps) == 1
+    final, record = steps[-1]
+    assert final.stop_reason == "velocity"
+    m = loop.scene.material
+    settlement = m.rho * loop.scene.gravity.g * 7.0**2 / m.E
+    d = np.linalg.norm(final.displacement, axis=1)
+    assert d.max() < rel * settlement
+    assert record["mean_velocity"] == 0.0  # no node above 1e-4 m/s
+    assert final.mesh.area() == pytest.approx(s0.area_initial, rel=1e-6)
+
+
+def test_weakened_slope_accelerates_kinematics_consistent():
+    loop, s0, _, steps = run_all(["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false"])
+    assert [s.step for s, _ in steps] == [1, 2, 3]
+    assert steps[-1][0].stop_reason == "t_end" and steps[-1][0].t == pytest.approx(1.5)
+    v = [r["mean_velocity"] for _, r in steps]
+    assert 0 < v[0] < v[1] < v[2]  # released from rest, the body speeds up
+    dt = loop.time.dt
+    # updated Lagrangian without remeshing: nodes = initial + accumulated displacement, and
+    # the displacement is the sum of v·Δt over the steps
+    total = sum(s.velocity for s, _ in steps) * dt
+    last = steps[-1][0]
+    np.testing.assert_allclose(last.displacement, total, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(last.mesh.nodes, s0.mesh.nodes + last.displacement, rtol=0, atol=1e-12)
+    # the base does not move, the walls only vertically
+    fixed = dynamics.fixed_dofs(s0.mesh, s0.bounds)
+    assert np.all(last.displacement.ravel()[fixed] == 0.0)
+    assert mean_displacement(last) > 0.1  # D counts nodes that moved more than 0.1 m
+    assert np.all(last.peeq >= s0.peeq) and last.peeq.max() > 0
+
+
+def test_remeshing_keeps_particles_and_state_consistent():
+    loop, s0, _, steps = run_all(["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.0"])
+    assert loop.remesher is not None
+    prev = s0
+    for s, rec in steps:
+        # every stored field matches the current mesh
+        assert s.velocity.shape == s.displacement.shape == (s.mesh.n_nodes, 2)
+        assert s.sigma.shape[0] == s.peeq.shape[0] == 3 * s.mesh.n_triangles
+        assert rec["n_triangles"] == s.mesh.n_triangles
+        assert rec["detached"] == 0 and rec["below_base"] == 0
+        # particles are kept (first corners), moved by their own displacement increment
+        k = prev.mesh.n_corners
+        assert s.mesh.n_corners >= k
+        np.testing.assert_allclose(s.mesh.nodes[:k] - prev.mesh.nodes[:k],
+                                   s.displacement[:k] - prev.displacement[:k], atol=1e-12)
+        assert np.all(s.peeq >= 0)
+        prev = s
+    assert mean_velocity(steps[-1][0]) > 0
+
+
+def test_missing_time_section_is_a_scene_error():
+    loaded = load_scene(CASE2, COARSE)
+    loaded.scene.time = None
+    with pytest.raises(SceneError, match="time"):
+        dynamics.setup(loaded)
+
+
+def test_compact_drops_unused_nodes_keeping_corners_first():
+    from pfemkit.mesh import quadratic_mesh
+
+    pts = np.array([[0, 0], [1, 0], [0, 1], [5, 5], [1, 1]], float)  # point 3 is in no triangle
+    mesh = quadratic_mesh(pts, np.array([[0, 1, 2], [1, 4, 2]]))
+    new, keep = dynamics.compact(mesh)
+    assert new.n_corners == 4 and new.n_nodes == mesh.n_nodes - 1
+    np.testing.assert_array_equal(new.nodes, mesh.nodes[keep])
+    np.testing.assert_array_equal(new.nodes[new.triangles], mesh.nodes[mesh.triangles])
