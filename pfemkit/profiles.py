@@ -206,3 +206,11 @@ def plot_profiles(ax, profiles: dict[str, np.ndarray], legend: bool = True):
     if legend and profiles:
         ax.legend(loc="lower left", fontsize=8)
     return ax
+
+
+def polygon_top(vertices: np.ndarray) -> np.ndarray:
+    """The ground surface (upper envelope) of a closed polygon given by its vertices."""
+    v = np.asarray(vertices, dtype=float)
+    n = len(v)
+    edges = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
+    return upper_envelope(v, edges)

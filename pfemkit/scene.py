@@ -140,6 +140,9 @@ class StrengthReductionSection(Section):
     )
     rf_start: float = Field(1.0, gt=0, description="first RF tried")
     rf_max: float = Field(50.0, gt=1, description="give up bracketing above this RF")
+    associated_bound: bool = Field(
+        True, description="non-associated laws: bound the search by the associated counterpart's FOS first"
+    )
 
 
 class RemeshSection(PluginSection):
@@ -300,7 +303,10 @@ def read_scene_data(path: str | Path) -> dict:
 
 
 def validate_data(data: dict, file: str | None = None, base_dir: str | Path | None = None) -> Scene:
-    """`base_dir`: where relative paths in the scene (geometry.profile) are looked up (default: cwd)."""
+    """`base_dir`: where relative paths in the scene (geometry.profile) are looked up (default: the
+    folder of `file` when it is a path, else the working directory)."""
+    if base_dir is None and file and not file.startswith("<"):
+        base_dir = Path(file).resolve().parent
     try:
         return Scene.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
