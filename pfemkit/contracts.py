@@ -239,6 +239,11 @@ class WeakeningLaw(ABC):
     def __init__(self, settings: PluginSettings):
         self.settings = settings
 
+    def changes_until(self) -> float:
+        """Time (s) after which the factors no longer change with t (a ramp's last stage); a run
+        should not stop on low velocity before it. Default 0: the factors depend on t only at 0."""
+        return 0.0
+
     def bind(self, law: MaterialLaw) -> None:
         """Called by the run loop with the material before the first `factors` (a law whose
         settings are absolute strengths, e.g. a residual cohesion in Pa, needs it). Default: nothing."""

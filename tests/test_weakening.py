@@ -43,9 +43,10 @@ def test_ramp_seed_schedule_interpolates_and_holds():
     rfc, rff = law.factors(3725.0, peeq, 9, 9)
     np.testing.assert_allclose(rfc, 1.995, rtol=1e-13)
     np.testing.assert_allclose(rff, 1.975, rtol=1e-13)
-    # held after the last stage
+    # held after the last stage, which is when the factors stop changing
     rfc, rff = law.factors(1e6, peeq, 9, 9)
     assert rfc[0] == 2.0 and rff[0] == 2.0
+    assert law.changes_until() == 4000.0
 
 
 @pytest.mark.parametrize("stages, key", [

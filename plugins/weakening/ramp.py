@@ -53,6 +53,9 @@ class Ramp(WeakeningLaw):
         """(rfc, rff) at time t (s); np.interp holds the end values outside the stages."""
         return float(np.interp(t, self._t, self._rfc)), float(np.interp(t, self._t, self._rff))
 
+    def changes_until(self) -> float:
+        return float(self._t[-1])
+
     def factors(self, t, peeq, rfc, rff):
         n = np.shape(peeq)[0]
         if t < 0:
