@@ -97,19 +97,38 @@ def test_re_entrant_corner_is_not_filled(refine):
     assert merged.mesh.area() > 3.0 + 1e-3
 
 
-def test_local_spacing_keeps_a_graded_mesh():
-    # fine along the base, coarse at the top: one mean spacing would cut the coarse part away
+def graded_mesh():
+    """Fine along the base (spacing 0.05 m), coarse at the top (about 1.5 m): 4 m x 4 m."""
     bottom = np.column_stack([np.linspace(0, 4, 81)[:-1], np.zeros(80)])
     polygon = np.vstack([bottom, [[4, 0], [4, 4], [0, 4]]])
     n = len(polygon)
     out = triangle.triangulate(
         {"vertices": polygon, "segments": np.column_stack([np.arange(n), (np.arange(n) + 1) % n])}, "pq30Q"
     )
-    old = quadratic_mesh(out["vertices"], out["triangles"])
-    result = remesher(spacing="local", refine=False).remesh(particles(old), old, 1.0, None)
+    return quadratic_mesh(out["vertices"], out["triangles"])
+
+
+@pytest.mark.parametrize("spacing", ["mean", "local"])
+def test_graded_mesh_is_kept(spacing):
+    # the area weighting keeps the many tiny base triangles from shrinking the mean h
+    old = graded_mesh()
+    result = remesher(spacing=spacing, refine=False).remesh(particles(old), old, 1.0, None)
     assert result.detached.size == 0
     assert abs(result.mesh.area() - 16.0) <= 1e-9 * 16.0
-    assert remesher(spacing="mean", refine=False).remesh(particles(old), old, 1.0, None).mesh.area() < 15.0
+
+
+def test_local_spacing_opens_a_gap_in_the_fine_part():
+    old = graded_mesh()
+    x = particles(old)
+    x[x[:, 0] > 2.01, 0] += 0.3  # 6 fine spacings, a fifth of a coarse one
+    stretched = moved(old, x).area()
+    probe = np.array([[2.17, 0.01]])  # in the gap, among the fine base triangles
+    bridged = remesher(spacing="mean", refine=False).remesh(x, old, 1.0, None).mesh
+    assert abs(bridged.area() - stretched) <= 1e-9 * stretched
+    assert locate(bridged, probe)[2][0]
+    opened = remesher(spacing="local", refine=False).remesh(x, old, 1.0, None).mesh
+    assert opened.area() < stretched - 0.02
+    assert not locate(opened, probe)[2][0]
 
 
 def moved(mesh, x):

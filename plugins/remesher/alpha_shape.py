@@ -88,6 +88,26 @@ def nodal_spacing(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
         return total / count
 
 
+def mean_spacing(points: np.ndarray, triangles: np.ndarray) -> float:
+    """Mean edge length weighted by element area (m); NaN without triangles.
+
+    Weighting by area keeps a locally refined spot (many tiny triangles, e.g. where the
+    body is compressed) from shrinking h for the whole domain; with a plain mean, h falls
+    with every refinement and the alpha test then eats the normal-sized elements.
+    """
+    c = points[triangles[:, :3]]
+    if len(c) == 0:
+        return float("nan")
+    mean_edge = (
+        np.linalg.norm(c[:, 1] - c[:, 0], axis=1)
+        + np.linalg.norm(c[:, 2] - c[:, 1], axis=1)
+        + np.linalg.norm(c[:, 0] - c[:, 2], axis=1)
+    ) / 3.0
+    area = _area(c)
+    total = area.sum()
+    return float((area * mean_edge).sum() / total) if total > 0 else float(mean_edge.mean())
+
+
 def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     """Drop the corner nodes no triangle uses (detached particles), keeping the order.
 
@@ -162,8 +182,12 @@ class AlphaShapeRemesher(Remesher):
         corners = x[simplices]
         radius = circumradius(corners)
 
-        h_node = nodal_spacing(x, old_tri)
-        h_mean = float(np.nanmean(h_node)) if np.any(np.isfinite(h_node)) else float(np.sqrt(element_size))
+        # h from the old mesh as given (before this step's motion when the caller passes it so):
+        # stretching during the step must not raise the threshold it is measured against
+        h_mean = mean_spacing(mesh.nodes, old_tri)
+        if not np.isfinite(h_mean):
+            raise ValueError("the old mesh has no triangles: no spacing h for the alpha test")
+        h_node = nodal_spacing(mesh.nodes[:n], old_tri)
         if s.spacing == "local":
             hv = h_node[simplices]
             known = np.isfinite(hv)
