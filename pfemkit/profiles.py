@@ -138,8 +138,9 @@ def _natural_key(p: Path):
     return [int(s) if s.isdigit() else s for s in re.split(r"(\d+)", p.name)]
 
 
-def last_frame(run_dir: str | Path) -> Path:
-    """The last ParaView frame of a run: the latest DataSet of RUN_DIR/*.pvd, else the last *.vtu."""
+def last_frame(run_dir: str | Path) -> tuple[Path, float | None]:
+    """(the last ParaView frame of a run, its time or None): the latest DataSet of RUN_DIR/*.pvd,
+    else the last *.vtu by name."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise SceneError(f"run folder not found: {run_dir}")
@@ -152,21 +153,44 @@ def last_frame(run_dir: str | Path) -> Path:
         if frames:
             # the latest time; among equal times the later entry
             order = sorted(range(len(frames)), key=lambda i: (np.nan_to_num(frames[i][0], nan=-np.inf), i))
-            path = pvd.parent / frames[order[-1]][1]
+            t, f = frames[order[-1]]
+            path = pvd.parent / f
             if path.is_file():
-                return path
+                return path, (t if np.isfinite(t) else None)
     vtus = sorted(run_dir.rglob("*.vtu"), key=lambda p: (_natural_key(p.parent), _natural_key(p)))
     vtus = [v for v in vtus if v.name != "mechanism.vtu"]
     if not vtus:
-        raise SceneError(f"{run_dir}: no .pvd or .vtu frame to read the ground surface from")
-    return vtus[-1]
+        raise SceneError(f"{run_dir}: no checkpoint.npz, .pvd or .vtu frame to read the ground surface from")
+    return vtus[-1], None
+
+
+def _checkpoint_mesh(run_dir: Path):
+    """(nodes, triangles, t) of RUN_DIR/checkpoint.npz (the run loop's final or latest state), or None."""
+    path = run_dir / "checkpoint.npz"
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return np.array(data["nodes"], float), np.array(data["triangles"]), float(data["t"]) if "t" in data else None
+    except (OSError, KeyError, ValueError):
+        return None
 
 
 def run_surface(run_dir: str | Path) -> tuple[np.ndarray, Path]:
-    """(ground surface polyline, frame it came from) of a finished run: the deformed domain's top."""
+    """(ground surface polyline, file it came from) of a run: the top of the deformed domain in
+    the later of RUN_DIR/checkpoint.npz and the last ParaView frame (the checkpoint on a tie)."""
     import meshio
 
-    frame = last_frame(run_dir)
+    run_dir = Path(run_dir)
+    ck = _checkpoint_mesh(run_dir) if run_dir.is_dir() else None
+    try:
+        frame, t_frame = last_frame(run_dir)
+    except SceneError:
+        if ck is None:
+            raise
+        frame = t_frame = None
+    if ck is not None and (frame is None or t_frame is None or ck[2] is None or ck[2] >= t_frame):
+        return ground_surface(ck[0], ck[1]), run_dir / "checkpoint.npz"
     m = meshio.read(frame)
     tris = [c.data for c in m.cells if c.type in ("triangle6", "triangle")]
     if not tris:

@@ -250,7 +250,7 @@ def _executor(workers: int, scheduler: str | None):
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         pool = ProcessPoolExecutor(max_workers=workers)
-        return (lambda spec: pool.submit(run_point, spec)), as_completed, pool.shutdown
+        return (lambda spec: pool.submit(run_point, spec)), as_completed, (lambda: pool.shutdown(cancel_futures=True))
 
     class _Later:  # serial: run when the result is asked for (in order), like a future
         def __init__(self, spec):

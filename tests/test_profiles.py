@@ -88,9 +88,25 @@ def test_run_surface_reads_the_latest_pvd_frame(tmp_path, capsys):
     np.testing.assert_allclose(read_profile(tmp_path / "final.csv"), top, rtol=1e-9)
 
 
+def test_run_surface_prefers_a_later_checkpoint(tmp_path):
+    mesh = triangulate_polygon(seed_slope(7.0, 20.0, 2.0, 5.0, 5.0), 2.0)
+    write_vtu(tmp_path / "frame_00001.vtu", mesh)
+    write_pvd(tmp_path / "run.pvd", [(1.0, "frame_00001.vtu")])
+    lifted = mesh.nodes + [0.0, 0.25]
+    np.savez(tmp_path / "checkpoint.npz", nodes=lifted, triangles=mesh.triangles, t=np.asarray(1.5))
+    top, source = run_surface(tmp_path)
+    assert source.name == "checkpoint.npz"
+    np.testing.assert_allclose(top[:, 1], _slope_top(top[:, 0]) + 0.25, atol=1e-12)
+    # an older checkpoint loses to the frame
+    np.savez(tmp_path / "checkpoint.npz", nodes=lifted, triangles=mesh.triangles, t=np.asarray(0.5))
+    top, source = run_surface(tmp_path)
+    assert source.name == "frame_00001.vtu"
+    np.testing.assert_allclose(top[:, 1], _slope_top(top[:, 0]), atol=1e-12)
+
+
 def test_profile_command_without_frames_exits_2(tmp_path, capsys):
     assert main(["profile", str(tmp_path)]) == 2
-    assert "no .pvd or .vtu" in capsys.readouterr().err
+    assert "no checkpoint.npz, .pvd or .vtu" in capsys.readouterr().err
 
 
 SCENE = """

@@ -101,18 +101,20 @@ def test_bad_scene_or_grid_exits_2(tmp_path, capsys):
     assert "STOP >= START" in capsys.readouterr().err
 
 
-def test_dask_cluster_gives_the_serial_results(serial, tmp_path):
+def test_dask_cluster_gives_the_serial_results(serial, tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
-    cluster = client = None
+    cluster = None
     try:
         cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                            dashboard_address=None)
-        res = sweep(CASE2, GRID, tmp_path, overrides=COARSE, command="fos", scheduler=cluster.scheduler_address,
-                    progress=False)
+        argv = ["sweep", CASE2, "--command", "fos", *sum((["--set", s] for s in COARSE), []), *ARGS,
+                "--scheduler", cluster.scheduler_address, "--out", str(tmp_path), "--json"]
+        assert main(argv) == 0
     finally:
         if cluster is not None:
             cluster.close()
-    assert (res.points, res.ran, res.failed) == (4, 4, 0)
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (summary["points"], summary["ran"], summary["failed"]) == (4, 4, 0)
     for key, r in by_values(read_csv(tmp_path)).items():
         assert r["fos"] == serial[key]["fos"] and r["solves"] == serial[key]["solves"]
 

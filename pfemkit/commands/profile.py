@@ -9,18 +9,18 @@ from ..profiles import run_surface, write_profile
 
 
 def add_arguments(p) -> None:
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a run's output folder (its .pvd or last .vtu is read)")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run's output folder (the later of its checkpoint.npz and its last .pvd/.vtu frame is read)")
     p.add_argument("--out", default=None, help="CSV to write (default: RUN_DIR/final_profile.csv)")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line of stdout")
 
 
 def main(args) -> int:
-    xy, frame = run_surface(args.run_dir)
+    xy, source = run_surface(args.run_dir)
     out = Path(args.out) if args.out else Path(args.run_dir) / "final_profile.csv"
     write_profile(out, xy)
-    progress(f"{frame}: ground surface of {len(xy)} points, x in [{xy[0, 0]:g}, {xy[-1, 0]:g}] m -> {out}")
+    progress(f"{source}: ground surface of {len(xy)} points, x in [{xy[0, 0]:g}, {xy[-1, 0]:g}] m -> {out}")
     if args.json:
-        emit_json({"out": str(out), "frame": str(frame), "points": len(xy),
+        emit_json({"out": str(out), "source": str(source), "points": len(xy),
                    "x_min": float(xy[0, 0]), "x_max": float(xy[-1, 0]), "y_max": float(xy[:, 1].max())})
     else:
         print(out)
