@@ -3,8 +3,8 @@
 Each point runs in its own folder `OUT/points/<id>/` (id: the point's `key=value` pairs, so a
 rerun with a grown grid finds the points it already has) through the command's own entry, on a
 local process pool or on a Dask distributed cluster. A finished point leaves `result.json`
-(written atomically, with the point's full specification); a rerun skips a point whose
-`result.json` matches its specification. A failed point leaves `error.json` and is tried again
+(written atomically, with the point's full specification: command, scene file and its hash,
+overrides); a rerun skips a point whose `result.json` matches its specification. A failed point leaves `error.json` and is tried again
 on a rerun; it never stops the others. `OUT/sweep.csv` collects one row per point.
 """
 
@@ -211,7 +211,10 @@ def finished(spec: dict) -> dict | None:
         record = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return record if record.get("spec") == spec and record.get("row", {}).get("status") == "done" else None
+    def same(a):  # the folder may have moved; everything else must match
+        return {k: v for k, v in (a or {}).items() if k != "dir"} == {k: v for k, v in spec.items() if k != "dir"}
+
+    return record if same(record.get("spec")) and record.get("row", {}).get("status") == "done" else None
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -276,12 +279,15 @@ def sweep(scene: str | Path, grids: list[tuple[str, list]], out: str | Path, ove
     scene = str(Path(scene).resolve())
     overrides = list(overrides or [])
     apply_overrides(read_scene_data(scene), overrides)  # a missing file or a bad --set stops here (exit 2)
+    import hashlib
+
+    scene_hash = hashlib.sha1(Path(scene).read_bytes()).hexdigest()  # an edited scene file reruns its points
     out = Path(out).resolve()
     (out / "points").mkdir(parents=True, exist_ok=True)
     points = grid_points(grids)
     keys = [k for k, _ in grids]
     for p in points:
-        p.spec = {"command": command, "scene": scene, "dir": str(out / "points" / p.id),
+        p.spec = {"command": command, "scene": scene, "scene_sha1": scene_hash, "dir": str(out / "points" / p.id),
                   "overrides": overrides + [f"{k}={_fmt(v)}" for k, v in p.values.items()]}
     records: dict[str, dict] = {}
     todo = []
@@ -392,8 +398,9 @@ def _heatmap(path, rows, kx, ky, xs, ys, fig_key, note):
     ax.set_ylabel(ky)
     if len(xs) * len(ys) <= 144:
         for (j, i), v in np.ndenumerate(grid):
+            r, g, b, _ = im.cmap(im.norm(v)) if np.isfinite(v) else (1, 1, 1, 1)
             ax.text(i, j, "failed" if np.isnan(v) else f"{v:.3g}", ha="center", va="center", fontsize=7,
-                    color="w" if np.isnan(v) or v < np.nanmean(grid) else "k")
+                    color="k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w")  # legible on the cell
     fig.colorbar(im, ax=ax, label=LABELS.get(fig_key, fig_key))
     ax.set_title(f"{LABELS.get(fig_key, fig_key)}{note}", fontsize=9)
     fig.tight_layout()

@@ -76,6 +76,12 @@ def test_two_workers_equal_serial_and_rerun_skips(serial, tmp_path, capsys):
     again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert (again["ran"], again["skipped"], again["failed"]) == (0, 4, 0)
     assert read_csv(out) == rows
+    # a moved sweep folder still skips its points
+    moved = tmp_path / "moved"
+    out.rename(moved)
+    assert main(argv[:-2] + [str(moved), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["skipped"] == 4
+    moved.rename(out)
     # a different --set is a different point: nothing is skipped
     assert main(argv[:-1] + ["--set", "gravity.g=9.8", "--json"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["skipped"] == 0
