@@ -75,6 +75,15 @@ class MaterialLaw(ABC):
     def associated(self) -> bool:
         return True
 
+    def associated_counterpart(self) -> "MaterialLaw | None":
+        """The same law with associated flow (ψ = φ), or None if it has no such counterpart."""
+        if self.associated:
+            return self
+        settings = self.settings
+        if hasattr(settings, "psi") and hasattr(settings, "phi"):
+            return type(self)(settings.model_copy(update={"psi": settings.phi}))
+        return None
+
     @property
     def cohesion(self) -> float:
         """Reference cohesion (Pa), used to scale stresses in solvers."""

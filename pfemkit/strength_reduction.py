@@ -6,13 +6,19 @@ flow) the next trial is the root of log λ interpolated linearly in log RF (λ f
 roughly as a power of RF), flanked at ±0.4·tolerance so that an accurate estimate
 closes the bracket in two solves; otherwise it bisects. Every
 trial is a full stability check by the backend, so the bracket is always verified.
+
+For a non-associated law the search first finds the FOS of its associated counterpart
+(cheap: one limit analysis a trial). The conic backends judge a non-associated slope
+unstable wherever the associated problem is infeasible, so the associated bracket's upper
+end is a verified upper end for the non-associated search too, which then starts just
+below it (`strength_reduction.associated_bound`).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -31,6 +37,7 @@ class FosResult:
     critical_rf: float | None = None
     found: bool = True
     detail: str = ""
+    associated: "FosResult | None" = None  # the associated counterpart's search, when run
 
 
 def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
@@ -42,6 +49,22 @@ def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, floa
 
 
 def factor_of_safety(model: Model, progress=None) -> FosResult:
+    cfg = model.scene.strength_reduction
+    assoc = None
+    if not model.law.associated and cfg.associated_bound:
+        counterpart = model.law.associated_counterpart()
+        if counterpart is not None:
+            say = (lambda m: progress(f"  associated: {m}")) if progress else None
+            assoc = factor_of_safety(replace(model, law=counterpart), progress=say)
+    result = _search(model, progress, assoc)
+    result.associated = assoc
+    if assoc is not None:
+        result.solves += assoc.solves
+        result.wall_s += assoc.wall_s
+    return result
+
+
+def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     cfg = model.scene.strength_reduction
     red = model.scene.reduction
     tol = cfg.tolerance
@@ -72,21 +95,28 @@ def factor_of_safety(model: Model, progress=None) -> FosResult:
 
     lo = hi = None
     rf = cfg.rf_start
+    if assoc is not None and assoc.found:
+        hi = assoc.bracket[1]
+        rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
+        trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
     st = check(rf)
     while lo is None or hi is None:
         if st.stable:
             lo = rf
             # an unbounded load multiplier (λ = ∞: e.g. φ above the slope angle) says only "stable here"
             informative = st.margin is not None and 0 < st.margin < math.inf
+            if hi is not None:
+                break
             grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
             rf = rf * min(max(grow, 1.0 + 2 * tol), 2.0)
-            if hi is not None and rf >= hi:
-                break
             if rf > cfg.rf_max:
                 break
         else:
             hi = rf
-            shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else 0.8
+            if lo is not None:
+                break
+            default = 0.97 if assoc is not None else 0.8
+            shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
             rf = rf * min(max(shrink, 0.5), 1.0 - 2 * tol)
             if rf < 1e-3:
                 break

@@ -61,6 +61,10 @@ def main(args) -> int:
         "found": result.found,
         "trials": result.trials,
     }
+    if result.associated is not None:
+        a = result.associated
+        summary["associated_fos"] = a.fos if a.found else None
+        summary["associated_bracket"] = list(a.bracket)
     if not result.found:
         summary["detail"] = result.detail
     if not args.no_files:

@@ -40,6 +40,9 @@ from pfemkit.hookspecs import hookimpl
 from pfemkit.mesh import Mesh, quadratic_mesh
 from pfemkit_plugins.mapper.element_mapper import locate_in
 
+# Particles closer than this fraction of h are one point: all but one are dropped (detached).
+MERGE_DISTANCE = 1e-6
+
 
 def _area(corners: np.ndarray) -> np.ndarray:
     """Unsigned areas of triangles (m, 3, 2)."""
@@ -158,7 +161,8 @@ class AlphaShapeRemesher(Remesher):
         fixed dof are never detached. None: no such guard.
 
         Returns RemeshResult(mesh, detached, info). `detached` are the indices of the
-        particles no triangle of the new mesh uses (moved away from the body, or duplicates). They are
+        particles no triangle of the new mesh uses (moved away from the body, or within
+        1e-6 h of another particle, which stays). They are
         still corner nodes of the new mesh, in their place, but belong to no element: the
         caller drops them from the domain (e.g. with `compact`) and reports their count;
         they are no longer part of the deforming body.
@@ -175,19 +179,29 @@ class AlphaShapeRemesher(Remesher):
             raise NumericalFailure("remesh: a particle position is not finite")
         old_tri = mesh.corner_triangles
 
-        try:
-            simplices = Delaunay(x).simplices
-        except Exception as exc:  # qhull: too few or all collinear particles
-            raise NumericalFailure(f"remesh: Delaunay triangulation of {n} particles failed: {exc}") from exc
-        corners = x[simplices]
-        radius = circumradius(corners)
-
         # h from the old mesh as given (before this step's motion when the caller passes it so):
         # stretching during the step must not raise the threshold it is measured against
         h_mean = mean_spacing(mesh.nodes, old_tri)
         if not np.isfinite(h_mean):
             raise ValueError("the old mesh has no triangles: no spacing h for the alpha test")
         h_node = nodal_spacing(mesh.nodes[:n], old_tri)
+
+        pinned = np.zeros(n, dtype=bool)
+        if fixed is not None:
+            fixed = np.asarray(fixed, dtype=bool).ravel()
+            if fixed.size not in (2 * mesh.n_nodes, 2 * n):
+                raise ValueError(f"fixed must mark the {2 * mesh.n_nodes} dofs of the old mesh, got {fixed.size}")
+            pinned = fixed[0 : 2 * n : 2] | fixed[1 : 2 * n : 2]
+
+        alive = self._merge_coincident(x, pinned, MERGE_DISTANCE * h_mean)
+        n_merged = int(n - alive.size)
+        try:
+            simplices = alive[Delaunay(x[alive]).simplices]
+        except Exception as exc:  # qhull: too few or all collinear particles
+            raise NumericalFailure(f"remesh: Delaunay triangulation of {alive.size} particles failed: {exc}") from exc
+        corners = x[simplices]
+        radius = circumradius(corners)
+
         if s.spacing == "local":
             hv = h_node[simplices]
             known = np.isfinite(hv)
@@ -211,25 +225,21 @@ class AlphaShapeRemesher(Remesher):
                 n_outside = int((~inside).sum())
 
         n_restored = 0
-        if fixed is not None:
-            fixed = np.asarray(fixed, dtype=bool).ravel()
-            if fixed.size not in (2 * mesh.n_nodes, 2 * n):
-                raise ValueError(f"fixed must mark the {2 * mesh.n_nodes} dofs of the old mesh, got {fixed.size}")
-            pinned = fixed[0 : 2 * n : 2] | fixed[1 : 2 * n : 2]
-            used = np.zeros(n, dtype=bool)
-            used[simplices[keep]] = True
-            orphan = pinned & ~used
-            if orphan.any():
-                # smallest-circumradius Delaunay triangle at each orphan, all orphans at once
-                vertex = simplices.ravel()
-                tri_id = np.repeat(np.arange(len(simplices)), 3)
-                sel = orphan[vertex] & np.isfinite(radius[tri_id])
-                vertex, tri_id = vertex[sel], tri_id[sel]
-                order = np.lexsort((radius[tri_id], vertex))
-                vertex, tri_id = vertex[order], tri_id[order]
-                first = np.r_[True, vertex[1:] != vertex[:-1]]
-                keep[tri_id[first]] = True
-                n_restored = int(first.sum())
+        used = np.zeros(n, dtype=bool)
+        used[simplices[keep]] = True
+        orphan = pinned & ~used
+        orphan[np.setdiff1d(np.arange(n), alive)] = False
+        if orphan.any():
+            # smallest-circumradius Delaunay triangle at each orphan, all orphans at once
+            vertex = simplices.ravel()
+            tri_id = np.repeat(np.arange(len(simplices)), 3)
+            sel = orphan[vertex] & np.isfinite(radius[tri_id])
+            vertex, tri_id = vertex[sel], tri_id[sel]
+            order = np.lexsort((radius[tri_id], vertex))
+            vertex, tri_id = vertex[order], tri_id[order]
+            first = np.r_[True, vertex[1:] != vertex[:-1]]
+            keep[tri_id[first]] = True
+            n_restored = int(first.sum())
 
         kept = simplices[keep]
         segments = boundary_edges(kept)
@@ -237,7 +247,6 @@ class AlphaShapeRemesher(Remesher):
             points, tris = self._refine(x, kept, segments, element_size)
         else:
             points, tris = x, kept
-        # from the final triangles: Triangle also drops duplicate particles
         used = np.zeros(points.shape[0], dtype=bool)
         used[tris] = True
         detached = np.flatnonzero(~used[:n])
@@ -245,6 +254,7 @@ class AlphaShapeRemesher(Remesher):
         info = {
             "h": h_mean,
             "delaunay_triangles": int(len(simplices)),
+            "merged": n_merged,
             "alpha_removed": n_alpha_removed,
             "outside_removed": n_outside,
             "restored_fixed": n_restored,
@@ -256,35 +266,63 @@ class AlphaShapeRemesher(Remesher):
         }
         return RemeshResult(mesh=new, detached=detached, info=info)
 
+    @staticmethod
+    def _merge_coincident(x: np.ndarray, pinned: np.ndarray, tol: float) -> np.ndarray:
+        """Indices of the particles that stay when those closer than `tol` to another go.
+
+        Of each close pair the later one goes, or the free one when the other is fixed. Such
+        pairs are one point to the mesh (a needle triangle at them still passes the alpha
+        test, R ≈ half its long edge) and make Triangle run out of precision or crash.
+        """
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(x).query_pairs(tol, output_type="ndarray")
+        if len(pairs) == 0:
+            return np.arange(x.shape[0])
+        i, j = pairs.min(axis=1), pairs.max(axis=1)
+        swap = pinned[j] & ~pinned[i]
+        drop = np.where(swap, i, j)
+        gone = np.zeros(x.shape[0], dtype=bool)
+        gone[drop] = True
+        return np.flatnonzero(~gone)
+
     def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float):
-        """Triangle on the PSLG (all particles, alpha-shape boundary), no boundary Steiner points."""
+        """Triangle on the PSLG (the kept particles, alpha-shape boundary), no boundary Steiner points.
+
+        Triangle sees only the particles of kept triangles, renumbered; its output is mapped
+        back so the particles keep their indices and the Steiner points follow them.
+        """
         import triangle
 
         if not element_size > 0:
             raise ValueError(f"element_size must be a positive area (m²), got {element_size}")
         n = x.shape[0]
-        flags = f"pq{self.settings.min_angle:g}a{element_size:.12g}YQ"
+        inputs = np.unique(kept)
+        local = np.full(n, -1, dtype=np.int64)
+        local[inputs] = np.arange(inputs.size)
+        flags = f"pq{self.settings.min_angle:g}a{element_size:.12g}YYQ"
         try:
-            out = triangle.triangulate({"vertices": x, "segments": segments}, flags)
+            out = triangle.triangulate({"vertices": x[inputs], "segments": local[segments]}, flags)
         except Exception as exc:
             raise NumericalFailure(f"remesh: Triangle failed with flags {flags!r}: {exc}") from exc
-        points, tris = out["vertices"], out["triangles"]
-        if points.shape[0] < n or not np.array_equal(points[:n], x):
+        v, t = out["vertices"], out["triangles"]
+        if v.shape[0] < inputs.size or not np.array_equal(v[: inputs.size], x[inputs]):
             raise NumericalFailure(f"remesh: Triangle reordered or moved the particles (flags {flags!r})")
         # Triangle eats the outside from the convex hull inwards but fills closed voids of the
         # alpha shape; each output triangle is wholly inside or outside (segments are kept),
         # so its centroid decides. Only needed when the area says a void was filled.
-        p = points[tris]
+        p = v[t]
         if _area(p).sum() > _area(x[kept]).sum() * (1 + 1e-9):
             _, _, inside = locate_in(x, kept, p.mean(axis=1))
-            tris = tris[inside]
-            # drop the Steiner points of filled voids; particles keep their places
-            used = np.zeros(points.shape[0], dtype=bool)
-            used[tris] = True
-            used[:n] = True
-            renumber = np.cumsum(used) - 1
-            points, tris = points[used], renumber[tris]
-        return points, tris
+            t = t[inside]
+        # back to particle numbering; Steiner points (of kept triangles only) after the particles
+        steiner = np.zeros(v.shape[0], dtype=bool)
+        steiner[np.unique(t)] = True
+        steiner[: inputs.size] = False
+        index = np.full(v.shape[0], -1, dtype=np.int64)
+        index[: inputs.size] = inputs
+        index[steiner] = n + np.arange(int(steiner.sum()))
+        return np.vstack([x, v[steiner]]), index[t]
 
 
 @hookimpl

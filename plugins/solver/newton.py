@@ -207,6 +207,7 @@ class NewtonBackend(SolverBackend):
         sigma, T, z, R, local_its = evaluate(du, None)
         res = np.linalg.norm(R) / ref
         history = [res]
+        alphas = []
         corr = np.inf
         stalls = 0
         status, reason = "unstable", ""
@@ -246,6 +247,7 @@ class NewtonBackend(SolverBackend):
             stalls = stalls + 1 if r_new >= res else 0
             res = r_new
             history.append(res)
+            alphas.append(alpha)
             corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), 1e-300)
             if np.max(np.abs(du)) > s.blowup * u_el:
                 reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
@@ -264,6 +266,7 @@ class NewtonBackend(SolverBackend):
             "newton_iterations": it,
             "factorizations": factorizations,
             "residual_history": history,
+            "step_lengths": alphas,
             "local_max_iterations": local_its,
             "plastic_nodes": int(np.count_nonzero(np.any(z.reshape(ops.n_stress_nodes, -1) != 0, axis=1))),
             "solve_s": time.perf_counter() - t0,

@@ -9,7 +9,8 @@ module owns the iteration and its convergence report.
 
 Feasibility of a non-associated static problem is judged as: the iteration starts from
 the associated answer (which satisfies the first substitute cone exactly), every
-substitute problem in the sequence is feasible, and the relative change
+substitute problem in the sequence is feasible (a substitute made infeasible by an
+Anderson extrapolation is retried with the plain fixed-point step first), and the relative change
 ‖σ − σ̃‖₂ / ‖σ‖₂ falls below `tol` within `max_iter` iterations. A substitute that is
 infeasible means the slope cannot stand with the frozen confinement; a sequence that
 does not settle is reported unstable too, with the last change in the detail, in the
@@ -66,9 +67,16 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
     F_hist: list[np.ndarray] = []
     R_hist: list[np.ndarray] = []
     result = None
+    last_plain = None  # the last un-extrapolated iterate, to fall back on
     for k in range(1, max_iter + 1):
         result = solve_associated(problem, x.reshape(shape))
         total_iterations += result.iterations
+        if result.status != "solved" and last_plain is not None:
+            # an Anderson extrapolation can step outside where substitutes are feasible:
+            # drop the history and take the plain fixed-point step instead
+            x, last_plain = last_plain, None
+            F_hist, R_hist = [], []
+            continue
         if result.status != "solved":
             result.info.update(
                 nonassociated_iterations=k,
@@ -89,9 +97,9 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             dR = np.diff(np.array(R_hist), axis=0).T
             dF = np.diff(np.array(F_hist), axis=0).T
             gamma = np.linalg.lstsq(dR, residual, rcond=None)[0]
-            x = F - dF @ gamma
+            x, last_plain = F - dF @ gamma, F
         else:
-            x = F
+            x, last_plain = F, None
     else:
         result = replace(result, status="unstable")
         result.info = dict(
