@@ -15,7 +15,8 @@ One step (seed Fig. 1, formulation notes §1 and §5), from a complete `RunState
    onto it with the material's `project` at the factors of the new state.
 
 The run stops when the mean speed of the moving particles falls below
-`time.stop_velocity` (after at least one step) or when t reaches `time.t_end`.
+`time.stop_velocity` (after at least one step, and not before the weakening law's
+`changes_until()`, e.g. the end of a ramp) or when t reaches `time.t_end`.
 Nothing here is random and nothing outside the `RunState` carries over between steps,
 so a run resumed from a checkpoint repeats the uninterrupted one exactly. Outputs
 observe the loop through the (state, record) pairs that `run` yields.
@@ -59,6 +60,7 @@ class Loop:
     remesher: Remesher | None
     mapper: Mapper | None
     weakening_name: str
+    hold_until: float = 0.0  # s: the weakening law still changes the factors before this time
 
     @property
     def scene(self):
@@ -74,8 +76,9 @@ class Loop:
         return self.scene.mesh.max_area
 
 
-def weakening(loaded: LoadedScene, law) -> tuple[Callable, str]:
-    """factors(t, peeq) -> (rfc, rff) per stress node, from the `[weakening]` plugin."""
+def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
+    """factors(t, peeq) -> (rfc, rff) per stress node from the `[weakening]` plugin, its name,
+    and the time until which its factors change (no velocity stop before it)."""
     red = loaded.scene.reduction
     name = loaded.scene.weakening.law
     try:
@@ -95,7 +98,8 @@ def weakening(loaded: LoadedScene, law) -> tuple[Callable, str]:
         return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
                 np.broadcast_to(np.asarray(rff, float), (n,)).copy())
 
-    return factors, name if plugin is not None else "sudden (built-in)"
+    hold = float(plugin.changes_until()) if plugin is not None and hasattr(plugin, "changes_until") else 0.0
+    return factors, name if plugin is not None else "sudden (built-in)", hold
 
 
 def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
@@ -103,7 +107,7 @@ def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
         raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time",
                          file=loaded.file)
     model = build_model(loaded, mesh)
-    factors, wname = weakening(loaded, model.law)
+    factors, wname, hold = weakening(loaded, model.law)
     remesher = mapper = None
     if loaded.scene.remesh.enabled:
         try:
@@ -112,7 +116,7 @@ def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
         except SceneError as exc:
             exc.message += " (set remesh.enabled=false to run without remeshing)"
             raise
-    return Loop(loaded, model, factors, remesher, mapper, wname)
+    return Loop(loaded, model, factors, remesher, mapper, wname, hold)
 
 
 def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
@@ -277,7 +281,7 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
 
 
 def stop_reason(loop: Loop, state: RunState, steps_taken: int) -> str:
-    if steps_taken >= 1 and mean_velocity(state) < loop.time.stop_velocity:
+    if steps_taken >= 1 and state.t >= loop.hold_until and mean_velocity(state) < loop.time.stop_velocity:
         return "velocity"
     if state.t >= loop.time.t_end - 1e-9 * loop.time.dt:
         return "t_end"

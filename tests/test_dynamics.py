@@ -95,3 +95,14 @@ def test_compact_drops_unused_nodes_keeping_corners_first():
     assert new.n_corners == 4 and new.n_nodes == mesh.n_nodes - 1
     np.testing.assert_array_equal(new.nodes, mesh.nodes[keep])
     np.testing.assert_array_equal(new.nodes[new.triangles], mesh.nodes[mesh.triangles])
+
+
+def test_no_velocity_stop_while_a_ramp_still_changes_the_factors():
+    # a slope at rest under a ramp whose last stage is at 1.5 s: the velocity criterion waits for it
+    ramp = ['weakening.law="ramp"', "weakening.stages=[{t=0, rfc=1, rff=1}, {t=1.5, rfc=1, rff=1}]",
+            "time.t_end=10", "remesh.enabled=false"]
+    loop, _, _, steps = run_all(ramp)
+    assert loop.hold_until == 1.5
+    assert [s.step for s, _ in steps] == [1, 2, 3]
+    assert all(r["mean_velocity"] == 0.0 for _, r in steps)
+    assert steps[-1][0].stop_reason == "velocity" and steps[-1][0].t == pytest.approx(1.5)
