@@ -121,8 +121,12 @@ def grid_points(grids: list[tuple[str, list]]) -> list[Point]:
     keys = [k for k, _ in grids]
     if len(set(keys)) != len(keys):
         raise SceneError("--grid: the same key is given twice", key="--grid")
-    return [Point(point_id(dict(zip(keys, combo))), dict(zip(keys, combo)))
-            for combo in itertools.product(*(v for _, v in grids))]
+    points = [Point(point_id(dict(zip(keys, combo))), dict(zip(keys, combo)))
+              for combo in itertools.product(*(v for _, v in grids))]
+    if len({p.id for p in points}) != len(points):  # values that differ only in characters a folder name drops
+        raise SceneError("--grid: two points map to the same folder name; use values that differ in letters "
+                         "or digits", key="--grid")
+    return points
 
 
 # --------------------------------------------------------------------------- one point

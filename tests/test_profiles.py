@@ -8,7 +8,7 @@ import pytest
 from pfemkit.cli import main
 from pfemkit.errors import SceneError
 from pfemkit.geometry import seed_slope
-from pfemkit.mesh import Mesh, quadratic_mesh, triangulate_polygon
+from pfemkit.mesh import Mesh, triangulate_polygon
 from pfemkit.profiles import (ProfileError, ground_surface, plot_profiles, polygon_under, read_profile, run_surface,
                               scene_profiles, write_profile)
 from pfemkit.scene import load_scene
