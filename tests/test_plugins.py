@@ -144,3 +144,46 @@ def test_registered_module_settings_and_form_check():
     with pytest.raises(SceneError) as info:
         resolve(LoadedScene(validate_data(bad, "t.toml"), "t.toml", REPO, bad), ["material"])
     assert "material.c must be a number" in str(info.value) and "t.toml" in str(info.value)
+
+
+# ------------------------------------------------- docs/scenes.md documents every key
+
+
+def _chunk(doc: str, heading: str, level: str) -> str:
+    start = doc.index(heading)
+    ends = [i for i in (doc.find("\n## ", start + 1), doc.find("\n### ", start + 1) if level == "###" else -1) if i > 0]
+    return doc[start : min(ends) if ends else len(doc)]
+
+
+def _check_rows(chunk: str, model, where: str):
+    from pfemkit.scene import _constraint_text
+
+    for key in model.model_fields:
+        row = next((line for line in chunk.splitlines() if line.startswith(f"| `{key}` |")), None)
+        assert row is not None, f"docs/scenes.md: {where}.{key} is not documented"
+        rng = _constraint_text(model, (key,))
+        if rng:
+            assert f"| {rng} |" in row, f"docs/scenes.md: {where}.{key} should give the range {rng}"
+
+
+def test_scene_guide_documents_every_key_with_its_range():
+    from pydantic import BaseModel
+
+    from pfemkit.scene import PLUGIN_SECTIONS, Scene
+
+    doc = (REPO / "docs" / "scenes.md").read_text()
+    for section, info in Scene.model_fields.items():
+        model = next((a for a in (info.annotation, *getattr(info.annotation, "__args__", ()))
+                      if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        if model is not None:
+            _check_rows(_chunk(doc, f"## [{section}]", "##"), model, section)
+    for kind, (section, key) in PLUGIN_SECTIONS.items():
+        for plugin in registry.available(kind):
+            heading = f'### {key} = "{plugin["name"]}"'
+            assert heading in doc, f"docs/scenes.md has no '{heading}'"
+            chunk = _chunk(doc, heading, "###")
+            settings = registry.load(kind, plugin["name"]).Settings
+            if settings.model_fields:
+                _check_rows(chunk, settings, section)
+            else:
+                assert "No keys." in chunk
