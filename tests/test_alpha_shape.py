@@ -9,7 +9,7 @@ from pfemkit.boundary import default_fixed_dofs
 from pfemkit.geometry import seed_slope
 from pfemkit.mesh import quadratic_mesh, triangulate_polygon
 from pfemkit_plugins.mapper.element_mapper import ElementMapper, locate
-from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher, circumradius, compact
+from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher, boundary_edges, circumradius, compact
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 L_SHAPE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]])
@@ -204,14 +204,16 @@ def test_body_pulled_apart_separates_into_two_pieces():
     assert 0.5 < result.mesh.area() <= 1.0 + 1e-9
 
 
-def test_duplicate_particle_is_detached():
+@pytest.mark.parametrize("offset", [0.0, 1e-9])
+def test_coincident_particle_is_merged(offset):
     old = triangulate_polygon(SQUARE, 0.02)
     x = particles(old)
     inner = np.flatnonzero(np.all((x > 0.2) & (x < 0.8), axis=1))[:2]
-    x[inner[1]] = x[inner[0]]
+    x[inner[1]] = x[inner[0]] + offset
     for refine in (True, False):
         result = remesher(refine=refine).remesh(x, old, 0.02, None)
-        assert result.detached.size == 1 and result.detached[0] in inner
+        assert result.detached.tolist() == [inner.max()]
+        assert result.info["merged"] == 1
         check_valid(result.mesh, x)
 
 
@@ -233,3 +235,5 @@ def test_interior_void_stays_open(refine):
     assert abs(result.mesh.area() - 8.0) <= 1e-9 * 8.0
     assert result.detached.size == 0
     check_valid(result.mesh, particles(old))
+    # no Steiner point on any boundary, the void's included
+    assert boundary_edges(result.mesh.corner_triangles).max() < old.n_corners

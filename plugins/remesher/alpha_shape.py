@@ -2,11 +2,12 @@
 
 PFEM step 2-3 (seed Fig. 1, formulation notes §5):
 
-1. Delaunay triangulation of the particles (the old corner nodes, moved).
+1. Delaunay triangulation of the particles (the old corner nodes, moved); particles within
+   1e-6 h of another are merged into it first (reported detached).
 2. Alpha shape: delete every Delaunay triangle whose circumradius exceeds α·h, with h the
-   characteristic spacing (the mean edge length of the old mesh in its current, moved
-   configuration, or a per-triangle local value). What is left is the domain; its boundary
-   is the set of edges of exactly one kept triangle.
+   characteristic spacing of the old mesh as given: its area-weighted mean edge length
+   (`mean`), or per triangle the mean edge length at its three vertices (`local`). What is
+   left is the domain; its boundary is the set of edges of exactly one kept triangle.
 3. No new mass (unless `merge`): a kept triangle whose three vertices are all on the old
    boundary is also deleted when its centroid lies outside the old deformed mesh. The plain
    alpha shape fills re-entrant corners sharper than ~100° with one triangle (a right-angle
@@ -15,8 +16,10 @@ PFEM step 2-3 (seed Fig. 1, formulation notes §5):
 4. Fixed particles stay: a particle fixed by the boundary conditions (base, sides) that the
    alpha shape left without a triangle gets back its smallest incident Delaunay triangle.
 5. Remesh (`refine`): Triangle meshes the kept domain at the scene's element size, with
-   all particles as vertices and the boundary edges as segments, and no Steiner point on
-   the boundary (`Y`), so the boundary and the area of the alpha shape are kept exactly.
+   the particles of kept triangles as vertices and the boundary edges as segments, and no Steiner point on
+   any segment (`YY`: a single `Y` lets Triangle split the segments around voids, which it
+   takes for interior ones, and crashed on clustered particles), so the boundary and the
+   area of the alpha shape are kept exactly.
    Without `refine` the kept Delaunay triangles are the mesh.
 
 Particles are the nodes and carry their state, so the new mesh's first `len(particles)`
@@ -237,7 +240,7 @@ class AlphaShapeRemesher(Remesher):
             vertex, tri_id = vertex[sel], tri_id[sel]
             order = np.lexsort((radius[tri_id], vertex))
             vertex, tri_id = vertex[order], tri_id[order]
-            first = np.r_[True, vertex[1:] != vertex[:-1]]
+            first = np.r_[True, vertex[1:] != vertex[:-1]][: vertex.size]
             keep[tri_id[first]] = True
             n_restored = int(first.sum())
 
