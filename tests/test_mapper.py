@@ -149,3 +149,15 @@ def test_settings_range():
         ElementMapper.Settings(candidates=0)
     with pytest.raises(ValidationError):
         ElementMapper.Settings(k=3)
+
+
+def test_flat_old_element_is_never_used():
+    # a zero-area sliver in the old mesh must not produce inf/NaN by extrapolation
+    nodes = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [2.0, 0.5], [2.0, 0.5 + 1e-15]])
+    old = quadratic_mesh(nodes, np.array([[0, 1, 2], [0, 2, 3], [1, 4, 5]]))
+    points = np.array([[2.0, 0.5], [1.9, 0.5], [0.5, 0.2]])
+    element, L, inside = locate(old, points)
+    assert np.all(element != 2) and np.all(np.isfinite(L))
+    assert inside.tolist() == [False, False, True]
+    out = mapper().map_nodal(old, Mesh(nodes=points, triangles=np.zeros((0, 6), int), n_corners=3), linear(old.nodes))
+    np.testing.assert_allclose(out, linear(points), atol=1e-12)

@@ -41,6 +41,9 @@ INSIDE_TOL = 1e-10
 # that overlaps the new one at that corner, so an unchanged mesh maps the discontinuous
 # stress field onto itself.
 CORNER_NUDGE = 1e-6
+# A triangle with twice its area below this fraction of its longest edge squared is flat:
+# never "containing", and its shape functions are not used to extrapolate.
+FLAT_TOL = 1e-12
 
 
 def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -51,9 +54,18 @@ def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
     a, b, c = corners[..., 0, :], corners[..., 1, :], corners[..., 2, :]
     v0, v1, w = b - a, c - a, points - a
     det = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
-    l1 = (w[..., 0] * v1[..., 1] - w[..., 1] * v1[..., 0]) / det
-    l2 = (v0[..., 0] * w[..., 1] - v0[..., 1] * w[..., 0]) / det
+    with np.errstate(divide="ignore", invalid="ignore"):  # flat triangles: inf/nan, never "inside"
+        l1 = (w[..., 0] * v1[..., 1] - w[..., 1] * v1[..., 0]) / det
+        l2 = (v0[..., 0] * w[..., 1] - v0[..., 1] * w[..., 0]) / det
     return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+def _proper(corners: np.ndarray) -> np.ndarray:
+    """Triangles (m, 3, 2) that are not (nearly) flat: their shape functions can extrapolate."""
+    d1, d2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    twice_area = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    longest = np.max(np.sum((corners - np.roll(corners, 1, axis=1)) ** 2, axis=2), axis=1)
+    return twice_area > FLAT_TOL * longest
 
 
 def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, candidates: int = 8):
@@ -69,6 +81,7 @@ def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, c
     if m == 0:
         raise ValueError("cannot locate points in a mesh without triangles")
     corners = vertices[tri]  # (m, 3, 2)
+    proper = _proper(corners)
     tree = cKDTree(corners.mean(axis=1))
     todo = np.arange(p)
     k = min(max(int(candidates), 1), m)
@@ -76,7 +89,8 @@ def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, c
         _, idx = tree.query(points[todo], k=k)
         idx = idx.reshape(len(todo), k)
         L = barycentric(corners[idx], points[todo][:, None, :])  # (q, k, 3)
-        hit = np.all(L >= -INSIDE_TOL, axis=2)
+        ok_shape = proper[idx]
+        hit = np.all(L >= -INSIDE_TOL, axis=2) & ok_shape
         found = hit.any(axis=1)
         first = np.argmax(hit, axis=1)  # nearest centroid among the containing ones
         rows = np.arange(len(todo))
@@ -84,11 +98,15 @@ def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, c
         element[ok] = idx[rows, first][found]
         bary[ok] = L[rows, first][found]
         inside[ok] = True
-        # nearest centroid as the fallback; overwritten if a wider search finds a container
-        miss = todo[~found]
-        element[miss] = idx[~found, 0]
-        bary[miss] = L[~found, 0]
-        todo = miss
+        # fallback, overwritten if a wider search finds a container: the nearest centroid of
+        # a proper triangle; among flat ones only, that triangle's centroid value
+        miss = ~found
+        near = np.argmax(ok_shape, axis=1)[miss]
+        element[todo[miss]] = idx[miss, near]
+        fallback = L[miss, near]
+        fallback[~ok_shape[miss, near]] = 1.0 / 3.0
+        bary[todo[miss]] = fallback
+        todo = todo[miss]
         if len(todo) == 0 or k == m or k >= 64:
             break
         k = min(4 * k, m)
@@ -212,6 +230,7 @@ class ElementMapper(Mapper):
         search = (corners + CORNER_NUDGE * (corners.mean(axis=1, keepdims=True) - corners)).reshape(-1, 2)
         element, _, _ = locate(old, search, self.settings.candidates)
         L = barycentric(old.nodes[old.corner_triangles[element]], target)
+        L[~np.all(np.isfinite(L), axis=1)] = 1.0 / 3.0  # only flat old triangles around
         out[rest] = np.einsum("pj,pjd->pd", L, values[element]).reshape(len(rest), 3, values.shape[2])
         out = out.reshape(3 * new.n_triangles, -1)
         return out[:, 0] if squeeze else out
