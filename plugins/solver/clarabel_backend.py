@@ -35,9 +35,14 @@ class ClarabelSettings(PluginSettings):
     equilibrate: bool = Field(True, description="Clarabel's Ruiz equilibration")
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
     verbose: bool = False
+    retry_tol: float = Field(1e-6, gt=0, description="tolerance of the one retry after a stalled solve")
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
+
+
+_SOLVED = ("Solved", "AlmostSolved")
+_INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
 
 
 def _status_name(status) -> str:
@@ -49,7 +54,7 @@ class ClarabelBackend(SolverBackend):
     Settings = ClarabelSettings
     requires = "cone"
 
-    def _settings(self):
+    def _settings(self, relaxed: bool = False):
         import clarabel
 
         s = self.settings
@@ -64,16 +69,20 @@ class ClarabelBackend(SolverBackend):
         st.equilibrate_enable = s.equilibrate
         if s.time_limit > 0:
             st.time_limit = s.time_limit
+        if relaxed:
+            st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = s.retry_tol
+            st.max_iter = 2 * s.max_iter
+            st.static_regularization_constant = 1e-7
         return st
 
-    def _run(self, prog: conic_program.ConicProgram):
+    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False):
         import clarabel
 
         cones = [clarabel.ZeroConeT(prog.n_eq)]
         # consecutive cones of one size are merged into the list as they come
         cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
         t0 = time.perf_counter()
-        solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, self._settings())
+        solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, self._settings(relaxed))
         sol = solver.solve()
         wall = time.perf_counter() - t0
         return sol, _status_name(sol.status), wall
@@ -86,13 +95,27 @@ class ClarabelBackend(SolverBackend):
         prog = conic_program.build(problem, cones, kind)
         sol, status, wall = self._run(prog)
         info = {"clarabel_status": status, "solve_s": wall}
-        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
+        tried = [f"{status} at tolerance {self.settings.tol_gap_rel:g}"]
+        if status not in _SOLVED + _INFEASIBLE:
+            # near the limit state the feasible set is thin and the interior-point method may
+            # stall: retry at a looser tolerance, then let the load multiplier decide
+            sol, status, wall2 = self._run(prog, relaxed=True)
+            wall += wall2
+            tried.append(f"{status} at tolerance {self.settings.retry_tol:g}")
+            info.update(clarabel_status=status, solve_s=wall, retried=True)
+        if status not in _SOLVED + _INFEASIBLE and kind == "static":
+            lim = self.load_multiplier(problem, sigma_frozen)
+            lam = lim.info.get("load_multiplier", np.inf if lim.stable else 0.0)
+            tried.append(f"load multiplier {lam:.6f}")
+            if lam < 1.0 + self.settings.retry_tol:
+                info["detail"] = "static problem at or beyond its limit load (" + "; ".join(tried) + ")"
+                return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
+        if status in _INFEASIBLE:
             return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
-        if status not in ("Solved", "AlmostSolved"):
+        if status not in _SOLVED:
             raise NumericalFailure(
-                f"clarabel ended {status} after {sol.iterations} iterations on a {kind} increment "
-                f"({prog.A.shape[1]} variables, tolerances {self.settings.tol_gap_rel:g}/{self.settings.tol_feas:g}); "
-                "tried: scaled stresses, equilibration"
+                f"clarabel could not solve a {kind} increment ({prog.A.shape[1]} variables); tried: "
+                + "; ".join(tried) + "; scaled stresses and equilibration throughout"
             )
         x = np.asarray(sol.x)
         z = np.asarray(sol.z)
