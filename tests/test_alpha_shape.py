@@ -9,7 +9,13 @@ from pfemkit.boundary import default_fixed_dofs
 from pfemkit.geometry import seed_slope
 from pfemkit.mesh import quadratic_mesh, triangulate_polygon
 from pfemkit_plugins.mapper.element_mapper import ElementMapper, locate
-from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher, boundary_edges, circumradius, compact
+from pfemkit_plugins.remesher.alpha_shape import (
+    AlphaShapeRemesher,
+    boundary_edges,
+    circumradius,
+    compact,
+    moved_mesh,
+)
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 L_SHAPE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]])
@@ -121,7 +127,7 @@ def test_local_spacing_opens_a_gap_in_the_fine_part():
     old = graded_mesh()
     x = particles(old)
     x[x[:, 0] > 2.01, 0] += 0.3  # 6 fine spacings, a fifth of a coarse one
-    stretched = moved(old, x).area()
+    stretched = moved_mesh(old, x).area()
     probe = np.array([[2.17, 0.01]])  # in the gap, among the fine base triangles
     bridged = remesher(spacing="mean", refine=False).remesh(x, old, 1.0, None).mesh
     assert abs(bridged.area() - stretched) <= 1e-9 * stretched
@@ -129,16 +135,6 @@ def test_local_spacing_opens_a_gap_in_the_fine_part():
     opened = remesher(spacing="local", refine=False).remesh(x, old, 1.0, None).mesh
     assert opened.area() < stretched - 0.02
     assert not locate(opened, probe)[2][0]
-
-
-def moved(mesh, x):
-    """The old mesh in its current configuration: corners at x, mid-side nodes between them."""
-    nodes = mesh.nodes.copy()
-    nodes[: mesh.n_corners] = x
-    tri = mesh.triangles
-    for k, (i, j) in enumerate([(0, 1), (1, 2), (2, 0)]):
-        nodes[tri[:, 3 + k]] = 0.5 * (x[tri[:, i]] + x[tri[:, j]])
-    return type(mesh)(nodes=nodes, triangles=tri, n_corners=mesh.n_corners)
 
 
 def perturbed(mesh, rng, scale):
@@ -161,7 +157,7 @@ def test_case2_area_is_conserved_over_ten_cycles_and_uniform_fields_survive():
         assert result.detached.size == 0
         check_valid(result.mesh, x)
         # the remesh itself neither adds nor loses area: the alpha shape is the moved old domain
-        old = moved(mesh, x)
+        old = moved_mesh(mesh, x)
         moved_area = old.area()
         assert abs(result.mesh.area() - moved_area) <= 1e-9 * moved_area
         # a uniform state is carried over unchanged
@@ -237,3 +233,12 @@ def test_interior_void_stays_open(refine):
     check_valid(result.mesh, particles(old))
     # no Steiner point on any boundary, the void's included
     assert boundary_edges(result.mesh.corner_triangles).max() < old.n_corners
+
+
+def test_moved_mesh_puts_mid_nodes_halfway():
+    old = triangulate_polygon(SQUARE, 0.05)
+    x = particles(old) * [2.0, 1.0] + [0.0, 0.1] * particles(old)[:, :1]
+    current = moved_mesh(old, x)
+    np.testing.assert_array_equal(current.nodes[: old.n_corners], x)
+    check_valid(current, x)
+    np.testing.assert_allclose(current.area(), 2.0, rtol=1e-12)  # a shear does not change the area

@@ -114,6 +114,20 @@ def mean_spacing(points: np.ndarray, triangles: np.ndarray) -> float:
     return float((area * mean_edge).sum() / total) if total > 0 else float(mean_edge.mean())
 
 
+def moved_mesh(mesh: Mesh, particles: np.ndarray) -> Mesh:
+    """The mesh in its current configuration: corners at `particles`, mid-side nodes halfway.
+
+    This is the `old` mesh the mapper wants after a step (elements are straight-sided).
+    """
+    x = np.asarray(particles, dtype=float)
+    nodes = mesh.nodes.copy()
+    nodes[: mesh.n_corners] = x
+    tri = mesh.triangles
+    for k, (i, j) in enumerate(EDGES):  # three edge slots, each over all elements at once
+        nodes[tri[:, 3 + k]] = 0.5 * (x[tri[:, i]] + x[tri[:, j]])
+    return Mesh(nodes=nodes, triangles=tri, n_corners=mesh.n_corners)
+
+
 def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     """Drop the corner nodes no triangle uses (detached particles), keeping the order.
 
