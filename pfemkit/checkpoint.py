@@ -28,7 +28,7 @@ def write(directory: str | Path, state: RunState, scene_data: dict, frames: list
     tmp = directory / (FILE + ".tmp")
     arrays = state.to_arrays()
     arrays["format"] = np.asarray(FORMAT)
-    arrays["scene_json"] = np.asarray(json.dumps(scene_data))
+    arrays["scene_json"] = np.asarray(json.dumps(scene_data, default=str))
     arrays["frames_json"] = np.asarray(json.dumps(frames))
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
