@@ -8,7 +8,10 @@ One step (seed Fig. 1, formulation notes §1 and §5), from a complete `RunState
    Euler evaluates the material there), and the PEEQ reached so far;
 3. solve the dynamic increment (backward Euler with inertia) for σ and Δu, v = Δu/Δt;
 4. PEEQ += equivalent plastic strain of ε(Δu) − D⁻¹Δσ at the stress nodes;
-5. move every mesh node by Δu (updated Lagrangian) and accumulate the displacement;
+5. move the particles (corner nodes) by Δu (updated Lagrangian) and put the mid-side nodes
+   halfway between them: the element is straight-sided (assembly and mapping use only the
+   corners), so a mid-side node moved by its own Δu would only misplace it; the P2
+   displacement and velocity at every node, mid-side ones included, are kept and mapped;
 6. every `remesh.every` steps: remesh the particles, map velocity and displacement (P2
    nodal fields) and stress and PEEQ (stress-node fields), drop nodes left without an
    element (detached particles), and return mapped stresses that left the yield set
@@ -33,6 +36,7 @@ import numpy as np
 from .assembly import assemble
 from .boundary import default_fixed_dofs
 from .contracts import IncrementResult, Mapper, Remesher
+from .element import EDGES
 from .errors import NumericalFailure, SceneError
 from .fields import equivalent_strain, plastic_strain
 from .mesh import Mesh
@@ -198,6 +202,16 @@ def _record(state: RunState, res: IncrementResult, times: dict, detached: int, p
     }
 
 
+def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:
+    """The mesh with its corners at `corners` (n_corners, 2) and mid-side nodes halfway between them."""
+    nodes = mesh.nodes.copy()
+    nodes[: mesh.n_corners] = corners
+    t = mesh.triangles
+    for k, (i, j) in enumerate(EDGES):
+        nodes[t[:, 3 + k]] = 0.5 * (corners[t[:, i]] + corners[t[:, j]])
+    return Mesh(nodes=nodes, triangles=t, n_corners=mesh.n_corners)
+
+
 def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
     used = np.zeros(mesh.n_nodes, dtype=bool)
@@ -258,7 +272,8 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
     res = _checked(res, f"step {step} (t = {t_new:g} s)")
     du = res.du.reshape(-1, 2)
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
-    mesh = Mesh(nodes=s.mesh.nodes + du, triangles=s.mesh.triangles, n_corners=s.mesh.n_corners)
+    k = s.mesh.n_corners
+    mesh = straight_sided(s.mesh, s.mesh.nodes[:k] + du[:k])
     fields = {"velocity": du / dt, "displacement": s.displacement + du, "sigma": res.sigma, "peeq": peeq}
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0

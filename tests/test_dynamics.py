@@ -51,7 +51,12 @@ def test_weakened_slope_accelerates_kinematics_consistent():
     total = sum(s.velocity for s, _ in steps) * dt
     last = steps[-1][0]
     np.testing.assert_allclose(last.displacement, total, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(last.mesh.nodes, s0.mesh.nodes + last.displacement, rtol=0, atol=1e-12)
+    k = s0.mesh.n_corners
+    np.testing.assert_allclose(last.particles, s0.particles + last.displacement[:k], rtol=0, atol=1e-12)
+    # straight-sided elements: mid-side nodes halfway between the moved corners
+    t = last.mesh.triangles
+    np.testing.assert_allclose(last.mesh.nodes[t[:, 3]], 0.5 * (last.mesh.nodes[t[:, 0]] + last.mesh.nodes[t[:, 1]]),
+                               rtol=0, atol=1e-12)
     # the base does not move, the walls only vertically
     fixed = dynamics.fixed_dofs(s0.mesh, s0.bounds)
     assert np.all(last.displacement.ravel()[fixed] == 0.0)
