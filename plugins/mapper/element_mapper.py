@@ -11,10 +11,12 @@ extrapolated outside:
 - stress-node fields (stress, PEEQ, ...) with the linear field of the element's three
   stress nodes, so a linear field maps exactly.
 
-Mapped stresses can leave the yield set (the linear field of one element evaluated at a
-point of another, and extrapolation, are not convex combinations of admissible states in
-general). This mapper does not correct them: the run loop returns them onto the yield set
-with `MaterialLaw.project` of the scene's material, at the mapped reduction factors.
+Mapped stresses can leave the yield set: inside an old element a mapped stress is a convex
+combination of its three stress-node stresses, so it stays in a yield set that is the same
+at all three, but extrapolated stresses, and stresses whose mapped strength differs (e.g.
+reduction factors that depend on the mapped PEEQ), can lie outside. This mapper does not
+correct them: the run loop returns them onto the yield set with `MaterialLaw.project` of
+the scene's material, at the mapped reduction factors.
 
 Point location is vectorized: a k-d tree over the old centroids gives the `candidates`
 nearest elements of every point and a barycentric test picks the nearest one that
