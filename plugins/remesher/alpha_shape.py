@@ -149,8 +149,8 @@ class AlphaShapeSettings(PluginSettings):
     )
     spacing: Literal["mean", "local"] = Field(
         "mean",
-        description="h: 'mean' edge length of the current mesh, or 'local' (per triangle, the mean edge "
-        "length at its three vertices), m",
+        description="h: 'mean' (edge length of the old mesh, mean weighted by element area) or 'local' "
+        "(per triangle, the mean edge length at its three vertices), m",
     )
     refine: bool = Field(
         True,
