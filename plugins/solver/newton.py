@@ -18,7 +18,8 @@ plastic. Then, on the free dofs,
 with the consistent tangent of the coupled return (non-symmetric for ψ < φ; sparse LU).
 
 Convergence: ‖R‖ ≤ tol·‖f‖ (f the load on the free dofs, or the dynamic right side if
-larger) and the last correction ‖δ‖ ≤ du_tol·‖Δu‖. Line search: backtracking on ‖R‖
+larger) and the last correction ‖δ‖ ≤ du_tol·max(‖Δu‖, ‖u_el‖) (u_el the elastic
+displacement under gravity, a scale for increments that are ~0). Line search: backtracking on ‖R‖
 (Armijo on the residual norm), halving the step up to `ls_max` times.
 
 Stability (strength reduction): the static problem at the given factors, solved from the
@@ -60,6 +61,11 @@ class NewtonSettings(PluginSettings):
     du_tol: float = Field(1e-6, gt=0, lt=1, description="relative displacement correction ‖δ‖/‖Δu‖ to stop")
     max_iter: int = Field(60, ge=1, description="Newton iteration limit per increment")
     ls_max: int = Field(12, ge=0, description="line search: largest number of step halvings")
+    line_search: Literal["auto", "energy", "residual"] = Field(
+        "auto",
+        description="'energy': stationarity of the (convex) incremental energy along the step, associated "
+        "laws only; 'residual': Armijo backtracking on ‖R‖; 'auto': energy if associated",
+    )
     ls_c: float = Field(1e-4, ge=0, lt=1, description="line search: Armijo constant on ‖R‖")
     stall_max: int = Field(8, ge=1, description="consecutive iterations without residual decrease that mean failure")
     blowup: float = Field(1e3, gt=1, description="collapse when ‖Δu‖∞ exceeds this multiple of the elastic gravity displacement")
@@ -195,6 +201,7 @@ class NewtonBackend(SolverBackend):
             rhs = problem.load[free]
         ref = max(np.linalg.norm(problem.load[free]), np.linalg.norm(rhs), 1e-300)
         u_el = np.max(np.abs(self._elastic_displacement(st)))
+        u_el_norm = np.linalg.norm(self._elastic_displacement(st))
 
         def evaluate(du, z0):
             sigma, T, z, its = self._local(st, problem, du, z0, cones)
@@ -203,6 +210,7 @@ class NewtonBackend(SolverBackend):
                 R = R + mass_factor * (st.M_ff @ du[free])
             return sigma, T, z, R, its
 
+        energy_ls = s.line_search == "energy" or (s.line_search == "auto" and problem.law.associated)
         du = np.zeros(problem.load.size) if du0 is None else du0.copy()
         sigma, T, z, R, local_its = evaluate(du, None)
         res = np.linalg.norm(R) / ref
@@ -224,21 +232,10 @@ class NewtonBackend(SolverBackend):
             if not np.all(np.isfinite(d)):
                 reason = f"non-finite Newton correction at iteration {it}"
                 break
-            alpha, best = 1.0, None
-            for _ in range(s.ls_max + 1):
-                trial_du = du.copy()
-                trial_du[free] += alpha * d
-                try:
-                    cand = evaluate(trial_du, z)
-                except NumericalFailure:
-                    alpha *= 0.5
-                    continue
-                r_new = np.linalg.norm(cand[3]) / ref
-                if best is None or r_new < best[0]:
-                    best = (r_new, alpha, trial_du, cand)
-                if r_new <= (1 - s.ls_c * alpha) * res:
-                    break
-                alpha *= 0.5
+            if energy_ls:
+                best = _slope_line_search(evaluate, du, d, free, z, R, s.ls_max, ref)
+            else:
+                best = _residual_line_search(evaluate, du, d, free, z, res, s.ls_max, s.ls_c, ref)
             if best is None:
                 reason = f"return mapping failed along the whole line search at iteration {it}"
                 break
@@ -248,7 +245,8 @@ class NewtonBackend(SolverBackend):
             res = r_new
             history.append(res)
             alphas.append(alpha)
-            corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), 1e-300)
+            # relative to Δu, or to the elastic gravity displacement when Δu is ~0 (RF ≤ 1)
+            corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), u_el_norm)
             if np.max(np.abs(du)) > s.blowup * u_el:
                 reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
                 break
@@ -315,6 +313,70 @@ class NewtonBackend(SolverBackend):
             mechanism=result.du,
             info={k: v for k, v in result.info.items() if k != "detail"},
         )
+
+
+def _residual_line_search(evaluate, du, d, free, z, res, ls_max, c, ref):
+    """Backtracking from the full step until ‖R‖ decreases by the Armijo fraction; the best
+    trial if none does."""
+    alpha, best = 1.0, None
+    for _ in range(ls_max + 1):
+        trial = du.copy()
+        trial[free] += alpha * d
+        try:
+            cand = evaluate(trial, z)
+        except NumericalFailure:
+            alpha *= 0.5
+            continue
+        r_new = np.linalg.norm(cand[3]) / ref
+        if best is None or r_new < best[0]:
+            best = (r_new, alpha, trial, cand)
+        if r_new <= (1 - c * alpha) * res:
+            break
+        alpha *= 0.5
+    return best
+
+
+def _slope_line_search(evaluate, du, d, free, z, R, ls_max, ref, eta=0.25):
+    """Line search on the incremental energy Π, convex for associated flow: its slope along
+    the step is g(α) = R(Δu + αδ)·δ, non-decreasing in α. The full step is taken when g(1) ≤ 0
+    or already small; otherwise regula falsi (Illinois) on g in [0, 1] until |g| ≤ η|g(0)|."""
+    g0 = float(R @ d)
+
+    def at(alpha):
+        trial = du.copy()
+        trial[free] += alpha * d
+        cand = evaluate(trial, z)
+        return float(cand[3] @ d), (np.linalg.norm(cand[3]) / ref, alpha, trial, cand)
+
+    try:
+        g1, best = at(1.0)
+    except NumericalFailure:
+        g1, best = np.inf, None
+    if g0 >= 0 or g1 <= eta * abs(g0):
+        return best if best is not None else None
+    a, ga, b, gb = 0.0, g0, 1.0, g1
+    side = 0
+    for _ in range(ls_max):
+        alpha = 0.5 * (a + b) if not np.isfinite(gb) else (a * gb - b * ga) / (gb - ga)
+        try:
+            g, cand = at(alpha)
+        except NumericalFailure:
+            b, gb = alpha, np.inf
+            continue
+        best = cand
+        if abs(g) <= eta * abs(g0):
+            break
+        if g < 0:
+            a, ga = alpha, g
+            if side == -1:
+                gb *= 0.5
+            side = -1
+        else:
+            b, gb = alpha, g
+            if side == 1:
+                ga *= 0.5
+            side = 1
+    return best
 
 
 @hookimpl

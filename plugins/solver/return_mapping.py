@@ -130,22 +130,27 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
         mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None] + 1e-30
         JT = J.transpose(0, 2, 1)
         step = -np.linalg.solve(JT @ J + mu * eye, np.einsum("gji,gj->gi", J, Phi[a])[..., None])[..., 0]
-        alpha = np.ones(a.size)
-        z_a = z[a]
+        # backtracking on ‖Φ‖, re-evaluating only the groups whose step is not yet accepted
+        alpha = 1.0
+        todo = np.arange(a.size)
+        z_new = z[a].copy()
         for _ in range(30):
-            z_try = z_a + alpha[:, None] * step
-            w = (z_try - s_tr[a] - np.einsum("gij,gj->gi", H[a], z_try)).reshape(a.size, p, k)
+            idx = a[todo]
+            z_try = z[idx] + alpha * step[todo]
+            w = (z_try - s_tr[idx] - np.einsum("gij,gj->gi", H[idx], z_try)).reshape(idx.size, p, k)
             P, dP_try = _projection(w, k_cone)
-            Phi_try = z_try - P.reshape(a.size, p * k)
+            Phi_try = z_try - P.reshape(idx.size, p * k)
             n_try = np.linalg.norm(Phi_try, axis=1)
-            ok = (n_try <= (1 - 1e-4 * alpha) * norm[a]) | (n_try <= tol * scale[a])
-            if np.all(ok):
+            # near the solution (and at round-off) the full semismooth-Newton step is taken
+            ok = (n_try <= (1 - 1e-4 * alpha) * norm[idx]) | (norm[idx] <= 1e-6 * scale[idx]) | (alpha < 1e-4)
+            acc = idx[ok]
+            z_new[todo[ok]] = z_try[ok]
+            Phi[acc], dP[acc], norm[acc] = Phi_try[ok], dP_try[ok], n_try[ok]
+            todo = todo[~ok]
+            if todo.size == 0:
                 break
-            alpha = np.where(ok, alpha, 0.5 * alpha)
-        z[a] = z_try
-        Phi[a] = Phi_try
-        dP[a] = dP_try
-        norm[a] = n_try
+            alpha *= 0.5
+        z[a] = z_new
     else:
         if np.any(norm > tol * scale * 1e3):
             worst = float(np.max(norm / scale))

@@ -1,0 +1,182 @@
+"""Return mapping onto the MC and DP cones: on the surface, normal flow, consistent tangent, apex,
+and the element-coupled return of the T6/3 element."""
+
+import numpy as np
+import pytest
+
+from pfemkit.assembly import LINEAR_MASS
+from pfemkit.elasticity import compliance
+from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
+from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
+from pfemkit_plugins.solver.return_mapping import return_map
+
+C, PHI, E, NU = 1.0e4, 30.0, 3.0e7, 0.3
+
+
+def make(law, psi):
+    if law == "mohr-coulomb":
+        return MohrCoulomb(MohrCoulombSettings(c=C, phi=PHI, psi=psi))
+    return DruckerPrager(DruckerPragerSettings(c=C, phi=PHI, psi=psi))
+
+
+def trial_stresses(ns, n=400, seed=0):
+    return np.random.default_rng(seed).normal(size=(n, ns)) * 3 * C
+
+
+def grad_yield(law, sigma, h=1e-3):
+    ones = np.ones(sigma.shape[0])
+    g = np.zeros_like(sigma)
+    for a in range(sigma.shape[1]):
+        d = np.zeros(sigma.shape[1])
+        d[a] = h
+        g[:, a] = (law.yield_function(sigma + d, ones, ones) - law.yield_function(sigma - d, ones, ones)) / (2 * h)
+    return g
+
+
+def potential_gradient(law, sigma):
+    """∇ of the plastic potential (the cone with ψ, resp. β, through σ)."""
+    Gy, h, Gf = law.return_cones(np.ones(sigma.shape[0]), np.ones(sigma.shape[0]))
+    s = h - np.einsum("nkj,nj->nk", Gf, sigma)
+    dev = s[:, 1:] / np.linalg.norm(s[:, 1:], axis=1)[:, None]
+    return np.einsum("nkj,nk->nj", Gf[:, 1:], -dev) + Gf[:, 0]
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [PHI, 0.0])
+def test_on_surface_with_normal_flow(name, psi):
+    law = make(name, psi)
+    ns = law.n_components
+    Dinv = compliance(E, NU, ns)
+    trial = trial_stresses(ns)
+    ones = np.ones(trial.shape[0])
+    sigma, _, lam = law.return_mapping(trial, Dinv, ones, ones)
+    f_trial = law.yield_function(trial, ones, ones)
+    f = law.yield_function(sigma, ones, ones)
+    assert np.all(f <= 1e-9 * C)
+    inside = f_trial <= 0
+    np.testing.assert_allclose(sigma[inside], trial[inside], rtol=1e-14, atol=1e-12 * C)
+    assert np.all(lam[inside] == 0) and np.all(lam[~inside] > 0)
+    np.testing.assert_allclose(f[~inside], 0.0, atol=1e-9 * C)
+    # plastic strain D⁻¹(σ_trial − σ) along the potential's gradient, off the apex
+    Gy, h, _ = law.return_cones(ones, ones)
+    s = h - np.einsum("nkj,nj->nk", Gy, sigma)
+    smooth = ~inside & (s[:, 0] > 1e-3 * C)
+    assert smooth.sum() > 50
+    ep = (trial - sigma)[smooth] @ Dinv.T
+    n = potential_gradient(law, sigma[smooth])
+    if psi == PHI:  # associated: the potential is the yield function
+        np.testing.assert_allclose(n, grad_yield(law, sigma[smooth]), atol=1e-6)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    along = np.einsum("ni,ni->n", ep, n)
+    assert np.all(along > 0)
+    np.testing.assert_allclose(ep - along[:, None] * n, 0.0, atol=1e-9 * np.abs(ep).max())
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [PHI, 0.0])
+def test_consistent_tangent_matches_finite_differences(name, psi):
+    law = make(name, psi)
+    ns = law.n_components
+    Dinv = compliance(E, NU, ns)
+    trial = trial_stresses(ns, seed=1)
+    ones = np.ones(trial.shape[0])
+    _, T, _ = law.return_mapping(trial, Dinv, ones, ones)
+    fd = {}
+    for step in (1e-2, 1e-3):  # Pa; two steps tell kinks (FD disagrees with itself) from smooth points
+        J = np.zeros_like(T)
+        for a in range(ns):
+            d = np.zeros(ns)
+            d[a] = step
+            sp = law.return_mapping(trial + d, Dinv, ones, ones)[0]
+            sm = law.return_mapping(trial - d, Dinv, ones, ones)[0]
+            J[:, :, a] = (sp - sm) / (2 * step)
+        fd[step] = J
+    smooth = np.abs(fd[1e-2] - fd[1e-3]).max(axis=(1, 2)) < 1e-6
+    assert smooth.sum() > 0.9 * trial.shape[0]
+    np.testing.assert_allclose(T[smooth], fd[1e-3][smooth], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [PHI, 0.0])
+def test_apex_return(name, psi):
+    law = make(name, psi)
+    ns = law.n_components
+    ones = np.ones(2)
+    if name == "mohr-coulomb":
+        apex = C / np.tan(np.radians(PHI)) * np.array([1.0, 1.0, 0.0])
+        trial = np.array([apex + [3 * C, 3 * C, 0.0], apex + [5 * C, 4 * C, 0.1 * C]])
+    else:
+        alpha, k, _ = law.parameters(1.0, 1.0)
+        apex = k / (3 * alpha) * np.array([1.0, 1.0, 0.0, 1.0])
+        trial = np.array([apex + [3 * C, 3 * C, 0.0, 3 * C], apex + [5 * C, 4 * C, 0.1 * C, 4 * C]])
+    sigma, T, lam = law.return_mapping(trial, compliance(E, NU, ns), ones, ones)
+    np.testing.assert_allclose(sigma, np.broadcast_to(apex, sigma.shape), atol=1e-9 * C)
+    np.testing.assert_allclose(T, 0.0, atol=1e-9)  # the apex does not move with the trial stress
+
+
+def _element_problem(name, psi, seed):
+    law = make(name, psi)
+    ns = law.n_components
+    D = np.linalg.inv(compliance(E, NU, ns))
+    m = 200
+    trial = trial_stresses(ns, n=3 * m, seed=seed)
+    ones = np.ones(3 * m)
+    Gy, h, Gf = law.return_cones(ones, ones)
+    k = h.shape[1]
+    args = (D, np.linalg.inv(LINEAR_MASS), Gy.reshape(m, 3, k, ns), h.reshape(m, 3, k), Gf.reshape(m, 3, k, ns))
+    return law, trial.reshape(m, 3, ns), args
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+def test_element_return_minimizes_the_element_energy(name):
+    """Associated: σ minimizes ½(σ−σ_tr)ᵀ(LINEAR_MASS ⊗ D⁻¹)(σ−σ_tr) over K³ (convex, so the
+    directional derivative towards any admissible σ' is ≥ 0), which node-wise returns do not."""
+    law, trial, args = _element_problem(name, PHI, seed=2)
+    D = args[0]
+    sigma, _, _, _ = return_map(trial, *args, S=C)
+    m, _, ns = trial.shape
+    ones = np.ones(3 * m)
+    assert np.all(law.yield_function(sigma.reshape(-1, ns), ones, ones) <= 1e-9 * C)
+    metric = np.kron(LINEAR_MASS, np.linalg.inv(D))
+    grad = np.einsum("ij,mj->mi", metric, (sigma - trial).reshape(m, -1))
+    rng = np.random.default_rng(3)
+    for _ in range(5):  # admissible σ': returns of random stresses
+        other = law.return_mapping(rng.normal(size=(3 * m, ns)) * 3 * C, np.linalg.inv(D), ones, ones)[0]
+        slope = np.einsum("mi,mi->m", grad, other.reshape(m, -1) - sigma.reshape(m, -1))
+        assert np.all(slope >= -1e-9 * np.abs(grad).max() * C)
+    node = law.return_mapping(trial.reshape(-1, ns), np.linalg.inv(D), ones, ones)[0].reshape(m, 3, ns)
+    assert np.abs(node - sigma).max() > 1e-2 * C  # the coupling matters
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [PHI, 0.0])
+def test_element_return_of_a_uniform_state_is_the_node_return(name, psi):
+    """Equal trial stresses at the 3 nodes: Σ_k L_jk = 3, so the coupled return is the node return."""
+    law, trial, args = _element_problem(name, psi, seed=4)
+    trial[:] = trial[:, :1]
+    sigma, T, _, _ = return_map(trial, *args, S=C, apex_flow=psi != PHI)
+    ns = trial.shape[2]
+    ones = np.ones(trial.size // ns)
+    node, Tn, _ = law.return_mapping(trial.reshape(-1, ns), compliance(E, NU, ns), ones, ones)
+    np.testing.assert_allclose(sigma.reshape(-1, ns), node, atol=1e-9 * C)
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [PHI, 0.0])
+def test_element_tangent_matches_finite_differences(name, psi):
+    law, trial, args = _element_problem(name, psi, seed=5)
+    m, _, ns = trial.shape
+    _, T, _, _ = return_map(trial, *args, S=C, apex_flow=psi != PHI)
+    fd = {}
+    for step in (1e-2, 1e-3):
+        J = np.zeros_like(T)
+        for a in range(3 * ns):
+            d = np.zeros(3 * ns)
+            d[a] = step
+            sp = return_map(trial + d.reshape(3, ns), *args, S=C, apex_flow=psi != PHI, tangent=False)[0]
+            sm = return_map(trial - d.reshape(3, ns), *args, S=C, apex_flow=psi != PHI, tangent=False)[0]
+            J[:, :, a] = (sp - sm).reshape(m, -1) / (2 * step)
+        fd[step] = J
+    smooth = np.abs(fd[1e-2] - fd[1e-3]).max(axis=(1, 2)) < 1e-6
+    assert smooth.sum() > 0.8 * m
+    np.testing.assert_allclose(T[smooth], fd[1e-3][smooth], atol=1e-6)
