@@ -39,11 +39,15 @@ def straight(tmp_path_factory):
     return out
 
 
-def test_resume_equals_uninterrupted(straight, tmp_path):
+def test_resume_equals_uninterrupted(straight, tmp_path, capsys):
     assert run_cli("--set", "time.t_end=1.0", "--out", str(tmp_path)) == 0
     state, _, _ = checkpoint.read(tmp_path)
     assert state.step == 2 and state.stop_reason == "t_end"
-    assert main(["run", "--resume", str(tmp_path), "--set", "time.t_end=2.0"]) == 0
+    # the scene file without the first run's --set: the checkpointed scene is used, with a warning
+    capsys.readouterr()
+    assert main(["run", str(CASE2), "--resume", str(tmp_path), "--set", "time.t_end=2.0"]) == 0
+    warning = capsys.readouterr().err
+    assert "[mesh]" in warning and "[reduction]" in warning and "[time]" not in warning
     assert_same_state(straight, tmp_path)
     a, b = read_history(straight / "history.csv"), read_history(tmp_path / "history.csv")
     assert a["step"] == b["step"] == [0, 1, 2, 3, 4]
@@ -87,3 +91,4 @@ def test_resume_without_checkpoint_is_a_scene_error(tmp_path):
     with pytest.raises(SceneError, match="no checkpoint.npz"):
         checkpoint.read(tmp_path)
     assert main(["run", "--resume", str(tmp_path)]) == 2
+    assert main(["run", "--resume", str(tmp_path), "--out", str(tmp_path / "elsewhere")]) == 2

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from .. import checkpoint
 from ..cli import add_scene_arguments, emit_json, progress
-from ..dynamics import run, setup, gravity_balance
+from ..dynamics import gravity_balance, run, setup
+from ..errors import SceneError
 from ..fields import nodal_average
 from ..history import History
 from ..history import read as read_history
@@ -79,8 +80,11 @@ def _bar(loop, state):
 def main(args) -> int:
     wall0 = time.perf_counter()
     if args.resume:
+        if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise SceneError("--out cannot be combined with --resume: the run continues in its own folder "
+                             f"({args.resume})", key="--out")
         loaded, state, frames = _resume_scene(args)
-        out = Path(args.out or args.resume)
+        out = Path(args.resume)
         loop = setup(loaded, mesh=state.mesh)
         resumed_from = state.step
         history = History(out / "history.csv", resume_step=state.step)
