@@ -25,6 +25,8 @@ import time
 
 import numpy as np
 import scipy.sparse as sp
+from typing import Literal
+
 from pydantic import Field
 
 from pfemkit.contracts import Increment, IncrementResult, MaterialLaw, PluginSettings, SolverBackend, Stability
@@ -41,8 +43,8 @@ class OsqpSettings(PluginSettings):
                          "FOS low by at most 1 − cos(π/n) (0.86 % for 24)")
     eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance (scaled units)")
     eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
-    eps_prim_inf: float = Field(1e-5, gt=0, description="OSQP primal-infeasibility tolerance")
-    eps_dual_inf: float = Field(1e-5, gt=0, description="OSQP dual-infeasibility (unbounded) tolerance")
+    eps_prim_inf: float = Field(1e-4, gt=0, description="OSQP primal-infeasibility tolerance")
+    eps_dual_inf: float = Field(1e-4, gt=0, description="OSQP dual-infeasibility (unbounded) tolerance")
     max_iter: int = Field(20000, ge=1, description="OSQP iteration limit")
     polish: bool = Field(True, description="OSQP solution polishing (active-set refinement)")
     rho: float = Field(0.1, gt=0, description="initial ADMM step size")
@@ -51,6 +53,12 @@ class OsqpSettings(PluginSettings):
     alpha: float = Field(1.6, gt=0, lt=2, description="ADMM relaxation")
     scaling: int = Field(10, ge=0, description="OSQP Ruiz equilibration passes")
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
+    stability: Literal["static", "limit"] = Field(
+        "static", description="how stability is judged for associated flow: 'static' = the static QP is feasible, "
+        "'limit' = the limit-analysis LP gives λ ≥ 1 (ADMM converges poorly on it: see docs/backends.md)")
+    stability_max_iter: int = Field(
+        4000, ge=1, description="iteration limit of a stability check; a static QP that has not converged by then "
+        "is taken as unstable (safe side)")
     warm_start: bool = Field(True, description="reuse the workspace and last answer when only bounds change")
     verbose: bool = False
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
@@ -112,11 +120,11 @@ class OsqpBackend(SolverBackend):
         reason = super().check_material(law)
         if reason:
             return reason
-        dims = [c.dim for c in law.cones(np.ones(1), np.ones(1))] if law.n_components == 3 else []
-        if law.n_components != 3 or any(k != 3 for k in dims):
-            cone = f"Q^{dims[0]}" if dims else f"a cone over {law.n_components} stress components"
+        dims = sorted({c.dim for c in law.cones(np.ones(1), np.ones(1))})
+        if law.n_components != 3 or dims != [3]:
+            cones = " and ".join(f"Q^{k}" for k in dims)
             return (f"backend 'osqp' replaces Q³ (Mohr–Coulomb) cones by polygons; material {law.name!r} "
-                    f"has {cone} (use backend 'clarabel' or 'cvxpy')")
+                    f"has {law.n_components} stress components and {cones} cones (use backend 'clarabel' or 'cvxpy')")
         return None
 
     def _osqp_settings(self) -> dict:
@@ -128,17 +136,20 @@ class OsqpBackend(SolverBackend):
             out["time_limit"] = s.time_limit
         return out
 
-    def _run(self, qp: QP, kind: str):
+    def _run(self, qp: QP, kind: str, max_iter: int | None = None):
         import osqp
 
+        max_iter = max_iter or self.settings.max_iter
         t0 = time.perf_counter()
         key = qp.key() if self.settings.warm_start else None
         if self._workspace is not None and key is not None and self._workspace[0] == key:
             solver = self._workspace[1]
             solver.update(q=qp.q, l=qp.l, u=qp.u)
+            solver.update_settings(max_iter=max_iter)
         else:
             solver = osqp.OSQP()
-            solver.setup(P=sp.triu(qp.P, format="csc"), q=qp.q, A=qp.A, l=qp.l, u=qp.u, **self._osqp_settings())
+            settings = dict(self._osqp_settings(), max_iter=max_iter)
+            solver.setup(P=sp.triu(qp.P, format="csc"), q=qp.q, A=qp.A, l=qp.l, u=qp.u, **settings)
             self._workspace = (key, solver) if key is not None else None
         setup = time.perf_counter() - t0
         t1 = time.perf_counter()
@@ -157,8 +168,7 @@ class OsqpBackend(SolverBackend):
         s = self.settings
         return NumericalFailure(
             f"osqp ended {status!r} after {info['osqp_iterations']} iterations on a {kind} problem "
-            f"({qp.A.shape[1]} variables, {qp.A.shape[0]} rows, n_sides {s.n_sides}, eps {s.eps_abs:g}/{s.eps_rel:g}, "
-            f"max_iter {s.max_iter}); tried: scaled stresses, unit-norm rows, OSQP equilibration"
+            f"({qp.A.shape[1]} variables, {qp.A.shape[0]} rows, n_sides {s.n_sides}, eps {s.eps_abs:g}/{s.eps_rel:g}); tried: scaled stresses, unit-norm rows, OSQP equilibration"
             + (", adaptive rho" if s.adaptive_rho else "")
         )
 
@@ -168,12 +178,18 @@ class OsqpBackend(SolverBackend):
         return QP(prog, problem, cones, self.settings.n_sides)
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None) -> IncrementResult:
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, checking=False) -> IncrementResult:
+        """One QP; `checking` (a stability check): non-convergence counts as unstable."""
         kind = "static" if problem.dt is None else "dynamic"
         qp = self._qp(problem, kind, sigma_frozen)
-        res, status, info = self._run(qp, kind)
+        res, status, info = self._run(qp, kind, self.settings.stability_max_iter if checking else None)
         iterations = info["osqp_iterations"]
         if status in _PRIMAL_INFEASIBLE:
+            return IncrementResult(status="unstable", iterations=iterations, info=info)
+        if checking and status == "maximum iterations reached":
+            # near collapse the admissible set is thin and ADMM stalls, as a displacement code
+            # stops converging: taken as failure, which errs on the safe side
+            info["detail"] = f"osqp did not converge in {iterations} iterations: taken as unstable"
             return IncrementResult(status="unstable", iterations=iterations, info=info)
         if status not in _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
             raise self._failure(status, info, kind, qp)
@@ -221,18 +237,27 @@ class OsqpBackend(SolverBackend):
         )
 
     def stability(self, problem: Increment) -> Stability:
-        if problem.law.associated:
+        s = self.settings
+        if problem.law.associated and s.stability == "limit":
             return self.load_multiplier(problem)
         self._reset_clock()
-        s = self.settings
-        result, history = solve_nonassociated(
-            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
-        )
+
+        def check(p, frozen):
+            return self._solve_associated(p, frozen, checking=True)
+
+        if problem.law.associated:
+            result, history = check(problem, None), []
+            default = "static problem feasible" if result.status == "solved" else "static problem infeasible"
+        else:
+            result, history = solve_nonassociated(
+                problem, check, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+            )
+            default = f"non-associated iteration converged in {len(history)} iterations"
         info = dict(result.info)
         info.update(self._clock)
-        detail = info.pop("detail", f"non-associated iteration converged in {len(history)} iterations")
+        detail = info.pop("detail", default)
         stable = result.status == "solved"
-        return Stability(stable, margin=None, solves=len(history), detail=detail, sigma=result.sigma,
+        return Stability(stable, margin=None, solves=max(len(history), 1), detail=detail, sigma=result.sigma,
                          mechanism=result.du if stable else None, info=info)
 
 
