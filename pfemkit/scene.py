@@ -72,16 +72,21 @@ class GeometrySection(Section):
             raise ValueError(str(exc)) from None
         return str(path)
 
+    @field_validator("polygon")
+    @classmethod
+    def _simple_polygon(cls, v):
+        if v is not None:
+            try:
+                normalize_polygon(v)
+            except ValueError as exc:
+                raise ValueError(f"polygon {exc}") from None
+        return v
+
     @model_validator(mode="after")
     def _one_source(self):
         given = [k for k in ("polygon", "slope", "profile") if getattr(self, k) is not None]
         if len(given) != 1:
             raise ValueError("give exactly one of 'polygon', 'slope' or 'profile'")
-        if self.polygon is not None:
-            try:
-                normalize_polygon(self.polygon)
-            except ValueError as exc:
-                raise ValueError(f"polygon {exc}") from None
         if (self.base_y is None) != (self.profile is None):
             raise ValueError("'base_y' goes with 'profile' (the base the ground profile is closed down to)")
         if self.profile is not None:

@@ -38,6 +38,7 @@ class FosResult:
     found: bool = True
     detail: str = ""
     associated: "FosResult | None" = None  # the associated counterpart's search, when run
+    sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
 
 
 def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
@@ -128,9 +129,10 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         wall = time.perf_counter() - t0
         if lo is None:
             detail = f"unstable down to RF = {hi:.4g}"
-            return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail)
+            return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail, sigma0=sigma0)
         detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"
-        return FosResult(math.inf, (lo, math.inf), solves, wall, trials, checks[lo], lo, False, detail)
+        return FosResult(math.inf, (lo, math.inf), solves, wall, trials, checks[lo], lo, False, detail,
+                         sigma0=sigma0)
 
     last_end, repeats = None, 0
 
@@ -165,4 +167,4 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         repeats = repeats + 1 if end_moved == last_end else 0
         last_end = end_moved
     wall = time.perf_counter() - t0
-    return FosResult(0.5 * (lo + hi), (lo, hi), solves, wall, trials, checks[lo], lo, True, "")
+    return FosResult(0.5 * (lo + hi), (lo, hi), solves, wall, trials, checks[lo], lo, True, "", sigma0=sigma0)

@@ -23,14 +23,20 @@ def add_arguments(p) -> None:
     p.add_argument("--no-files", action="store_true", help="write no mechanism files")
 
 
-def mechanism_fields(model, critical):
-    """Nodal mechanism displacement (normalized) and plastic-strain field at the last stable RF."""
+def mechanism_fields(model, result):
+    """Nodal mechanism displacement (normalized) and plastic-strain field at the last stable RF.
+
+    Associated laws: the collapse mechanism of limit analysis, all of whose strain is plastic.
+    Non-associated: the static increment from the gravity-balanced state to the last stable
+    reduction, less its elastic part D⁻¹(σ − σ₀).
+    """
+    critical = result.critical
     if critical is None or critical.mechanism is None:
         return None
     du = critical.mechanism
     dsigma = None
-    if not model.law.associated and critical.sigma is not None:
-        dsigma = None  # the static increment's elastic part is removed below
+    if result.sigma0 is not None and critical.sigma is not None:
+        dsigma = critical.sigma - result.sigma0
     eps_p = plastic_strain(model.ops, du, dsigma, model.compliance)
     eq = equivalent_strain(eps_p)
     scale = np.max(np.abs(du)) or 1.0
@@ -71,7 +77,7 @@ def main(args) -> int:
         stem = sc.name or (Path(args.scene).stem if args.scene else "default")
         out = Path(args.out or f"{stem}-fos")
         out.mkdir(parents=True, exist_ok=True)
-        fields = mechanism_fields(model, result.critical)
+        fields = mechanism_fields(model, result)
         if fields is not None:
             write_vtu(out / "mechanism.vtu", model.mesh, point_data=fields)
             rf = result.critical_rf
