@@ -88,3 +88,17 @@ def test_solver_must_be_installed_conic(name):
     with pytest.raises(SceneError) as err:
         model("cvxpy", [f'solver.solver="{name}"'])
     assert err.value.key == "solver.solver" and "CLARABEL" in str(err.value)
+
+
+def test_scs_through_cvxpy_agrees(pair):
+    # another solver behind the same problem: cvxpy's dual convention does not depend on it
+    if "SCS" not in __import__("cvxpy").installed_solvers():
+        pytest.skip("SCS not installed")
+    ref, _ = pair
+    scs = model("cvxpy", ASSOCIATED + ['solver.solver="SCS"'])
+    a = ref.backend.solve(ref.increment(1.5, 1.5))
+    b = scs.backend.solve(scs.increment(1.5, 1.5))
+    assert b.info["solver"] == "SCS" and b.status == "solved"
+    # SCS (first order, eps 1e-7 in its own scaling) is looser than the interior point
+    assert rel(b.sigma, a.sigma) < 1e-4
+    assert rel(b.du, a.du) < 1e-4
