@@ -60,7 +60,7 @@ class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
     du_tol: float = Field(1e-6, gt=0, lt=1, description="relative displacement correction ‖δ‖/‖Δu‖ to stop")
     max_iter: int = Field(60, ge=1, description="Newton iteration limit per increment")
-    ls_max: int = Field(12, ge=0, description="line search: largest number of step halvings")
+    ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
     line_search: Literal["auto", "energy", "residual"] = Field(
         "auto",
         description="'energy': stationarity of the (convex) incremental energy along the step, associated "
@@ -69,6 +69,10 @@ class NewtonSettings(PluginSettings):
     ls_c: float = Field(1e-4, ge=0, lt=1, description="line search: Armijo constant on ‖R‖")
     stall_max: int = Field(8, ge=1, description="consecutive iterations without residual decrease that mean failure")
     blowup: float = Field(1e3, gt=1, description="collapse when ‖Δu‖∞ exceeds this multiple of the elastic gravity displacement")
+    continuation: bool = Field(
+        True, description="if Newton fails in `solve`, retry by continuation in the strength factors from 1"
+    )
+    direct_max_iter: int = Field(20, ge=1, description="iteration limit of the direct attempt and of each continuation substep")
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
     )
@@ -184,7 +188,7 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None) -> IncrementResult:
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
@@ -221,7 +225,8 @@ class NewtonBackend(SolverBackend):
         status, reason = "unstable", ""
         it = 0
         factorizations = 0
-        for it in range(1, s.max_iter + 1):
+        max_iter = s.max_iter if max_iter is None else max_iter
+        for it in range(1, max_iter + 1):
             K = self._jacobian(st, T, mass_factor)
             try:
                 d = spla.splu(K).solve(-R)
@@ -257,7 +262,7 @@ class NewtonBackend(SolverBackend):
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
                 break
         else:
-            reason = f"no convergence in {s.max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+            reason = f"no convergence in {max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
         if status == "solved":
             reason = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
         info = {
@@ -273,13 +278,50 @@ class NewtonBackend(SolverBackend):
         return IncrementResult(status=status, sigma=sigma, du=du, iterations=it, info=info)
 
     def solve(self, problem: Increment) -> IncrementResult:
-        result = self._newton(problem)
+        s = self.settings
+        # with continuation as the fallback, a slow direct attempt is cut short
+        result = self._newton(problem, max_iter=min(s.max_iter, s.direct_max_iter) if s.continuation else None)
+        if result.status != "solved" and s.continuation:
+            result = self._continuation(problem, result)
         if result.status != "solved" and problem.dt is not None:
             raise NumericalFailure(
                 f"Newton did not converge on a dynamic increment: {result.info['detail']}; "
                 f"tried: line search (≤ {self.settings.ls_max} halvings), {self.settings.max_iter} iterations"
+                + (", continuation in the strength factors from 1" if self.settings.continuation else "")
             )
         return result
+
+    def _continuation(self, problem: Increment, failed: IncrementResult) -> IncrementResult:
+        """Homotopy in the strength factors, from 1 (where a gravity-balanced σ₀ is admissible)
+        to the increment's own, each solve starting from the previous Δu. Only the initial guess
+        of the last solve comes from the path: its answer is the increment's."""
+        start_c, start_f = np.minimum(problem.rfc, 1.0), np.minimum(problem.rff, 1.0)
+        t, step, du = 0.0, 0.25, None
+        total = failed.iterations
+        substeps = 0
+        while step >= 1.0 / 64:
+            t_try = min(1.0, t + step)
+            sub = replace(
+                problem,
+                rfc=start_c + t_try * (problem.rfc - start_c),
+                rff=start_f + t_try * (problem.rff - start_f),
+            )
+            r = self._newton(sub, du0=du, max_iter=min(self.settings.max_iter, self.settings.direct_max_iter))
+            total += r.iterations
+            substeps += 1
+            if r.status == "solved":
+                t, du = t_try, r.du
+                if t >= 1.0:
+                    r.iterations = total
+                    r.info.update(continuation_substeps=substeps, newton_iterations=total)
+                    r.info["detail"] += f" (after continuation in {substeps} strength substeps)"
+                    return r
+                step *= 1.5
+            else:
+                step *= 0.5
+        failed.info["detail"] += f"; continuation stalled at t = {t:.3f} of the strength path"
+        failed.iterations = total
+        return failed
 
     # ------------------------------------------------------------------ stability
     def _gravity_state(self, problem: Increment) -> np.ndarray | None:

@@ -118,46 +118,58 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     scale = np.maximum(1.0, np.linalg.norm(s_tr, axis=1))
     Phi, dP = residual(z)
     norm = np.linalg.norm(Phi, axis=1)
-    it = 0
-    for it in range(1, max_iter + 1):
-        active = norm > tol * scale
-        if not np.any(active):
-            it -= 1
-            break
-        a = np.flatnonzero(active)
-        dPb = _block_diag_batch(dP[a])
-        J = eye - dPb @ (eye - H[a])
-        mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None] + 1e-30
-        JT = J.transpose(0, 2, 1)
-        step = -np.linalg.solve(JT @ J + mu * eye, np.einsum("gji,gj->gi", J, Phi[a])[..., None])[..., 0]
-        # backtracking on ‖Φ‖, re-evaluating only the groups whose step is not yet accepted
-        alpha = 1.0
-        todo = np.arange(a.size)
-        z_new = z[a].copy()
-        for _ in range(30):
-            idx = a[todo]
-            z_try = z[idx] + alpha * step[todo]
-            w = (z_try - s_tr[idx] - np.einsum("gij,gj->gi", H[idx], z_try)).reshape(idx.size, p, k)
-            P, dP_try = _projection(w, k_cone)
-            Phi_try = z_try - P.reshape(idx.size, p * k)
-            n_try = np.linalg.norm(Phi_try, axis=1)
-            # near the solution (and at round-off) the full semismooth-Newton step is taken
-            ok = (n_try <= (1 - 1e-4 * alpha) * norm[idx]) | (norm[idx] <= 1e-6 * scale[idx]) | (alpha < 1e-4)
-            acc = idx[ok]
-            z_new[todo[ok]] = z_try[ok]
-            Phi[acc], dP[acc], norm[acc] = Phi_try[ok], dP_try[ok], n_try[ok]
-            todo = todo[~ok]
-            if todo.size == 0:
+    # a warm start can sit in the wrong piece of Φ and cycle: those groups restart from z = 0
+    attempts = [min(max_iter, 15), max_iter] if z0 is not None else [max_iter]
+    it_total = 0
+    for attempt, n_iter in enumerate(attempts):
+        if attempt:
+            bad = norm > tol * scale
+            if not np.any(bad):
                 break
-            alpha *= 0.5
-        z[a] = z_new
-    else:
-        if np.any(norm > tol * scale * 1e3):
-            worst = float(np.max(norm / scale))
-            raise NumericalFailure(
-                f"return mapping did not converge in {max_iter} semismooth-Newton iterations "
-                f"(worst scaled residual {worst:.2e}); tried: Levenberg–Marquardt term, backtracking"
-            )
+            z[bad] = 0.0
+            Phi, dP = residual(z)
+            norm = np.linalg.norm(Phi, axis=1)
+        it = 0
+        for it in range(1, n_iter + 1):
+            active = norm > tol * scale
+            if not np.any(active):
+                it -= 1
+                break
+            a = np.flatnonzero(active)
+            dPb = _block_diag_batch(dP[a])
+            J = eye - dPb @ (eye - H[a])
+            mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None] + 1e-30
+            JT = J.transpose(0, 2, 1)
+            step = -np.linalg.solve(JT @ J + mu * eye, np.einsum("gji,gj->gi", J, Phi[a])[..., None])[..., 0]
+            # backtracking on ‖Φ‖, re-evaluating only the groups whose step is not yet accepted
+            alpha = 1.0
+            todo = np.arange(a.size)
+            z_new = z[a].copy()
+            for _ in range(30):
+                idx = a[todo]
+                z_try = z[idx] + alpha * step[todo]
+                w = (z_try - s_tr[idx] - np.einsum("gij,gj->gi", H[idx], z_try)).reshape(idx.size, p, k)
+                P, dP_try = _projection(w, k_cone)
+                Phi_try = z_try - P.reshape(idx.size, p * k)
+                n_try = np.linalg.norm(Phi_try, axis=1)
+                # near the solution (and at round-off) the full semismooth-Newton step is taken
+                ok = (n_try <= (1 - 1e-4 * alpha) * norm[idx]) | (norm[idx] <= 1e-6 * scale[idx]) | (alpha < 1e-4)
+                acc = idx[ok]
+                z_new[todo[ok]] = z_try[ok]
+                Phi[acc], dP[acc], norm[acc] = Phi_try[ok], dP_try[ok], n_try[ok]
+                todo = todo[~ok]
+                if todo.size == 0:
+                    break
+                alpha *= 0.5
+            z[a] = z_new
+        it_total += it
+    it = it_total
+    if np.any(norm > tol * scale * 1e3):
+        worst = float(np.max(norm / scale))
+        raise NumericalFailure(
+            f"return mapping did not converge in {max_iter} semismooth-Newton iterations "
+            f"(worst scaled residual {worst:.2e}); tried: Levenberg–Marquardt term, backtracking, cold restart"
+        )
     sigma = S * (st.reshape(g, p * ns) - np.einsum("gij,gj->gi", A, z)).reshape(g, p, ns)
     T = None
     if tangent:
