@@ -1,6 +1,6 @@
 """Write the SYNTHETIC profiles of this example: initial.csv, observed.csv, slip_surface.csv.
 
-    python examples/ca_mengoni_synthetic/make_profiles.py [--out DIR]
+    python examples/ca_mengoni_synthetic/make_profiles.py [--out DIR] [--plot]
 
 NOT the Cà Mengoni survey (Berti et al. 2017; not public). A made-up cross-section in the manner
 of the seed's §4 (Figs. 8, 9): a 1 km section with a ~110 m high slope (mean ~20°, steepest
@@ -62,14 +62,30 @@ def profiles() -> dict[str, np.ndarray]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent))
-    out = Path(ap.parse_args().out)
+    ap.add_argument("--plot", action="store_true", help="also write DIR/profiles.png")
+    args = ap.parse_args()
+    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for name, xy in profiles().items():
+    curves = profiles()
+    for name, xy in curves.items():
         path = out / f"{name}.csv"
         with open(path, "w") as fh:
             fh.write("x,y\n")
             fh.writelines(f"{px:.2f},{py:.3f}\n" for px, py in xy)
         print(f"{path}: {len(xy)} points, x {xy[0, 0]:g}..{xy[-1, 0]:g} m, y {xy[:, 1].min():.1f}..{xy[:, 1].max():.1f} m")
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from pfemkit.profiles import plot_profiles
+
+        fig, ax = plt.subplots(figsize=(9, 3.2))
+        plot_profiles(ax, curves)
+        ax.set(xlabel="x (m)", ylabel="y (m)", title="SYNTHETIC Cà Mengoni-like section (not survey data)")
+        ax.set_aspect("equal")
+        fig.tight_layout()
+        fig.savefig(out / "profiles.png", dpi=120)
+        print(out / "profiles.png")
 
 
 if __name__ == "__main__":
