@@ -1,7 +1,7 @@
 """Cost of a real-size back-analysis on the SYNTHETIC Cà Mengoni-like section (seed §4).
 
     python benchmarks/real_case.py [--quick] [--out DIR] [--steps N] [--coarse-run RUN_DIR]
-                                   [--sweep-csv SWEEP.csv] [--backends clarabel,newton]
+                                   [--sweep-csv SWEEP.csv] [--backends clarabel,newton] [--rebuild]
 
 Scenes: `examples/ca_mengoni_synthetic/{static,dynamic}.toml` (~19,300 triangles at the seed's
 25 m²). Every measurement is one `pfemkit` subprocess, so its peak resident memory is its own
@@ -21,7 +21,10 @@ rewritten after each one, so an interrupted benchmark keeps what it finished):
    balance + steps × s/step at full size), on this machine with 2 workers and on a Dask
    cluster of k machines like this one (2 worker processes each), in waves of 2k runs.
 
-Writes DIR/real_case.csv (one row per measurement) and DIR/real_case.md (tables + estimate).
+Writes DIR/real_case.csv (one row per measurement), DIR/real_case.jsonl (the same rows as JSON)
+and DIR/real_case.md (tables + estimate). `--rebuild` only rewrites the CSV and Markdown from
+DIR/real_case.jsonl (e.g. after stopping the benchmark during its slowest stage); with
+--sweep-csv it also adds the estimate from the rows there.
 Not part of the test suite: without --quick about an hour on 2 shared cores.
 """
 
@@ -182,7 +185,7 @@ def write(out: Path, rows: list[dict], steps_per_run: tuple[float, str] | None, 
     if full and steps_per_run:
         n, why = steps_per_run
         md += ["## Estimate: the seed's Fig. 13/14 grid (121 runs, RFC x RFF = 1:2:0.1)", "",
-               f"Assumed steps per run: {n:g} ({why}). Per run = gravity balance + steps x s/step, "
+               f"Assumed steps per run: {n:.1f} ({why}; coarse-mesh steps taken for the full mesh). Per run = gravity balance + steps x s/step, "
                "as measured above (one job on the machine); runs of equal length in waves of the "
                "concurrent slots; a Dask machine is assumed like this one (2 worker processes). "
                "Two workers on 2 cores each get one core, so they run slower than the single measured job: "
@@ -198,6 +201,19 @@ def write(out: Path, rows: list[dict], steps_per_run: tuple[float, str] | None, 
     (out / "real_case.md").write_text("\n".join(md) + "\n")
 
 
+def grid_assumption(sweep_csv: str | None, stop: dict) -> tuple[tuple[float, str], float]:
+    """(assumed steps per grid run, why) and the 2-worker slow-down, from a coarse sweep or run."""
+    if not sweep_csv:
+        return (stop["steps"], f"steps to the stop of the coarse run at rfc 1.5, rff 2.0, t = {stop['t']:g} s"), 1.0
+    with open(sweep_csv, newline="") as fh:
+        pts = [r for r in csv.DictReader(fh) if r.get("status") == "done"]
+    steps = statistics.fmean(float(r["steps"]) for r in pts)
+    # s per step with 2 workers (the gravity balance counted as one step) over the same alone
+    swept = sum(float(r["wall_s"]) for r in pts) / sum(float(r["steps"]) + 1 for r in pts)
+    contention = max(1.0, swept / (stop["run_wall_s"] / (stop["steps"] + 1)))
+    return (steps, f"mean steps of the {len(pts)} points of {sweep_csv}"), contention
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarse size only (~900 triangles), a few minutes")
@@ -206,6 +222,7 @@ def main() -> None:
     ap.add_argument("--backends", default="clarabel,newton")
     ap.add_argument("--coarse-run", help="a finished run of dynamic.toml at mesh.max_area=800 (skips stage 3)")
     ap.add_argument("--sweep-csv", help="a finished sweep.csv: its mean steps are the assumed steps per run")
+    ap.add_argument("--rebuild", action="store_true", help="only rewrite the CSV/Markdown from DIR/real_case.jsonl")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -216,8 +233,22 @@ def main() -> None:
     def done(row: dict) -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
+        with open(out / "real_case.jsonl", "a") as fh:
+            fh.write(json.dumps(row) + "\n")
         write(out, rows, steps_per_run, contention)
 
+    if a.rebuild:
+        rows = [json.loads(ln) for ln in (out / "real_case.jsonl").read_text().splitlines() if ln.strip()]
+        stop = next((r for r in rows if r["stage"] == "coarse run to stop"), None)
+        if stop is None and a.coarse_run:
+            stop = coarse_stop_row(out, a.coarse_run)
+            rows.append(stop)
+        if stop is not None:
+            steps_per_run, contention = grid_assumption(a.sweep_csv, stop)
+        write(out, rows, steps_per_run, contention)
+        return
+    if (out / "real_case.jsonl").is_file():
+        (out / "real_case.jsonl").unlink()  # a fresh benchmark
     for psi in (PHI, 0.0):
         done(fos_row(COARSE, psi, out))
     if not a.quick:
@@ -227,16 +258,7 @@ def main() -> None:
             continue
         done(dynamic_row(size, backend, a.steps, out))
     stop = coarse_stop_row(out, a.coarse_run)
-    if a.sweep_csv:
-        with open(a.sweep_csv, newline="") as fh:
-            st = [float(r["steps"]) for r in csv.DictReader(fh) if r.get("status") == "done"]
-        steps_per_run = (statistics.fmean(st), f"mean steps of the {len(st)} points of {a.sweep_csv}")
-        with open(a.sweep_csv, newline="") as fh:  # s per step (gravity balance counted as one) with 2 workers
-            pts = [r for r in csv.DictReader(fh) if r.get("status") == "done"]
-        swept = sum(float(r["wall_s"]) for r in pts) / sum(float(r["steps"]) + 1 for r in pts)
-        contention = max(1.0, swept / (stop["run_wall_s"] / (stop["steps"] + 1)))
-    else:
-        steps_per_run = (stop["steps"], f"steps to the stop of the coarse run at rfc 1.5, rff 2.0, t = {stop['t']:g} s")
+    steps_per_run, contention = grid_assumption(a.sweep_csv, stop)
     done(stop)
     if not a.quick:
         done(fos_row(FULL, 0.0, out))

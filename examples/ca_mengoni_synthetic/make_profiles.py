@@ -3,8 +3,9 @@
     python examples/ca_mengoni_synthetic/make_profiles.py [--out DIR] [--plot]
 
 NOT the Cà Mengoni survey (Berti et al. 2017; not public). A made-up cross-section in the manner
-of the seed's §4 (Figs. 8, 9): a 1 km section with a ~110 m high slope (mean ~20°, steepest
-~26° in its middle), crest to the left, valley floor to the right, and a shallow slide on it.
+of the seed's §4 (Figs. 8, 9): a 1 km section with a ~120 m high slope (mean ~18°, 21° between
+x = 300 and 560 m, steepest ~28° at x = 420 m), crest to the left, valley floor to the right, and
+a shallow slide on it.
 Deterministic: smooth closed-form curves sampled every DX m, no random numbers.
 
 - initial:  a monotone cubic (PCHIP) through the control points CONTROL.
