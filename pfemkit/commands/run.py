@@ -121,12 +121,12 @@ def main(args) -> int:
     interrupted = warned = False
     try:
         for new, record in run(loop, state):
+            record["elapsed_s"] = time.perf_counter() - wall0
+            history.append(record)  # before the state: an interrupt in between repeats the row on resume
             state = new
             steps_here += 1
             for k in totals:
                 totals[k] += record[k]
-            record["elapsed_s"] = time.perf_counter() - wall0
-            history.append(record)
             if record["below_base"] and not warned:
                 warned = True
                 progress(f"warning: step {state.step}: {record['below_base']} particles below the fixed base "
