@@ -2,7 +2,7 @@
 
 The yield set becomes linear (`polygonal_cone`), so the static and dynamic increments
 are QPs and limit analysis an LP; the answer is on the safe side (smaller yield set,
-lower FOS, by at most 1 − cos(π/n)). Only materials whose cones are all Q³ qualify.
+lower FOS: FOS_n ≥ r·FOS, see `polygonal_cone`). Only materials whose cones are all Q³ qualify.
 
 Scaling is part of the method, not a detail: ADMM's stopping rules and step size ρ are
 absolute. Measured on a problem of this shape, unscaled OSQP stalled at its iteration
@@ -40,7 +40,8 @@ from .polygonal_cone import polygon_rows
 
 class OsqpSettings(PluginSettings):
     n_sides: int = Field(24, ge=3, description="sides of the polygon inscribed in each Mohr–Coulomb disc; "
-                         "FOS low by at most 1 − cos(π/n) (0.86 % for 24)")
+                         "FOS low by at most 1 − r, r = min(cos(π/n), tanφ'/tanφ) with sinφ' = cos(π/n) sinφ "
+                         "(1.1 % for 24 sides at φ = 30°)")
     eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance (scaled units)")
     eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
     eps_prim_inf: float = Field(1e-4, gt=0, description="OSQP primal-infeasibility tolerance")

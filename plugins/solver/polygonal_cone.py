@@ -8,8 +8,10 @@ answer can only grow), facet normals at αⱼ = 2π(j + ½)/n:
     cos αⱼ s₁ + sin αⱼ s₂ ≤ cos(π/n) s₀,   j = 0 … n−1.
 
 The polygon lies inside the disc, so a stress field admissible for it is admissible for
-the cone: the factor of safety comes out on the safe side, low by at most the radius
-ratio, 1 − cos(π/n) (0.86 % for n = 24). s₀ ≥ 0 follows from the facets (they sum to
+the cone: the factor of safety comes out on the safe side. It contains the disc of radius
+s₀ cos(π/n), i.e. Mohr–Coulomb with c cos(π/n) and sinφ' = cos(π/n) sinφ, which is at
+least as strong as the material reduced by 1/r, r = min(cos(π/n), tanφ'/tanφ); so
+r·FOS ≤ FOS_n ≤ FOS (r = 0.989 for n = 24, φ = 30°). s₀ ≥ 0 follows from the facets (they sum to
 0 ≤ n cos(π/n) s₀). Rows have unit 2-norm in scaled stresses, which an ADMM solver's
 step-size and stopping rules want.
 """
