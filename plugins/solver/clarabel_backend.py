@@ -39,6 +39,10 @@ class ClarabelSettings(PluginSettings):
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
+    dynamic_passes: int = Field(
+        0, ge=0, description="non-associated passes per dynamic step; 0 iterates to nonassociated_tol, "
+        "1 is the one-pass variant (σ̃ = stress at the start of the step)"
+    )
 
 
 _SOLVED = ("Solved", "AlmostSolved")
@@ -131,7 +135,10 @@ class ClarabelBackend(SolverBackend):
         if problem.law.associated:
             return self._solve_associated(problem)
         s = self.settings
-        result, _ = solve_nonassociated(problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson)
+        result, _ = solve_nonassociated(
+            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter,
+            s.nonassociated_anderson, s.dynamic_passes,
+        )
         return result
 
     # ------------------------------------------------------------------ stability

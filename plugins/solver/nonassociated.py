@@ -29,14 +29,22 @@ import numpy as np
 from pfemkit.contracts import Increment
 
 
-def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5):
+def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5,
+                        dynamic_passes: int = 0):
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
     A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first; if it leads to
     an infeasible substitute, the iteration restarts from the associated answer, whose
     first substitute is feasible by construction. Returns (result, history), history
     being the relative change of each iteration.
+
+    Dynamic increments are always feasible (inertia), so they start from σ̃ = σ₀, the stress
+    at the start of the step, and an iteration that has not met `tol` is not a failure.
+    `dynamic_passes > 0` caps their passes: 1 is the one-pass variant (σ̃ = σ₀) of the
+    formulation notes, first order in the stress change of a step.
     """
+    if problem.dt is not None and dynamic_passes > 0:
+        max_iter = dynamic_passes
     if problem.sigma_guess is not None:
         result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
         if result.status == "solved":
@@ -51,6 +59,8 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
     history: list[float] = []
     total_iterations = 0
     frozen = problem.sigma_guess
+    if frozen is None and problem.dt is not None:
+        frozen = problem.sigma0
     if frozen is None:
         first = solve_associated(problem, None)
         total_iterations += first.iterations
@@ -101,6 +111,11 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
         else:
             x, last_plain = F, None
     else:
+        if problem.dt is not None:
+            result.info["nonassociated_converged"] = False
+            result.iterations = total_iterations
+            result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
+            return result, history
         result = replace(result, status="unstable")
         result.info = dict(
             result.info,
