@@ -85,25 +85,18 @@ def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
     and the time until which its factors change (no velocity stop before it)."""
     red = loaded.scene.reduction
     name = loaded.scene.weakening.law
-    try:
-        plugin = loaded.plugin("weakening").instance()
-    except SceneError:
-        if name != "sudden":
-            raise
-        plugin = None  # built-in fallback while the plugin is not installed: the [reduction] factors
-    if plugin is not None and hasattr(plugin, "bind"):
+    plugin = loaded.plugin("weakening").instance()  # invalid keys are scene errors, "sudden" included
+    if hasattr(plugin, "bind"):
         plugin.bind(law)
 
     def factors(t: float, peeq: np.ndarray):
         n = peeq.shape[0]
-        if plugin is None:
-            return np.full(n, float(red.rfc)), np.full(n, float(red.rff))
         rfc, rff = plugin.factors(t, peeq, red.rfc, red.rff)
         return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
                 np.broadcast_to(np.asarray(rff, float), (n,)).copy())
 
-    hold = float(plugin.changes_until()) if plugin is not None and hasattr(plugin, "changes_until") else 0.0
-    return factors, name if plugin is not None else "sudden (built-in)", hold
+    hold = float(plugin.changes_until()) if hasattr(plugin, "changes_until") else 0.0
+    return factors, name, hold
 
 
 def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
