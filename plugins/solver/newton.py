@@ -271,7 +271,7 @@ class NewtonBackend(SolverBackend):
             "residual_history": history,
             "step_lengths": alphas,
             "local_max_iterations": local_its,
-            "plastic_nodes": int(np.count_nonzero(np.any(z.reshape(ops.n_stress_nodes, -1) != 0, axis=1))),
+            "plastic_nodes": int(np.count_nonzero(np.abs(z.reshape(ops.n_stress_nodes, -1)).max(axis=1) > 1e-12)),
             "solve_s": time.perf_counter() - t0,
             "detail": reason,
         }

@@ -1,0 +1,101 @@
+"""The Newton backend solves the conic backend's discrete problem: same σ and Δu to solver
+tolerance (elastic, plastic static, two dynamic steps, associated and ψ = 0), and the FOS
+by non-convergence agrees with clarabel's load-multiplier FOS."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import model_from
+from pfemkit.model import build_model
+from pfemkit.scene import load_scene
+from pfemkit.strength_reduction import factor_of_safety
+
+CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+COARSE = ["mesh.max_area=1.0"]
+# clarabel well below the comparison tolerance, so that the difference is Newton's own
+TIGHT = ["solver.tol_gap_abs=1e-10", "solver.tol_gap_rel=1e-10", "solver.tol_feas=1e-10",
+         "solver.nonassociated_tol=1e-6", "solver.nonassociated_max_iter=300"]
+TOL = 1e-5  # relative to the largest |σ| and |Δu|
+
+
+def pair(psi, law="mohr-coulomb", extra=()):
+    common = COARSE + [f"material.psi={psi}", f"material.law={law}", *extra]
+    conic = build_model(load_scene(CASE2, common + TIGHT))
+    newton = build_model(load_scene(CASE2, common + ["solver.backend=newton"]), mesh=conic.mesh)
+    return conic, newton
+
+
+def assert_same(rc, rn):
+    assert rc.status == rn.status == "solved"
+    np.testing.assert_allclose(rn.sigma, rc.sigma, rtol=0, atol=TOL * np.abs(rc.sigma).max())
+    np.testing.assert_allclose(rn.du, rc.du, rtol=0, atol=TOL * np.abs(rc.du).max())
+
+
+@pytest.mark.parametrize("law", ["mohr-coulomb", "drucker-prager"])
+def test_elastic_column(column_data, law):
+    column_data["material"]["law"] = law
+    column_data["solver"] = {"backend": "newton"}
+    model = model_from(column_data)
+    result = model.backend.solve(model.increment(1.0, 1.0))
+    assert result.status == "solved"
+    rho, g, h, nu = 2000.0, 9.81, 10.0, 0.3
+    y = model.mesh.stress_node_coordinates()[:, 1]
+    sy = -rho * g * (h - y)
+    scale = rho * g * h
+    np.testing.assert_allclose(result.sigma[:, 1], sy, rtol=0, atol=1e-6 * scale)
+    np.testing.assert_allclose(result.sigma[:, 0], nu / (1 - nu) * sy, rtol=0, atol=1e-6 * scale)
+    np.testing.assert_allclose(result.sigma[:, 2], 0.0, atol=1e-6 * scale)
+
+
+def test_elastic_equals_clarabel():
+    conic, newton = pair(30.0, extra=["material.c=1e9"])
+    rc = conic.backend.solve(conic.increment(1.0, 1.0))
+    rn = newton.backend.solve(newton.increment(1.0, 1.0))
+    assert rn.info["newton_iterations"] <= 2
+    np.testing.assert_allclose(rn.sigma, rc.sigma, rtol=0, atol=1e-8 * np.abs(rc.sigma).max())
+    np.testing.assert_allclose(rn.du, rc.du, rtol=0, atol=1e-8 * np.abs(rc.du).max())
+
+
+@pytest.mark.parametrize("law", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [30.0, 0.0])
+def test_plastic_static_equals_clarabel(law, psi):
+    conic, newton = pair(psi, law)
+    rc = conic.backend.solve(conic.increment(1.8, 1.8))
+    rn = newton.backend.solve(newton.increment(1.8, 1.8))
+    assert rn.info["plastic_nodes"] > 0.2 * newton.n_stress_nodes
+    assert_same(rc, rn)
+    # the node-by-node return solves another (stress-node-lumped) problem
+    lumped = build_model(load_scene(CASE2, COARSE + [f"material.psi={psi}", f"material.law={law}",
+                                                     "solver.backend=newton", "solver.local=node"]),
+                         mesh=conic.mesh)
+    rl = lumped.backend.solve(lumped.increment(1.8, 1.8))
+    assert np.abs(rl.sigma - rc.sigma).max() > 100 * TOL * np.abs(rc.sigma).max()
+
+
+@pytest.mark.parametrize("psi", [30.0, 0.0])
+def test_two_dynamic_steps_equal_clarabel(psi):
+    conic, newton = pair(psi)
+    rf, dt = 2.3, 0.5  # above the FOS (about 2.0): the slope moves
+    gravity = conic.backend.solve(conic.increment(1.0, 1.0))
+    sigma, v = gravity.sigma, np.zeros(conic.ops.f.size)
+    for _ in range(2):  # both start each step from clarabel's state
+        rc = conic.backend.solve(conic.increment(rf, rf, sigma0=sigma, dt=dt, v0=v))
+        rn = newton.backend.solve(newton.increment(rf, rf, sigma0=sigma, dt=dt, v0=v))
+        # clarabel's ψ = 0 substitute cone is clipped at the apex and can leave K there (then the
+        # two differ by design): check that this comparison is not such a case
+        ones = np.ones(conic.n_stress_nodes)
+        assert np.all(conic.law.yield_function(rc.sigma, rf * ones, rf * ones) <= 1e-4 * 5e3)
+        assert_same(rc, rn)
+        sigma, v = rc.sigma, rc.du / dt
+    assert np.abs(v).max() > 1e-3  # the slope moves: plastic flow, not an elastic step
+
+
+def test_fos_equals_clarabel():
+    conic, newton = pair(30.0)
+    fc = factor_of_safety(conic)
+    fn = factor_of_safety(newton)
+    assert fc.found and fn.found
+    assert abs(fn.fos - fc.fos) <= 0.02 * fc.fos
+    assert all("converged" in t["detail"] for t in fn.trials if t["stable"])
