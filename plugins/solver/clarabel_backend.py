@@ -9,6 +9,7 @@ to collapse where an infeasibility certificate is least reliable.
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Literal
 
@@ -45,6 +46,25 @@ class ClarabelSettings(PluginSettings):
     )
 
 
+class _Reuse:
+    """One Clarabel solver kept across a non-associated iteration, whose substitutes differ in b only."""
+
+    def __init__(self):
+        self.solver = None
+        self._key = None
+
+    @staticmethod
+    def _signature(prog):
+        return (prog.A.shape, prog.P.nnz, prog.A.indptr.tobytes(), prog.A.indices.tobytes(), prog.A.data.tobytes(),
+                prog.P.data.tobytes(), prog.q.tobytes())
+
+    def matches(self, prog) -> bool:
+        return self.solver is not None and self._key == self._signature(prog) and self.solver.is_data_update_allowed()
+
+    def keep(self, solver, prog) -> None:
+        self.solver, self._key = solver, self._signature(prog)
+
+
 _SOLVED = ("Solved", "AlmostSolved")
 _INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
 
@@ -79,25 +99,34 @@ class ClarabelBackend(SolverBackend):
             st.static_regularization_constant = 1e-7
         return st
 
-    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False):
+    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: "_Reuse | None" = None):
         import clarabel
 
-        cones = [clarabel.ZeroConeT(prog.n_eq)]
-        # consecutive cones of one size are merged into the list as they come
-        cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
         t0 = time.perf_counter()
-        solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, self._settings(relaxed))
+        if reuse is not None and not relaxed and reuse.matches(prog):
+            # only b moved (a non-associated substitute): keep the factorization's symbolic setup
+            solver = reuse.solver
+            solver.update(b=prog.b)
+        else:
+            cones = [clarabel.ZeroConeT(prog.n_eq)]
+            cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
+            settings = self._settings(relaxed)
+            if reuse is not None:
+                settings.presolve_enable = False  # data updates need the unreduced problem
+            solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, settings)
+            if reuse is not None and not relaxed:
+                reuse.keep(solver, prog)
         sol = solver.solve()
         wall = time.perf_counter() - t0
         return sol, _status_name(sol.status), wall
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None) -> IncrementResult:
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, reuse: "_Reuse | None" = None) -> IncrementResult:
         law = problem.law
         cones = law.cones(problem.rfc, problem.rff, sigma_frozen)
         kind = "static" if problem.dt is None else "dynamic"
         prog = conic_program.build(problem, cones, kind)
-        sol, status, wall = self._run(prog)
+        sol, status, wall = self._run(prog, reuse=reuse)
         info = {"clarabel_status": status, "solve_s": wall}
         tried = [f"{status} at tolerance {self.settings.tol_gap_rel:g}"]
         if status not in _SOLVED + _INFEASIBLE:
@@ -136,7 +165,7 @@ class ClarabelBackend(SolverBackend):
             return self._solve_associated(problem)
         s = self.settings
         result, _ = solve_nonassociated(
-            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter,
+            problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol, s.nonassociated_max_iter,
             s.nonassociated_anderson, s.dynamic_passes,
         )
         return result
@@ -173,7 +202,7 @@ class ClarabelBackend(SolverBackend):
             return self.load_multiplier(problem)
         s = self.settings
         result, history = solve_nonassociated(
-            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+            problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
         )
         info = dict(result.info)
         detail = info.pop("detail", f"non-associated iteration converged in {len(history)} iterations")
