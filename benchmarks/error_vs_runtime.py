@@ -173,15 +173,46 @@ def guarded(fn, *a) -> dict:
 
 
 def richardson(areas: list[float], values: list[float]) -> tuple[float, str]:
-    """FOS* from the three finest meshes (h = √area, constant ratio); text saying how."""
+    """FOS* from the three finest meshes (h = √area, constant ratio); text saying how.
+
+    The observed order p = ln(d1/d2)/ln r is used when it is plausible (0.5 ≤ p ≤ 4); otherwise
+    (not yet asymptotic, or differences of mixed sign) first order is assumed from the two
+    finest: FOS* = F3 + (F3 − F2)/(r − 1)."""
     (a1, f1), (a2, f2), (a3, f3) = sorted(zip(areas, values), reverse=True)[-3:]
     r = math.sqrt(a1 / a2)
     d1, d2 = f1 - f2, f2 - f3
-    if d1 * d2 <= 0 or abs(r - math.sqrt(a2 / a3)) > 1e-6 * r:
-        return f3, f"finest mesh value (Richardson not applicable: differences {d1:.4g}, {d2:.4g})"
-    p = math.log(d1 / d2) / math.log(r)
-    est = f3 + (f3 - f2) / (r**p - 1)
-    return est, f"Richardson from max_area {a1:g}, {a2:g}, {a3:g}: FOS {f1:.4f}, {f2:.4f}, {f3:.4f}, order p = {p:.2f}"
+    p = math.log(d1 / d2) / math.log(r) if d1 * d2 > 0 else float("nan")
+    head = f"max_area {a1:g}, {a2:g}, {a3:g}: FOS {f1:.4f}, {f2:.4f}, {f3:.4f}"
+    if 0.5 <= p <= 4:
+        return f3 + (f3 - f2) / (r**p - 1), f"Richardson from {head}, observed order p = {p:.2f}"
+    return f3 + (f3 - f2) / (r - 1), f"Richardson from {head}, observed order {p:.2f} not plausible: p = 1 assumed"
+
+
+def score(rows: list[dict], backends: list[str]) -> None:
+    """Errors of the FOS rows against the Richardson estimate of the first backend with 3 mesh rows."""
+    ref_rows = [r for r in rows if r["case"] == "case1_fos" and r.get("ladder") == "mesh"
+                and r.get("value") not in (None, "")]
+    ref_backend = next((b for b in backends if len([r for r in ref_rows if r["backend"] == b]) >= 3), None)
+    if not ref_backend:
+        return
+    pts = [(float(r["max_area"]), float(r["value"])) for r in ref_rows if r["backend"] == ref_backend]
+    fos_star, how = richardson(*zip(*pts))
+    how = f"{ref_backend}: {how}; FOS* = {fos_star:.4f}"
+    for r in rows:
+        if r["case"] == "case1_fos" and r.get("value") not in (None, ""):
+            r["error"] = abs(float(r["value"]) - fos_star)
+            r["reference"] = how
+    print(f"case1_fos reference: {how}", flush=True)
+
+
+def write(rows: list[dict], out: Path) -> None:
+    with open(out / "error_vs_runtime.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS + ["ladder"], extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in FIELDS + ["ladder"]})
+    plot(rows, out / "error_vs_runtime.png")
+    print(f"wrote {out / 'error_vs_runtime.csv'} and {out / 'error_vs_runtime.png'}", flush=True)
 
 
 # --------------------------------------------------------------------------- driver
@@ -221,17 +252,27 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default=",".join(BACKENDS))
     ap.add_argument("--budget", type=float, default=None, help="stop a ladder after a point slower than this (s)")
     ap.add_argument("--fos-tol", type=float, default=0.005, help="strength_reduction.tolerance")
+    ap.add_argument("--rescore", metavar="CSV", help="recompute the FOS reference and errors of an earlier CSV "
+                    "and redraw the plot (no solves)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.rescore:
+        rows = list(csv.DictReader(open(args.rescore)))
+        for r in rows:
+            for k in ("error", "wall_s"):
+                r[k] = float(r[k]) if r.get(k) not in (None, "") else None
+        score(rows, args.backends.split(","))
+        write(rows, out)
+        return 0
     if args.quick:
         col_areas, col_tol_area, fos_areas, sides, sides_area = [1.0, 0.25, 0.0625], 0.25, [4.0, 2.0, 1.0], [8, 48], 4.0
         budget = args.budget or 10.0
         tol_ladder = slice(1, 3)
     else:
         col_areas, col_tol_area = [1.0, 0.25, 0.0625, 0.015625, 0.00390625], 0.0625
-        fos_areas, sides, sides_area = [2.0, 1.0, 0.5, 0.25, 0.125], [8, 16, 24, 48, 96], 1.0
-        budget = args.budget or 150.0
+        fos_areas, sides, sides_area = [2.0, 1.0, 0.5, 0.25], [8, 24, 96], 2.0
+        budget = args.budget or 100.0
         tol_ladder = slice(0, 4)
     backends = [b for b in args.backends.split(",") if b]
     rows: list[dict] = []
@@ -271,31 +312,13 @@ def main(argv=None) -> int:
                 add(be, "case1_fos", "n_sides", {"max_area": sides_area, "n_sides": n},
                     guarded(fos_point, be, sides_area, n, args.fos_tol))
 
-    # reference FOS: Richardson from the reference backend's three finest meshes
-    ref_rows = [r for r in rows if r["case"] == "case1_fos" and r["ladder"] == "mesh" and r.get("value") is not None]
-    ref_backend = next((b for b in backends if len([r for r in ref_rows if r["backend"] == b]) >= 3), None)
-    if ref_backend:
-        pts = [(r["max_area"], r["value"]) for r in ref_rows if r["backend"] == ref_backend]
-        fos_star, how = richardson(*zip(*pts))
-        how = f"{ref_backend}: {how}; FOS* = {fos_star:.4f}"
-        for r in rows:
-            if r["case"] == "case1_fos" and r.get("value") is not None:
-                r["error"] = abs(r["value"] - fos_star)
-                r["reference"] = how
-        print(f"case1_fos reference: {how}", flush=True)
+    score(rows, backends)
     for r in rows:
         if r["case"] == "column":
             r["reference"] = "closed form"
         if r["case"] == "case2_static":
             r["reference"] = ref2_how
-
-    with open(out / "error_vs_runtime.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS + ["ladder"], extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in FIELDS + ["ladder"]})
-    plot(rows, out / "error_vs_runtime.png")
-    print(f"wrote {out / 'error_vs_runtime.csv'} and {out / 'error_vs_runtime.png'}", flush=True)
+    write(rows, out)
     return 0
 
 

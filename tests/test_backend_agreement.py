@@ -13,7 +13,8 @@ must agree to the same 1e-5. Dynamic steps carry σ from step to step, so the al
 1e-5 per step, and Δu is measured against the largest |Δu| of the steps.
 
 osqp solves a different problem (inscribed 24-gons, ADMM at 1e-4), with the n-gon bound
-δ = 1 − cos(π/n) (0.86 % for n = 24) on the yield set. Its associated static stresses
+δ = 1 − r, r = min(cos(π/n), tan φ'/tan φ), sin φ' = cos(π/n) sin φ (the polygon contains that
+Mohr–Coulomb disc with c cos(π/n); 1.15 % for n = 24, φ = 30°) on strength and FOS. Its associated static stresses
 and displacements lie within 2δ of the reference (the factor 2: a stress that cannot reach
 the disc is carried by a neighbour) and its FOS in [FOS·(1 − δ) − tol, FOS + tol]. In the
 non-associated and dynamic problems its stresses differ by more than 2δ (measured 2.8 % and
@@ -52,8 +53,13 @@ FINER_OSQP = ["solver.n_sides=96", "solver.eps_abs=1e-6", "solver.eps_rel=1e-6"]
 CONIC_TOL = 1e-5
 
 
-def ngon_bound(n_sides: int = 24) -> float:
-    return 1.0 - math.cos(math.pi / n_sides)
+def ngon_bound(n: int = 24, phi_deg: float = 30.0) -> float:
+    """1 − r: the polygon contains the Mohr–Coulomb disc with c cos(π/n) and sin φ' = cos(π/n) sin φ,
+    so strength and FOS are low by at most 1 − r, r = min(cos(π/n), tan φ'/tan φ) (docs/backends.md)."""
+    k = math.cos(math.pi / n)
+    phi = math.radians(phi_deg)
+    r = k if phi_deg == 0 else min(k, math.tan(math.asin(k * math.sin(phi))) / math.tan(phi))
+    return 1.0 - r
 
 
 def require(backend: str) -> None:
