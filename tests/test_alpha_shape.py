@@ -46,17 +46,25 @@ def test_circumradius_of_known_triangles():
 
 
 @pytest.mark.parametrize("polygon,size", [(SQUARE, 0.01), (SLOPE, 0.5)])
-@pytest.mark.parametrize("refine", [True, False])
-def test_unchanged_mesh_keeps_domain_and_every_particle(polygon, size, refine):
+@pytest.mark.parametrize("refine,coarsen", [(True, False), (False, False), (True, True)])
+def test_unchanged_mesh_keeps_domain_and_every_particle(polygon, size, refine, coarsen):
     old = triangulate_polygon(polygon, size)
     x = particles(old)
-    result = remesher(refine=refine).remesh(x, old, size, default_fixed_dofs(old))
+    fixed = default_fixed_dofs(old)
+    result = remesher(refine=refine, coarsen=coarsen).remesh(x, old, size, fixed)
     assert result.detached.size == 0
     assert abs(result.mesh.area() - old.area()) <= 1e-9 * old.area()
     check_valid(result.mesh, x)
     used = np.zeros(result.mesh.n_corners, dtype=bool)
     used[result.mesh.corner_triangles] = True
-    assert used.all()
+    # the only unused particles are the coarsened ones, all interior and free
+    dropped = result.info["dropped"]
+    assert np.array_equal(np.flatnonzero(~used[: len(x)]), dropped)
+    np.testing.assert_array_equal(result.info["kept"], np.flatnonzero(used[: len(x)]))
+    assert not np.isin(dropped, boundary_edges(old.corner_triangles)).any()
+    assert not fixed.reshape(-1, 2)[dropped].any()
+    if not coarsen:
+        assert used.all()
     if not refine:
         assert result.mesh.n_corners == len(x)
 
@@ -72,7 +80,8 @@ def test_far_particle_is_detached_and_compact_drops_it():
     # its neighbours on the straight top edge close the gap it leaves
     assert abs(result.mesh.area() - 1.0) <= 1e-9
     slim, index = compact(result.mesh)
-    assert slim.n_corners == result.mesh.n_corners - 1
+    # compact also drops the coarsened particles (unused, but not detached)
+    assert slim.n_corners == result.mesh.n_corners - 1 - result.info["coarsened"]
     assert top not in index
     np.testing.assert_array_equal(slim.nodes, result.mesh.nodes[index])
     assert abs(slim.area() - result.mesh.area()) < 1e-12

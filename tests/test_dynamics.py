@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from pfemkit import dynamics
 from pfemkit.errors import SceneError
@@ -74,11 +75,19 @@ def test_remeshing_keeps_particles_and_state_consistent():
         assert s.sigma.shape[0] == s.peeq.shape[0] == 3 * s.mesh.n_triangles
         assert rec["n_triangles"] == s.mesh.n_triangles
         assert rec["detached"] == 0 and rec["below_base"] == 0
-        # particles are kept (first corners), moved by their own displacement increment
+        # particles are kept (first corners, in order), moved by their own displacement
+        # increment, so their reference position x - u is unchanged; the remesher's
+        # coarsening drops some interior ones (their state is mapped), never fixed ones
         k = prev.mesh.n_corners
-        assert s.mesh.n_corners >= k
-        np.testing.assert_allclose(s.mesh.nodes[:k] - prev.mesh.nodes[:k],
-                                   s.displacement[:k] - prev.displacement[:k], atol=1e-12)
+        ref_prev = prev.mesh.nodes[:k] - prev.displacement[:k]
+        ref = s.particles - s.displacement[: s.mesh.n_corners]
+        dist, j = cKDTree(ref_prev).query(ref)
+        carried = dist <= 1e-12
+        n_kept = int(carried.sum())
+        np.testing.assert_array_equal(carried, np.arange(ref.shape[0]) < n_kept)
+        assert np.all(np.diff(j[:n_kept]) > 0) and n_kept >= 0.8 * k
+        pinned = np.flatnonzero(dynamics.fixed_dofs(prev.mesh, prev.bounds)[: 2 * k].reshape(-1, 2).any(axis=1))
+        assert np.isin(pinned, j[:n_kept]).all()
         assert np.all(s.peeq >= 0)
         prev = s
     assert mean_velocity(steps[-1][0]) > 0

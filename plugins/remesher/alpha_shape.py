@@ -143,6 +143,102 @@ def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     return Mesh(nodes=mesh.nodes[index], triangles=renumber[mesh.triangles], n_corners=n_corners), index
 
 
+def coarsened(x: np.ndarray, candidates: np.ndarray, movable: np.ndarray, distance: float) -> np.ndarray:
+    """Particles to drop (sorted indices) so that no `movable` one of `candidates` is within
+    `distance` of another remaining candidate.
+
+    Rounds over all close pairs at once: a movable particle goes when it has the highest
+    index among the movable particles it is close to (so of two close movable particles one
+    stays, and Steiner points of earlier remeshes, numbered after the original particles, go
+    first); a movable particle close only to fixed ones (boundary, base) goes as well. Pairs
+    of a dropped particle disappear and the next round sees the rest. Deterministic.
+    """
+    from scipy.spatial import cKDTree
+
+    candidates = np.asarray(candidates, dtype=np.int64)
+    if not distance > 0 or candidates.size < 2:
+        return np.zeros(0, dtype=np.int64)
+    pairs = cKDTree(x[candidates]).query_pairs(distance, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.zeros(0, dtype=np.int64)
+    i, j = candidates[pairs.min(axis=1)], candidates[pairs.max(axis=1)]  # i < j
+    gone = np.zeros(x.shape[0], dtype=bool)
+    while True:
+        live = ~gone[i] & ~gone[j] & (movable[i] | movable[j])
+        i, j = i[live], j[live]
+        if i.size == 0:
+            return np.flatnonzero(gone)
+        beaten = np.zeros(x.shape[0], dtype=bool)
+        beaten[i[movable[i] & movable[j]]] = True  # a movable partner with a higher index
+        drop = np.zeros(x.shape[0], dtype=bool)
+        drop[i[movable[i]]] = True
+        drop[j[movable[j]]] = True
+        gone |= drop & ~beaten
+
+
+def encroaching(x: np.ndarray, segments: np.ndarray, movable: np.ndarray, min_angle: float) -> np.ndarray:
+    """`movable` particles (sorted indices) inside the diametral circle of a boundary segment
+    that make a triangle with an angle below `min_angle` (degrees) with it.
+
+    Triangle may not split a boundary segment (`YY`), so it cannot repair such a triangle:
+    the particle would stay as a sliver's apex (the minimum angle fell below 15 degrees in
+    synthetic remesh cycles) and a sliver fails the alpha test at the next remesh (body mass
+    lost). Dropping the particle lets Triangle place a point of its own there.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = np.flatnonzero(movable)
+    if pts.size == 0 or len(segments) == 0:
+        return np.zeros(0, dtype=np.int64)
+    a, b = x[segments[:, 0]], x[segments[:, 1]]
+    length = np.linalg.norm(b - a, axis=1)
+    pairs = cKDTree(0.5 * (a + b)).sparse_distance_matrix(
+        cKDTree(x[pts]), 0.5 * float(length.max()), output_type="ndarray")
+    seg, p = pairs["i"], pts[pairs["j"]]
+    inside = pairs["v"] < 0.5 * length[seg]
+    seg, p = seg[inside], p[inside]
+    d = b[seg] - a[seg]
+    w = x[p] - a[seg]
+    t = np.einsum("ij,ij->i", w, d) / length[seg] ** 2  # in (0, 1) inside the circle
+    height = np.abs(d[:, 0] * w[:, 1] - d[:, 1] * w[:, 0]) / length[seg]
+    base = np.minimum(t, 1.0 - t) * length[seg]
+    small = height < np.tan(np.radians(min_angle)) * base
+    return np.unique(p[small])
+
+
+def element_spacing(element_size: float) -> float:
+    """Edge (m) of the equilateral triangle of area `element_size` (m²): sqrt(4 A / sqrt(3))."""
+    return float(np.sqrt(4.0 * element_size / np.sqrt(3.0))) if element_size > 0 else 0.0
+
+
+def split_segments(v: np.ndarray, segments: np.ndarray, max_length: float):
+    """Split segments longer than `max_length` into equal pieces no longer than 2/3 of it.
+
+    Returns the new points (k, 2), numbered after the `v` ones, and the segments with the
+    long ones replaced by their pieces. With `YY` Triangle cannot split a segment itself:
+    a boundary that stretches (the crest of a slide) keeps its few particles, its elements
+    grow long and flat, and they fail the alpha test (mass lost) or stay as slivers. A point
+    on a straight segment changes neither the domain nor its area.
+    """
+    a, b = v[segments[:, 0]], v[segments[:, 1]]
+    length = np.linalg.norm(b - a, axis=1)
+    long_ = length > max_length if max_length > 0 else np.zeros(len(segments), dtype=bool)
+    if not long_.any():
+        return np.zeros((0, 2)), segments
+    pieces = np.ceil(length[long_] / (max_length * 2.0 / 3.0)).astype(np.int64)  # >= 2
+    m = pieces - 1  # new points per split segment
+    seg = np.repeat(np.arange(m.size), m)
+    start = np.cumsum(m) - m
+    j = np.arange(int(m.sum())) - np.repeat(start, m) + 1  # 1..m within its segment
+    a, b = a[long_], b[long_]
+    points = a[seg] + (b - a)[seg] * (j / pieces[seg])[:, None]
+    ids = v.shape[0] + np.arange(points.shape[0])
+    ends = segments[long_]
+    prev = np.where(j == 1, ends[seg, 0], ids - 1)
+    chain = np.vstack([np.column_stack([prev, ids]), np.column_stack([ids[start + m - 1], ends[:, 1]])])
+    return points, np.vstack([segments[~long_], chain])
+
+
 class AlphaShapeSettings(PluginSettings):
     alpha: float = Field(
         1.3, ge=1.0, le=3.0, description="circumradius threshold as a multiple of the characteristic spacing h, 1"
@@ -162,6 +258,33 @@ class AlphaShapeSettings(PluginSettings):
         False,
         description="keep alpha-shape triangles outside the previous deformed domain (free surfaces in contact "
         "merge, but re-entrant corners sharper than ~100 degrees fill up)",
+    )
+    alpha_body: float = Field(
+        2.0,
+        ge=1.0,
+        le=10.0,
+        description="circumradius threshold, multiple of h, for Delaunay triangles whose centroid lies inside the "
+        "previous deformed domain: a body element distorted by the step is kept up to this (no mass lost), "
+        "one stretched further is a separation; at most alpha means no such guard, 1",
+    )
+    coarsen: bool = Field(
+        True,
+        description="drop interior particles closer than coarsen_distance to another particle before meshing "
+        "(with refine only), so the points Triangle adds for quality do not accumulate over remeshes",
+    )
+    split_length: float = Field(
+        1.6,
+        ge=1.5,
+        le=100.0,
+        description="boundary segments longer than this multiple of the element spacing sqrt(4 element_size / "
+        "sqrt(3)) get equally spaced new points (with refine only; Triangle itself may not split them), 1",
+    )
+    coarsen_distance: float = Field(
+        0.6,
+        gt=0.0,
+        le=1.0,
+        description="coarsening distance as a fraction of the element spacing sqrt(4 element_size / sqrt(3)) "
+        "(the edge of an equilateral triangle of the scene's element size), 1",
     )
 
 
@@ -229,6 +352,18 @@ class AlphaShapeRemesher(Remesher):
         keep = radius <= s.alpha * h
         n_alpha_removed = int((~keep).sum())
 
+        # body guard: a Delaunay triangle that failed the alpha test but lies in the old deformed
+        # domain is (part of) an element the step distorted, not a gap: deleting it loses mass
+        # (Case 2 at RF 3, max_area 1: 0.5-0.7 % of the area in one remesh). Only triangles
+        # stretched past alpha_body h there are a separation.
+        n_body_kept = 0
+        if s.alpha_body > s.alpha:
+            body = np.flatnonzero(~keep & (radius <= s.alpha_body * h))
+            if body.size:
+                _, _, inside = locate_in(x, old_tri, corners[body].mean(axis=1))
+                keep[body[inside]] = True
+                n_body_kept = int(inside.sum())
+
         n_outside = 0
         if not s.merge:
             # old boundary: corners of old boundary edges, plus particles in no old element
@@ -260,12 +395,25 @@ class AlphaShapeRemesher(Remesher):
 
         kept = simplices[keep]
         segments = boundary_edges(kept)
+        dropped = np.zeros(0, dtype=np.int64)
         if s.refine and len(kept):
-            points, tris = self._refine(x, kept, segments, element_size)
+            if s.coarsen:
+                spacing = element_spacing(element_size)
+                movable = np.zeros(n, dtype=bool)
+                movable[kept.ravel()] = True
+                movable[segments.ravel()] = False
+                movable &= ~pinned
+                near_boundary = encroaching(x, segments, movable, s.min_angle)
+                movable[near_boundary] = False
+                dropped = np.union1d(near_boundary, coarsened(
+                    x, np.setdiff1d(np.unique(kept), near_boundary), movable, s.coarsen_distance * spacing))
+            points, tris = self._refine(x, kept, segments, element_size, dropped)
         else:
             points, tris = x, kept
         used = np.zeros(points.shape[0], dtype=bool)
         used[tris] = True
+        used_particles = used[:n].copy()
+        used[dropped] = True  # unused, but not detached
         detached = np.flatnonzero(~used[:n])
         new = quadratic_mesh(points, tris)
         info = {
@@ -273,9 +421,13 @@ class AlphaShapeRemesher(Remesher):
             "delaunay_triangles": int(len(simplices)),
             "merged": n_merged,
             "alpha_removed": n_alpha_removed,
+            "body_kept": n_body_kept,
             "outside_removed": n_outside,
             "restored_fixed": n_restored,
             "boundary_edges": int(len(segments)),
+            "coarsened": int(dropped.size),
+            "dropped": dropped,
+            "kept": np.flatnonzero(used_particles),
             "new_particles": int(points.shape[0] - n),
             "detached": int(detached.size),
             "area": new.area(),
@@ -303,23 +455,27 @@ class AlphaShapeRemesher(Remesher):
         gone[drop] = True
         return np.flatnonzero(~gone)
 
-    def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float):
+    def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float,
+                dropped: np.ndarray):
         """Triangle on the PSLG (the kept particles, alpha-shape boundary), no boundary Steiner points.
 
-        Triangle sees only the particles of kept triangles, renumbered; its output is mapped
-        back so the particles keep their indices and the Steiner points follow them.
+        Triangle sees only the particles of kept triangles that are not `dropped` (interior
+        ones, so the domain is the same), renumbered, and the points that split long
+        segments (`split_segments`; on the segments, so the domain is the same again); its
+        output is mapped back so the particles keep their indices and the new points follow them.
         """
         import triangle
 
         if not element_size > 0:
             raise ValueError(f"element_size must be a positive area (m²), got {element_size}")
         n = x.shape[0]
-        inputs = np.unique(kept)
+        inputs = np.setdiff1d(np.unique(kept), dropped)
         local = np.full(n, -1, dtype=np.int64)
         local[inputs] = np.arange(inputs.size)
+        extra, pslg = split_segments(x[inputs], local[segments], self.settings.split_length * element_spacing(element_size))
         flags = f"pq{self.settings.min_angle:g}a{element_size:.12g}YYQ"
         try:
-            out = triangle.triangulate({"vertices": x[inputs], "segments": local[segments]}, flags)
+            out = triangle.triangulate({"vertices": np.vstack([x[inputs], extra]), "segments": pslg}, flags)
         except Exception as exc:
             raise NumericalFailure(f"remesh: Triangle failed with flags {flags!r}: {exc}") from exc
         v, t = out["vertices"], out["triangles"]
