@@ -14,6 +14,7 @@ from pfemkit_plugins.remesher.alpha_shape import (
     boundary_edges,
     circumradius,
     compact,
+    element_spacing,
     moved_mesh,
 )
 
@@ -251,3 +252,115 @@ def test_moved_mesh_puts_mid_nodes_halfway():
     np.testing.assert_array_equal(current.nodes[: old.n_corners], x)
     check_valid(current, x)
     np.testing.assert_allclose(current.area(), 2.0, rtol=1e-12)  # a shear does not change the area
+
+
+def test_sheared_boundary_elements_are_kept():
+    # a smooth shear concentrated at the top flattens the top row of elements: their
+    # circumradius fails the alpha test, but they are body, not a gap (no edge is long)
+    old = triangulate_polygon(SQUARE, 0.01)
+    x = particles(old)
+    x[:, 0] += 0.6 * x[:, 1] ** 4
+    current = moved_mesh(old, x)
+    assert np.all(current.areas() > 0)
+    result = remesher().remesh(x, current, 0.01, default_fixed_dofs(old))
+    assert result.detached.size == 0 and result.info["body_kept"] > 0
+    assert abs(result.mesh.area() - current.area()) <= 1e-9 * current.area()
+    check_valid(result.mesh, x)
+    # without the guard the plain alpha shape deletes them: mass lost
+    plain = remesher(body_edge=0.0).remesh(x, current, 0.01, default_fixed_dofs(old))
+    assert plain.mesh.area() < current.area() * (1 - 1e-3)
+
+
+def test_stretched_boundary_segments_are_split():
+    # stretched to twice its width in one step: the top and bottom segments get longer than
+    # split_length spacings; new points on them keep the domain (area exact) and the quality
+    old = triangulate_polygon(SQUARE, 0.01)
+    x = particles(old) * [2.0, 1.0]
+    current = moved_mesh(old, x)
+    result = remesher().remesh(x, current, 0.01, default_fixed_dofs(old))
+    assert result.detached.size == 0
+    assert abs(result.mesh.area() - 2.0) <= 1e-9 * 2.0
+    check_valid(result.mesh, x)
+    b = boundary_edges(result.mesh.corner_triangles)
+    length = np.linalg.norm(result.mesh.nodes[b[:, 0]] - result.mesh.nodes[b[:, 1]], axis=1)
+    spacing = element_spacing(0.01)
+    assert length.max() <= 1.6 * spacing
+    assert b.max() >= len(x)  # some boundary points are new
+    assert result.mesh.min_angle_deg() >= 20.0
+    # Triangle may not split them itself (YY): without the split the long segments stay
+    unsplit = remesher(split_length=100.0).remesh(x, current, 0.01, default_fixed_dofs(old)).mesh
+    b = boundary_edges(unsplit.corner_triangles)
+    assert np.linalg.norm(unsplit.nodes[b[:, 0]] - unsplit.nodes[b[:, 1]], axis=1).max() > 1.6 * spacing
+
+
+def test_interior_particle_at_a_boundary_segment_is_dropped():
+    # an interior particle moved next to the middle of a base segment would be a sliver's
+    # apex that Triangle cannot repair without splitting the segment (YY)
+    old = triangulate_polygon(SQUARE, 0.01)
+    x = particles(old)
+    fixed = default_fixed_dofs(old)
+    b = boundary_edges(old.corner_triangles)
+    base = b[np.all(np.abs(x[b, 1]) < 1e-12, axis=1)][3]
+    mid = x[base].mean(axis=0)
+    interior = np.setdiff1d(np.arange(len(x)), b.ravel())
+    p = interior[np.argmin(np.linalg.norm(x[interior] - mid, axis=1))]
+    x[p] = mid + [0.0, 0.02 * np.linalg.norm(x[base[1]] - x[base[0]])]
+    result = remesher().remesh(x, old, 0.01, fixed)
+    assert p in result.info["dropped"] and p not in result.detached
+    assert abs(result.mesh.area() - 1.0) <= 1e-9
+    assert result.mesh.min_angle_deg() >= 20.0
+    kept = remesher(coarsen=False).remesh(x, old, 0.01, fixed).mesh
+    assert kept.min_angle_deg() < 5.0
+
+
+def smoothstep(a, b, t):
+    s = np.clip((t - a) / (b - a), 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def slide_motion(x, rng, kind):
+    """Per-cycle particle motion on the Case 2 slope: random (±0.02 m), or a slide that moves
+    the slope down along its face by up to 0.15 m and stops at the toe (compression there)
+    plus ±0.008 m noise."""
+    if kind == "random":
+        return rng.uniform(-0.02, 0.02, size=x.shape)
+    s = 0.15 * (1 - smoothstep(10, 15, x[:, 0])) * smoothstep(0, 3, x[:, 0]) * smoothstep(0.3, 2.5, x[:, 1])
+    return np.column_stack([s, -0.5 * s]) + rng.uniform(-0.008, 0.008, size=x.shape)
+
+
+def fresh_triangles(mesh, size, min_angle):
+    """Triangles of a fresh mesh of the same domain: Triangle on its boundary alone, with the
+    remesher's flags."""
+    seg = boundary_edges(mesh.corner_triangles)
+    points = np.unique(seg)
+    local = np.full(mesh.n_nodes, -1)
+    local[points] = np.arange(points.size)
+    out = triangle.triangulate({"vertices": mesh.nodes[points], "segments": local[seg]}, f"pq{min_angle:g}a{size}YYQ")
+    return len(out["triangles"])
+
+
+@pytest.mark.parametrize("kind", ["random", "compress"])
+def test_coarsening_keeps_count_and_quality_over_30_cycles(kind):
+    size = 0.16
+    mesh = triangulate_polygon(SLOPE, size)
+    rem = remesher()
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        fixed = default_fixed_dofs(mesh, x_bounds=(0.0, 20.0), y_min=0.0)
+        pinned = fixed.reshape(-1, 2)[: mesh.n_corners]
+        x = particles(mesh) + np.where(pinned, 0.0, slide_motion(particles(mesh), rng, kind))
+        old = moved_mesh(mesh, x)
+        result = rem.remesh(x, old, size, fixed)
+        assert result.detached.size == 0
+        check_valid(result.mesh, x)
+        # no mass lost or made: the new domain is the moved old one
+        assert abs(result.mesh.area() - old.area()) <= 1e-9 * old.area()
+        # dropped: interior and free particles only; old and new boundaries are intact
+        dropped = result.info["dropped"]
+        assert not pinned[dropped].any()
+        assert not np.isin(dropped, boundary_edges(old.corner_triangles)).any()
+        assert not np.isin(dropped, result.mesh.corner_triangles).any()
+        mesh, _ = compact(result.mesh)
+        n_fresh = fresh_triangles(mesh, size, rem.settings.min_angle)
+        assert abs(mesh.n_triangles / n_fresh - 1) <= 0.10
+        assert mesh.min_angle_deg() >= 20.0

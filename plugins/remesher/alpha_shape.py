@@ -259,13 +259,13 @@ class AlphaShapeSettings(PluginSettings):
         description="keep alpha-shape triangles outside the previous deformed domain (free surfaces in contact "
         "merge, but re-entrant corners sharper than ~100 degrees fill up)",
     )
-    alpha_body: float = Field(
-        2.0,
-        ge=1.0,
+    body_edge: float = Field(
+        3.0,
+        ge=0.0,
         le=10.0,
-        description="circumradius threshold, multiple of h, for Delaunay triangles whose centroid lies inside the "
-        "previous deformed domain: a body element distorted by the step is kept up to this (no mass lost), "
-        "one stretched further is a separation; at most alpha means no such guard, 1",
+        description="a Delaunay triangle that fails the alpha test but has its centroid in the previous deformed "
+        "domain is kept (a body element distorted by the step, e.g. flattened by shear: deleting it loses mass) "
+        "unless an edge is longer than this multiple of h (a separation); 0: no such guard, 1",
     )
     coarsen: bool = Field(
         True,
@@ -354,11 +354,13 @@ class AlphaShapeRemesher(Remesher):
 
         # body guard: a Delaunay triangle that failed the alpha test but lies in the old deformed
         # domain is (part of) an element the step distorted, not a gap: deleting it loses mass
-        # (Case 2 at RF 3, max_area 1: 0.5-0.7 % of the area in one remesh). Only triangles
-        # stretched past alpha_body h there are a separation.
+        # (Case 2 at RF 3, max_area 1: 0.5-0.7 % of the area in one remesh). A flattened or
+        # sheared element has a large circumradius but no long edge; a separation has one.
         n_body_kept = 0
-        if s.alpha_body > s.alpha:
-            body = np.flatnonzero(~keep & (radius <= s.alpha_body * h))
+        if s.body_edge > 0:
+            longest = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
+            flat = 2.0 * _area(corners) <= 1e-12 * longest**2  # collinear hull points: no area to keep
+            body = np.flatnonzero(~keep & ~flat & (longest <= s.body_edge * h))
             if body.size:
                 _, _, inside = locate_in(x, old_tri, corners[body].mean(axis=1))
                 keep[body[inside]] = True
