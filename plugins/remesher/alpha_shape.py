@@ -8,22 +8,37 @@ PFEM step 2-3 (seed Fig. 1, formulation notes §5):
    characteristic spacing of the old mesh as given: its area-weighted mean edge length
    (`mean`), or per triangle the mean edge length at its three vertices (`local`). What is
    left is the domain; its boundary is the set of edges of exactly one kept triangle.
-3. No new mass (unless `merge`): a kept triangle whose three vertices are all on the old
+3. No mass lost (`body_edge`): a deleted triangle whose centroid lies inside the old
+   deformed mesh and whose edges are all shorter than `body_edge`·h is put back. It is an
+   element the step flattened or sheared (large circumradius, no long edge), not a gap:
+   deleting it cost 0.5-0.7 % of the area in one remesh of Case 2 at RF 3.
+4. No new mass (unless `merge`): a kept triangle whose three vertices are all on the old
    boundary is also deleted when its centroid lies outside the old deformed mesh. The plain
    alpha shape fills re-entrant corners sharper than ~100° with one triangle (a right-angle
    notch has circumradius 0.71 h, no larger than a good interior triangle) and would close
    free-surface gaps: mass that was never there.
-4. Fixed particles stay: a particle fixed by the boundary conditions (base, sides) that the
+5. Fixed particles stay: a particle fixed by the boundary conditions (base, sides) that the
    alpha shape left without a triangle gets back its smallest incident Delaunay triangle.
-5. Remesh (`refine`): Triangle meshes the kept domain at the scene's element size, with
-   the particles of kept triangles as vertices and the boundary edges as segments, and no Steiner point on
-   any segment (`YY`: a single `Y` lets Triangle split the segments around voids, which it
-   takes for interior ones, and crashed on clustered particles), so the boundary and the
-   area of the alpha shape are kept exactly.
-   Without `refine` the kept Delaunay triangles are the mesh.
+6. Coarsening (`coarsen`, with `refine`): interior, free particles are dropped when they
+   lie within `coarsen_distance`·s of another particle (s = sqrt(4 element_size / √3), the
+   edge of an equilateral triangle of the element size) or inside the diametral circle of a
+   boundary segment at an angle below `min_angle` (a sliver Triangle could not repair).
+   Boundary and fixed particles are never dropped. Without it the points Triangle adds for
+   quality accumulate: +41 % triangles over 30 random remesh cycles of Case 2, +142 % under
+   a compressive slide.
+7. Remesh (`refine`): Triangle meshes the kept domain at the scene's element size, with
+   the remaining particles of kept triangles as vertices and the boundary edges as
+   segments, and no Steiner point on any segment (`YY`: a single `Y` lets Triangle split
+   the segments around voids, which it takes for interior ones, and crashed on clustered
+   particles), so the boundary and the area of the alpha shape are kept exactly. Segments
+   longer than `split_length`·s are split into equal pieces first (points on the segment:
+   same domain), since Triangle may not do it and a stretched boundary (a crest in
+   tension) would otherwise keep long, flat elements.
+   Without `refine` the kept Delaunay triangles are the mesh (no coarsening, no splitting).
 
 Particles are the nodes and carry their state, so the new mesh's first `len(particles)`
-corner nodes are the particles in their given order; Steiner points Triangle adds inside
+corner nodes are the particles in their given order, dropped and detached ones included
+(unused by any triangle: `compact` removes them); the points added on segments and inside
 the domain come after them (new particles: map their state), then the mid-side nodes.
 """
 
@@ -298,14 +313,18 @@ class AlphaShapeRemesher(Remesher):
         `particles` must be the old corner nodes in their current positions (n ==
         mesh.n_corners). `element_size` is the maximum triangle area (m²) for `refine`.
         `fixed` (2 n_old_nodes,) bool marks the fixed dofs of the old mesh; particles with a
-        fixed dof are never detached. None: no such guard.
+        fixed dof are never detached nor coarsened. None: no such guard.
 
         Returns RemeshResult(mesh, detached, info). `detached` are the indices of the
         particles no triangle of the new mesh uses (moved away from the body, or within
         1e-6 h of another particle, which stays). They are
         still corner nodes of the new mesh, in their place, but belong to no element: the
         caller drops them from the domain (e.g. with `compact`) and reports their count;
-        they are no longer part of the deforming body.
+        they are no longer part of the deforming body. `info["dropped"]` are the
+        particles removed by coarsening: unused as well (so `compact` drops them too), but
+        not detached; their state lives on in the fields mapped from the old mesh.
+        `info["kept"]` are the particles the new mesh uses, in order: after `compact`,
+        new corner k < len(kept) is particle kept[k].
         """
         start = time.perf_counter()
         s = self.settings
