@@ -136,8 +136,7 @@ def plot_velocity(path: Path, runs: list[dict]) -> None:
         ax.plot(h["t"], h["mean_velocity"], ".-", label=f"RFC {r['rfc']:g}, RFF {r['rff']:g}, a {r['max_area']:g}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("mean velocity of moving nodes (m/s)")
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3, which="both")
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title("Case 2, Δt = 0.5 s (seed Fig. 5: peak at 1.5 s, still by 4 s)", fontsize=9)
     fig.tight_layout()
@@ -153,7 +152,7 @@ def plot_profiles(path: Path, runs: list[dict]) -> None:
     import matplotlib.pyplot as plt
     import matplotlib.tri as mtri
 
-    fig, axes = plt.subplots(1, len(runs), figsize=(6 * len(runs), 3.4))
+    fig, axes = plt.subplots(1, len(runs), figsize=(5.2 * len(runs) + 1, 2.9), constrained_layout=True)
     vmax = 0.0
     states = [checkpoint.read(r["dir"])[0] for r in runs]
     for s in states:
@@ -177,7 +176,7 @@ def plot_profiles(path: Path, runs: list[dict]) -> None:
                      f"{sd['depth_peeq_m']:.2f} m (PEEQ > 10 % peak)", fontsize=8)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
-    fig.colorbar(tc, ax=axes, label="displacement (m), grey < 0.1 m", shrink=0.8, extend="min")
+    fig.colorbar(tc, ax=axes, label="|u| (m), grey < 0.1 m", shrink=0.9, extend="min")
     fig.savefig(path, dpi=100)
     plt.close(fig)
 

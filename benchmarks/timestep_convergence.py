@@ -6,7 +6,7 @@
 Each Δt is one `pfemkit run examples/case2.toml --set time.dt=..` (remeshing every step, so the
 remeshing frequency changes with Δt too). Errors are differences to the smallest Δt; the observed
 order from three Δt halving each time is p = log2(|q(Δt1) - q(Δt2)| / |q(Δt2) - q(Δt3)|) (no
-reference needed). The time to stop is quantized by Δt (the velocity test is made after each step).
+reference needed), given only when the three values are monotone. The time to stop is quantized by Δt (the velocity test is made after each step).
 Writes OUT/timestep_convergence.csv and OUT/timestep_convergence.png (error against wall time).
 """
 
@@ -28,8 +28,10 @@ def observed_order(q: list[float]) -> float | None:
     """p from three values at Δt, Δt/2, Δt/4."""
     if len(q) < 3:
         return None
-    a, b = abs(q[-3] - q[-2]), abs(q[-2] - q[-1])
-    return math.log2(a / b) if a > 0 and b > 0 else None
+    d1, d2 = q[-3] - q[-2], q[-2] - q[-1]
+    if d1 * d2 <= 0:  # not monotone (or exactly converged): no asymptotic order to read off
+        return None
+    return math.log2(abs(d1) / abs(d2))
 
 
 def main() -> None:
