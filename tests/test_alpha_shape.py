@@ -189,6 +189,9 @@ def test_settings_ranges():
         AlphaShapeRemesher.Settings(spacing="median")
     with pytest.raises(ValidationError):
         AlphaShapeRemesher.Settings(every=2)
+    for bad in ({"coarsen_distance": 0.0}, {"coarsen_distance": 1.5}, {"split_length": 1.0}, {"body_edge": -1.0}):
+        with pytest.raises(ValidationError):
+            AlphaShapeRemesher.Settings(**bad)
 
 
 def test_particles_must_be_the_old_corners():
