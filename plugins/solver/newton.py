@@ -30,7 +30,11 @@ line search stalls (no step reduces ‖R‖) for `stall_max` consecutive iterati
 when ‖Δu‖∞ exceeds `blowup` times the elastic gravity displacement ‖u_el‖∞. This
 detects collapse by non-convergence, as displacement-based SSR codes do, so the FOS it
 brackets sits at or slightly below the conic backends' (the static problem just below
-collapse needs ever more iterations).
+collapse needs ever more iterations). For non-associated laws, where a solve straight from
+σ₀ to the reduced strength often fails well below collapse, a failed direct attempt
+(`direct_max_iter`, started from the Δu of the nearest solved lower factors) is followed by
+continuation in the factors from those lower factors (or from 1); unstable then means that
+the continuation cannot advance (step below 1/64 of the remaining path) or blows up.
 """
 
 from __future__ import annotations
@@ -109,6 +113,7 @@ class NewtonBackend(SolverBackend):
         super().__init__(settings)
         self._setup: _Setup | None = None
         self._gravity: dict = {}
+        self._solved: list = []  # (σ₀, rfc, rff, Δu) of solved non-associated static problems
 
     def check_material(self, law):
         reason = super().check_material(law)
@@ -121,6 +126,7 @@ class NewtonBackend(SolverBackend):
         if self._setup is None or not self._setup.same(problem.ops, problem.free):
             self._setup = _Setup(problem.ops, problem.free)
             self._gravity = {}
+            self._solved = []
         return self._setup
 
     def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones):
@@ -291,12 +297,16 @@ class NewtonBackend(SolverBackend):
             )
         return result
 
-    def _continuation(self, problem: Increment, failed: IncrementResult) -> IncrementResult:
+    def _continuation(self, problem: Increment, failed: IncrementResult, start=None, sub_iter=None) -> IncrementResult:
         """Homotopy in the strength factors, from 1 (where a gravity-balanced σ₀ is admissible)
-        to the increment's own, each solve starting from the previous Δu. Only the initial guess
-        of the last solve comes from the path: its answer is the increment's."""
-        start_c, start_f = np.minimum(problem.rfc, 1.0), np.minimum(problem.rff, 1.0)
-        t, step, du = 0.0, 0.25, None
+        or from a solved `start = (rfc, rff, Δu)` to the increment's own, each solve starting
+        from the previous Δu. Only the initial guess of the last solve comes from the path:
+        its answer is the increment's."""
+        if start is None:
+            start_c, start_f, du = np.minimum(problem.rfc, 1.0), np.minimum(problem.rff, 1.0), None
+        else:
+            start_c, start_f, du = start
+        t, step = 0.0, 0.25
         total = failed.iterations
         substeps = 0
         while step >= 1.0 / 64:
@@ -306,7 +316,8 @@ class NewtonBackend(SolverBackend):
                 rfc=start_c + t_try * (problem.rfc - start_c),
                 rff=start_f + t_try * (problem.rff - start_f),
             )
-            r = self._newton(sub, du0=du, max_iter=min(self.settings.max_iter, self.settings.direct_max_iter))
+            limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
+            r = self._newton(sub, du0=du, max_iter=limit)
             total += r.iterations
             substeps += 1
             if r.status == "solved":
@@ -335,6 +346,16 @@ class NewtonBackend(SolverBackend):
             self._gravity[key] = grav.sigma if grav.status == "solved" else None
         return self._gravity[key]
 
+    def _nearest_solved(self, problem: Increment):
+        """(rfc, rff, Δu) of the solved static problem from the same σ₀ with the largest factors
+        not above this problem's, or None."""
+        best = None
+        for sigma0, rfc, rff, du in self._solved:
+            if sigma0 is problem.sigma0 and np.all(rfc <= problem.rfc) and np.all(rff <= problem.rff):
+                if best is None or rfc.mean() + rff.mean() > best[0].mean() + best[1].mean():
+                    best = (rfc, rff, du)
+        return best
+
     def stability(self, problem: Increment) -> Stability:
         static = replace(problem, dt=None, v0=None)
         self._get_setup(static)
@@ -344,8 +365,21 @@ class NewtonBackend(SolverBackend):
             solves += 1
             if sigma0 is not None:
                 static = replace(static, sigma0=sigma0)
-        result = self._newton(static)
+        s = self.settings
+        nonassociated = not problem.law.associated
+        if nonassociated and s.continuation:
+            # a non-associated static solve from σ₀ straight to the reduced strength often fails
+            # to converge well below collapse: continue from the nearest solved lower factors
+            start = self._nearest_solved(static)
+            du0 = None if start is None else start[2]
+            result = self._newton(static, du0=du0, max_iter=min(s.max_iter, s.direct_max_iter))
+            if result.status != "solved" and "blow-up" not in result.info["detail"]:
+                result = self._continuation(static, result, start=start, sub_iter=s.max_iter)
+        else:
+            result = self._newton(static)
         stable = result.status == "solved"
+        if stable and nonassociated:
+            self._solved.append((static.sigma0, static.rfc.copy(), static.rff.copy(), result.du.copy()))
         return Stability(
             stable,
             margin=None,
