@@ -20,8 +20,9 @@ Cases (rows of `DIR/error_vs_runtime.csv`, plot `DIR/error_vs_runtime.png`):
   one limit analysis per trial) over a ladder of mesh sizes, and for osqp over n_sides.
   Reference: a Richardson estimate from the three finest meshes of the reference backend
   (clarabel), FOS(h) = FOS* + C h^p with h = √max_area (ratio r = √2 between rungs):
-  p = ln((F1 − F2)/(F2 − F3)) / ln r, FOS* = F3 + (F3 − F2)/(r^p − 1). If the three
-  values are not monotone (p undefined) the finest value is the reference; the CSV's
+  p = ln((F1 − F2)/(F2 − F3)) / ln r, FOS* = F3 + (F3 − F2)/(r^p − 1). If p is not
+  plausible (outside 0.5–4: Triangle's meshes are not nested, so FOS(h) scatters) a
+  first-order least-squares fit FOS* + C h over all rungs is the reference; the CSV's
   `reference` column and the printed summary say which. The error then mixes
   discretisation (mesh), bisection (tolerance 0.005 unless --fos-tol) and, for osqp, the
   n-gon bound. Each row's wall time is the whole strength-reduction search.
@@ -173,19 +174,24 @@ def guarded(fn, *a) -> dict:
 
 
 def richardson(areas: list[float], values: list[float]) -> tuple[float, str]:
-    """FOS* from the three finest meshes (h = √area, constant ratio); text saying how.
+    """FOS* from the finest meshes (h = √area); text saying how.
 
-    The observed order p = ln(d1/d2)/ln r is used when it is plausible (0.5 ≤ p ≤ 4); otherwise
-    (not yet asymptotic, or differences of mixed sign) first order is assumed from the two
-    finest: FOS* = F3 + (F3 − F2)/(r − 1)."""
-    (a1, f1), (a2, f2), (a3, f3) = sorted(zip(areas, values), reverse=True)[-3:]
+    The observed order p = ln(d1/d2)/ln r of the three finest is used when it is plausible
+    (0.5 ≤ p ≤ 4). Otherwise the meshes are not in the asymptotic range, or (Triangle's
+    meshes at different max_area are not nested) the values scatter by more than they
+    converge: then FOS = FOS* + C h (first order) is fitted by least squares to all rungs."""
+    pts = sorted(zip(areas, values), reverse=True)
+    (a1, f1), (a2, f2), (a3, f3) = pts[-3:]
     r = math.sqrt(a1 / a2)
     d1, d2 = f1 - f2, f2 - f3
     p = math.log(d1 / d2) / math.log(r) if d1 * d2 > 0 else float("nan")
     head = f"max_area {a1:g}, {a2:g}, {a3:g}: FOS {f1:.4f}, {f2:.4f}, {f3:.4f}"
     if 0.5 <= p <= 4:
         return f3 + (f3 - f2) / (r**p - 1), f"Richardson from {head}, observed order p = {p:.2f}"
-    return f3 + (f3 - f2) / (r - 1), f"Richardson from {head}, observed order {p:.2f} not plausible: p = 1 assumed"
+    h = np.sqrt([a for a, _ in pts])
+    slope, est = np.polyfit(h, [f for _, f in pts], 1)
+    return float(est), (f"{head} give order {p:.2f} (not plausible): FOS* + C·h fitted to all {len(pts)} rungs "
+                        f"(max_area {', '.join(f'{a:g}' for a, _ in pts)}), C = {slope:.4f}")
 
 
 def score(rows: list[dict], backends: list[str]) -> None:
@@ -252,6 +258,8 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default=",".join(BACKENDS))
     ap.add_argument("--budget", type=float, default=None, help="stop a ladder after a point slower than this (s)")
     ap.add_argument("--fos-tol", type=float, default=0.005, help="strength_reduction.tolerance")
+    ap.add_argument("--column-areas", help="override the column's max_area ladder (comma-separated, m²)")
+    ap.add_argument("--fos-areas", help="override the Case 1 max_area ladder (comma-separated, m²)")
     ap.add_argument("--rescore", metavar="CSV", help="recompute the FOS reference and errors of an earlier CSV "
                     "and redraw the plot (no solves)")
     args = ap.parse_args(argv)
@@ -274,6 +282,10 @@ def main(argv=None) -> int:
         fos_areas, sides, sides_area = [2.0, 1.0, 0.5, 0.25], [8, 24, 96], 2.0
         budget = args.budget or 100.0
         tol_ladder = slice(0, 4)
+    if args.column_areas:
+        col_areas = [float(x) for x in args.column_areas.split(",")]
+    if args.fos_areas:
+        fos_areas = [float(x) for x in args.fos_areas.split(",")]
     backends = [b for b in args.backends.split(",") if b]
     rows: list[dict] = []
     ref2, ref2_how = case2_reference()
