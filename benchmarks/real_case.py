@@ -146,6 +146,8 @@ def estimate(per_run_s: float) -> list[tuple[str, int, float]]:
 
 
 def hours(s: float) -> str:
+    if s >= 48 * 3600:
+        return f"{s / 3600:.0f} h ({s / 86400:.1f} d)"
     return f"{s / 3600:.1f} h" if s >= 3600 else f"{s / 60:.0f} min"
 
 
@@ -163,6 +165,11 @@ def write(out: Path, rows: list[dict], steps_per_run: tuple[float, str] | None, 
            f"{'%.4f' % r['fos'] if r.get('fos') else 'exit %s' % r['exit']} | {r.get('bracket', '')} | "
            f"{r.get('solves')} | {r.get('s_per_solve')} | {r['wall_s']} | {r['peak_rss_mib']} |"
            for r in rows if r["stage"] == "fos"]
+    fos = {(r["max_area"], "non" in r["variant"]): r for r in rows if r["stage"] == "fos" and r.get("fos")}
+    if (FULL, True) not in fos and (FULL, False) in fos and (COARSE, True) in fos:
+        n, per = fos[(COARSE, True)]["solves"], fos[(FULL, False)]["s_per_solve"]
+        md += ["", f"Non-associated FOS at the full size not measured here; at the coarse size's {n} solves and "
+               f"the full size's {per} s/solve it would take about {hours(n * per)}."]
     md += ["", "## Dynamic steps (per step, mean over the steps; gravity balance separate)", "",
            "| backend | max_area m² | triangles | steps | gravity s | s/step | assembly | solve | remesh | map | "
            "non-assoc. its | peak RSS MiB |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -179,14 +186,17 @@ def write(out: Path, rows: list[dict], steps_per_run: tuple[float, str] | None, 
                    f"{r['steps']} steps, t = {r['t']:g} s, stopped = {r['stopped']}, max displacement "
                    f"{r['max_displacement']:.1f} m, {r['s_per_step']} s/step.", ""]
     failed = [r for r in rows if r["stage"] == "dynamic" and r["exit"] != 0]
-    md += [""] + [f"{r['backend']} exited {r['exit']} after {r.get('steps', 0)} of the steps asked (timed above where any): "
-           f"`{r.get('error', '')}`\n" for r in failed]
-    full = [r for r in rows if r["stage"] == "dynamic" and r.get("s_per_step") is not None and r["exit"] == 0]
+    md += [""] + [f"{r['backend']}: stopped by signal {-r['exit']} after {r.get('steps', 0)} steps (timed above).\n"
+                  if r["exit"] < 0 else
+                  f"{r['backend']} exited {r['exit']} after {r.get('steps', 0)} of the steps asked (timed above where any): "
+                  f"`{r.get('error', '')}`\n" for r in failed]
+    # a numerical failure (exit 3) is no basis for an estimate; an interrupted run's finished steps are
+    full = [r for r in rows if r["stage"] == "dynamic" and r.get("s_per_step") is not None and r["exit"] != 3]
     if full and steps_per_run:
         n, why = steps_per_run
         md += ["## Estimate: the seed's Fig. 13/14 grid (121 runs, RFC x RFF = 1:2:0.1)", "",
                f"Assumed steps per run: {n:.1f} ({why}; coarse-mesh steps taken for the full mesh). Per run = gravity balance + steps x s/step, "
-               "as measured above (one job on the machine); runs of equal length in waves of the "
+               "as measured above (one job of ours on the shared machine); runs of equal length in waves of the "
                "concurrent slots; a Dask machine is assumed like this one (2 worker processes). "
                "Two workers on 2 cores each get one core, so they run slower than the single measured job: "
                f"the last column multiplies by the slow-down {contention:.2f} measured as s/step of the coarse sweep's "
