@@ -129,7 +129,7 @@ class NewtonBackend(SolverBackend):
             self._solved = []
         return self._setup
 
-    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones):
+    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones, associated=None):
         """Stresses, element tangent blocks and multipliers at displacement increment du."""
         ops = st.ops
         ns = ops.n_components
@@ -155,7 +155,7 @@ class NewtonBackend(SolverBackend):
             z0=z0,
             tol=s.local_tol,
             max_iter=s.local_max_iter,
-            apex_flow=not problem.law.associated,
+            apex_flow=not (problem.law.associated if associated is None else associated),
         )
         T = T.reshape(m, 3 // p, p * ns, p * ns)
         if p == 1:  # node blocks -> element block diagonal
@@ -194,13 +194,17 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0) -> IncrementResult:
+        """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
+        associated) to the law's plastic potential (1); only 1 is the increment's problem."""
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
         ops = st.ops
         free = st.free
-        cones = problem.law.return_cones(problem.rfc, problem.rff)
+        Gy, h, Gf = problem.law.return_cones(problem.rfc, problem.rff)
+        associated = problem.law.associated or flow == 0.0
+        cones = (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy))
         dynamic = problem.dt is not None
         if dynamic:
             mass_factor = 1.0 / problem.dt**2
@@ -214,13 +218,13 @@ class NewtonBackend(SolverBackend):
         u_el_norm = np.linalg.norm(self._elastic_displacement(st))
 
         def evaluate(du, z0):
-            sigma, T, z, its = self._local(st, problem, du, z0, cones)
+            sigma, T, z, its = self._local(st, problem, du, z0, cones, associated)
             R = (st.BT @ sigma.ravel())[free] - rhs
             if dynamic:
                 R = R + mass_factor * (st.M_ff @ du[free])
             return sigma, T, z, R, its
 
-        energy_ls = s.line_search == "energy" or (s.line_search == "auto" and problem.law.associated)
+        energy_ls = s.line_search == "energy" or (s.line_search == "auto" and associated)
         du = np.zeros(problem.load.size) if du0 is None else du0.copy()
         sigma, T, z, R, local_its = evaluate(du, None)
         res = np.linalg.norm(R) / ref
@@ -287,6 +291,8 @@ class NewtonBackend(SolverBackend):
         s = self.settings
         # with continuation as the fallback, a slow direct attempt is cut short
         result = self._newton(problem, max_iter=min(s.max_iter, s.direct_max_iter) if s.continuation else None)
+        if result.status != "solved" and s.continuation and not problem.law.associated:
+            result = self._flow_continuation(problem, result)
         if result.status != "solved" and s.continuation:
             result = self._continuation(problem, result)
         if result.status != "solved" and problem.dt is not None:
@@ -296,6 +302,35 @@ class NewtonBackend(SolverBackend):
                 + (", continuation in the strength factors from 1" if self.settings.continuation else "")
             )
         return result
+
+    def _flow_continuation(self, problem: Increment, failed: IncrementResult, sub_iter=None) -> IncrementResult:
+        """Homotopy in the flow rule: solve with associated flow (convex, energy line search),
+        then move the flow cone to the plastic potential, each solve from the previous Δu."""
+        limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
+        r = self._newton(problem, max_iter=self.settings.max_iter, flow=0.0)
+        total, substeps = failed.iterations + r.iterations, 1
+        if r.status != "solved":
+            failed.info["detail"] += "; the associated-flow start did not converge"
+            return failed
+        t, step, du = 0.0, 0.5, r.du
+        while step >= 1.0 / 64:
+            t_try = min(1.0, t + step)
+            r = self._newton(problem, du0=du, max_iter=limit, flow=t_try)
+            total += r.iterations
+            substeps += 1
+            if r.status == "solved":
+                t, du = t_try, r.du
+                if t >= 1.0:
+                    r.iterations = total
+                    r.info.update(continuation_substeps=substeps, newton_iterations=total)
+                    r.info["detail"] += f" (after continuation in {substeps} flow-rule substeps)"
+                    return r
+                step *= 1.5
+            else:
+                step *= 0.5
+        failed.info["detail"] += f"; flow-rule continuation stalled at t = {t:.3f}"
+        failed.iterations = total
+        return failed
 
     def _continuation(self, problem: Increment, failed: IncrementResult, start=None, sub_iter=None) -> IncrementResult:
         """Homotopy in the strength factors, from 1 (where a gravity-balanced σ₀ is admissible)

@@ -138,9 +138,13 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
             a = np.flatnonzero(active)
             dPb = _block_diag_batch(dP[a])
             J = eye - dPb @ (eye - H[a])
-            mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None] + 1e-30
+            mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None]
             JT = J.transpose(0, 2, 1)
-            step = -np.linalg.solve(JT @ J + mu * eye, np.einsum("gji,gj->gi", J, Phi[a])[..., None])[..., 0]
+            rhs = np.einsum("gji,gj->gi", J, Phi[a])[..., None]
+            try:
+                step = -np.linalg.solve(JT @ J + (mu + 1e-30) * eye, rhs)[..., 0]
+            except np.linalg.LinAlgError:  # an exactly singular J with Φ ~ 0: a floor on μ
+                step = -np.linalg.solve(JT @ J + (mu + 1e-12) * eye, rhs)[..., 0]
             # backtracking on ‖Φ‖, re-evaluating only the groups whose step is not yet accepted
             alpha = 1.0
             todo = np.arange(a.size)
