@@ -11,7 +11,7 @@ rewritten after each one, so an interrupted benchmark keeps what it finished):
 1. static FOS, Mohr–Coulomb ψ = φ (associated) and ψ = 0 (non-associated), at the coarse size
    (`mesh.max_area = 800`, ~900 triangles); without --quick also at the full size (25 m²),
    the associated one first (the non-associated search is the slowest stage: it is last);
-2. one dynamic run at the full size (coarse with --quick) for N steps (default 5, Δt = 1 s, no
+2. one dynamic run at the full size (coarse with --quick) for N steps (default 3, Δt = 1 s, no
    ParaView/PNG output) per backend (`clarabel`; `newton` if its plugin runs): wall time per
    step split into assembly / solve / remesh / map from the run's history.csv;
 3. a coarse run of dynamic.toml to its stop (the seed's stop criterion), or the finished run
@@ -25,7 +25,10 @@ Writes DIR/real_case.csv (one row per measurement), DIR/real_case.jsonl (the sam
 and DIR/real_case.md (tables + estimate). `--rebuild` only rewrites the CSV and Markdown from
 DIR/real_case.jsonl (e.g. after stopping the benchmark during its slowest stage); with
 --sweep-csv it also adds the estimate from the rows there.
-Not part of the test suite: without --quick about an hour on 2 shared cores.
+Not part of the test suite. Measured on 2 shared cores (docs/tutorial-back-analysis.md): --quick
+~3 min (plus ~2 min for stage 3 without --coarse-run); the full size ~80 s/solve and ~650 s per
+dynamic step, i.e. ~10 min for the associated FOS, ~35 min for 3 steps, ~50 min for the
+non-associated FOS: 1.5-2 h in all.
 """
 
 from __future__ import annotations
@@ -228,7 +231,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarse size only (~900 triangles), a few minutes")
     ap.add_argument("--out", default="bench-real-case")
-    ap.add_argument("--steps", type=int, default=5, help="dynamic steps to time (default 5)")
+    ap.add_argument("--steps", type=int, default=3, help="dynamic steps to time (default 3)")
     ap.add_argument("--backends", default="clarabel,newton")
     ap.add_argument("--coarse-run", help="a finished run of dynamic.toml at mesh.max_area=800 (skips stage 3)")
     ap.add_argument("--sweep-csv", help="a finished sweep.csv: its mean steps are the assumed steps per run")
