@@ -74,7 +74,6 @@ def main() -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     for q, label in QUANTITIES:
@@ -82,11 +81,10 @@ def main() -> None:
         pts = [p for p in pts if p[2] > 0]  # an exact match has no place on a log axis
         if not pts:
             continue
-        ax1.loglog([p[1] for p in pts], [p[2] for p in pts], "o-",
+        ax1.semilogy([p[1] for p in pts], [p[2] for p in pts], "o-",
                    label=f"{label}" + (f", p = {orders[q]:.2f}" if orders[q] else ", not monotone"))
         for r, x, y in pts:
             ax1.annotate(f"Δt {r['dt']:g}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
-    ax1.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax1.set_xlabel("wall time of the run (s)")
     ax1.set_ylabel(f"relative difference to Δt = {ref['dt']:g} s")
     ax1.grid(alpha=0.3, which="both")
