@@ -223,8 +223,9 @@ def test_tiny_time_step_is_free_fall(backend):
 
 
 @pytest.mark.parametrize("backend", with_known({
-    "osqp": "Δt = 100 s: OSQP reports 'solved' with σ right but Δu 5x too small (Δu's weight M/Δt² vanishes "
-            "against the scaled rows; ADMM stops before the multipliers settle): a silent wrong answer",
+    "osqp": "Δt = 100 s: OSQP reports 'solved' with σ right but Δu 5x too small (not diagnosed; at Δt = 100 s "
+            "the inertia weight M/Δt² on Δu is ~1e-10 of the stiffness, so ADMM's stopping rule barely sees Δu): "
+            "a silent wrong answer",
 }))
 @clean_exit_is_a_pass
 def test_long_time_step_is_the_static_increment(backend):
