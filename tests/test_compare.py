@@ -47,7 +47,7 @@ def test_fos_mode_reports_fos_bracket_and_difference(capsys):
 
 
 def test_per_backend_override_and_failure_exit_3(capsys):
-    # an iteration limit of 5 only for the second backend: it breaks down, the first still runs
+    # an interior-point limit of 2 iterations only for the second backend: it breaks down, the first still runs
     code = main(["compare", CASE2, "--backends", "clarabel,cvxpy", "--mode", "static", *COARSE,
                  "--set", "cvxpy:solver.solver_options={max_iter = 2}", "--json"])
     captured = capsys.readouterr()
