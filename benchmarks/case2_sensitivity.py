@@ -186,7 +186,7 @@ def plot_profiles(path: Path, runs: list[dict]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="max_area 0.64, fewer points, t_end 10 s")
+    ap.add_argument("--quick", action="store_true", help="max_area 0.24 for every run (D_c 0.176 m there; 0.32 has D_c = 0), RFC 4, 8, RFF 2.5, 3, t_end 10 s")
     ap.add_argument("--out", default="bench-case2-sensitivity")
     ap.add_argument("--figures", default=None, help="also copy the PNGs here (e.g. docs/figures)")
     ap.add_argument("--sens-area", type=float, default=None, help="max_area of the sensitivity points (default 0.16)")
@@ -197,7 +197,7 @@ def main() -> None:
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    sens_area = a.sens_area or (0.64 if a.quick else FULL_AREA)
+    sens_area = a.sens_area or (0.24 if a.quick else FULL_AREA)
     t_end = a.t_end or (10.0 if a.quick else 25.0)
     rfcs = [float(v) for v in ("4,8" if a.quick else a.rfc).split(",")]
     rffs = [float(v) for v in ("2.5,3" if a.quick else a.rff).split(",")]
