@@ -21,7 +21,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.hookspecs import hookimpl
 
 from . import conic_program
-from .nonassociated import solve_nonassociated
+from .nonassociated import iteration_stability, solve_nonassociated
 
 
 class ClarabelSettings(PluginSettings):
@@ -204,20 +204,7 @@ class ClarabelBackend(SolverBackend):
         result, history = solve_nonassociated(
             problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
         )
-        info = dict(result.info)
-        detail = info.pop("detail", f"non-associated iteration converged in {len(history)} iterations")
-        stable = result.status == "solved"
-        # the displacement from the initial state to the reduced one shows the mechanism forming
-        mechanism = result.du if stable else None
-        return Stability(
-            stable,
-            margin=None,
-            solves=len(history),
-            detail=detail,
-            sigma=result.sigma,
-            mechanism=mechanism,
-            info=info,
-        )
+        return iteration_stability(result, history, f"non-associated iteration converged in {len(history)} iterations")
 
 
 @hookimpl

@@ -29,7 +29,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.hookspecs import hookimpl
 
 from . import conic_program
-from .nonassociated import solve_nonassociated
+from .nonassociated import iteration_stability, solve_nonassociated
 
 # options the backend sets unless the scene gives its own (`solver_options`)
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
@@ -227,18 +227,8 @@ class CvxpyBackend(SolverBackend):
         result, history = solve_nonassociated(
             problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
         )
-        info = dict(result.info)
-        info.update(self._totals())
-        detail = info.pop("detail", f"non-associated iteration converged in {len(history)} iterations")
-        stable = result.status == "solved"
-        return Stability(
-            stable,
-            margin=None,
-            solves=len(history),
-            detail=detail,
-            sigma=result.sigma,
-            mechanism=result.du if stable else None,
-            info=info,
+        return iteration_stability(
+            result, history, f"non-associated iteration converged in {len(history)} iterations", self._totals()
         )
 
 

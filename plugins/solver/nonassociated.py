@@ -26,7 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from pfemkit.contracts import Increment
+from pfemkit.contracts import Increment, IncrementResult, Stability
 
 
 def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5,
@@ -124,3 +124,17 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
     result.iterations = total_iterations
     result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
     return result, history
+
+
+def iteration_stability(result: IncrementResult, history: list[float], default_detail: str,
+                        extra_info: dict | None = None) -> Stability:
+    """The `Stability` of a static feasibility check that solved increments (non-associated or not).
+
+    Stable means the last increment was solved; its Δu from the initial state is the mechanism forming.
+    """
+    info = dict(result.info)
+    info.update(extra_info or {})
+    detail = info.pop("detail", default_detail)
+    stable = result.status == "solved"
+    return Stability(stable, margin=None, solves=max(len(history), 1), detail=detail, sigma=result.sigma,
+                     mechanism=result.du if stable else None, info=info)

@@ -34,7 +34,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.hookspecs import hookimpl
 
 from . import conic_program
-from .nonassociated import solve_nonassociated
+from .nonassociated import iteration_stability, solve_nonassociated
 from .polygonal_cone import polygon_rows
 
 
@@ -254,12 +254,7 @@ class OsqpBackend(SolverBackend):
                 problem, check, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
             )
             default = f"non-associated iteration converged in {len(history)} iterations"
-        info = dict(result.info)
-        info.update(self._clock)
-        detail = info.pop("detail", default)
-        stable = result.status == "solved"
-        return Stability(stable, margin=None, solves=max(len(history), 1), detail=detail, sigma=result.sigma,
-                         mechanism=result.du if stable else None, info=info)
+        return iteration_stability(result, history, default, self._clock)
 
 
 @hookimpl
