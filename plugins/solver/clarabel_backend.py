@@ -21,7 +21,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.hookspecs import hookimpl
 
 from . import conic_program
-from .nonassociated import iteration_stability, solve_nonassociated
+from .nonassociated import iteration_stability, solve_increment, solve_nonassociated
 
 
 class ClarabelSettings(PluginSettings):
@@ -161,14 +161,8 @@ class ClarabelBackend(SolverBackend):
         return IncrementResult(status="solved", sigma=sigma, du=du, iterations=sol.iterations, info=info)
 
     def solve(self, problem: Increment) -> IncrementResult:
-        if problem.law.associated:
-            return self._solve_associated(problem)
-        s = self.settings
-        result, _ = solve_nonassociated(
-            problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol, s.nonassociated_max_iter,
-            s.nonassociated_anderson, s.dynamic_passes,
-        )
-        return result
+        # one Clarabel solver serves all substitutes of a non-associated iteration
+        return solve_increment(problem, functools.partial(self._solve_associated, reuse=_Reuse()), self.settings)
 
     # ------------------------------------------------------------------ stability
     def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:

@@ -29,7 +29,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.hookspecs import hookimpl
 
 from . import conic_program
-from .nonassociated import iteration_stability, solve_nonassociated
+from .nonassociated import iteration_stability, solve_increment, solve_nonassociated
 
 # options the backend sets unless the scene gives its own (`solver_options`)
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
@@ -175,13 +175,7 @@ class CvxpyBackend(SolverBackend):
 
     def solve(self, problem: Increment) -> IncrementResult:
         self._reset_clock()
-        if problem.law.associated:
-            result = self._solve_associated(problem)
-        else:
-            s = self.settings
-            result, _ = solve_nonassociated(
-                problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
-            )
+        result = solve_increment(problem, self._solve_associated, self.settings)
         result.info.update(self._totals())
         return result
 

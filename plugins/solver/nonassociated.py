@@ -138,3 +138,16 @@ def iteration_stability(result: IncrementResult, history: list[float], default_d
     stable = result.status == "solved"
     return Stability(stable, margin=None, solves=max(len(history), 1), detail=detail, sigma=result.sigma,
                      mechanism=result.du if stable else None, info=info)
+
+
+def solve_increment(problem: Increment, solve_associated, settings) -> IncrementResult:
+    """One increment with a conic backend's `solve_associated(problem, sigma_frozen)`: directly for an
+    associated law, by the non-associated iteration otherwise (settings: the `nonassociated_*` keys,
+    and `dynamic_passes` where the backend has it)."""
+    if problem.law.associated:
+        return solve_associated(problem)
+    result, _ = solve_nonassociated(
+        problem, solve_associated, settings.nonassociated_tol, settings.nonassociated_max_iter,
+        settings.nonassociated_anderson, getattr(settings, "dynamic_passes", 0),
+    )
+    return result
