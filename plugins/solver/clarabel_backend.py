@@ -172,23 +172,17 @@ class ClarabelBackend(SolverBackend):
         sol, status, wall = self._run(prog)
         info = {"clarabel_status": status, "solve_s": wall, "iterations": sol.iterations}
         if status in ("DualInfeasible", "AlmostDualInfeasible"):
-            return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
+            return conic_program.limit_stability(np.inf, info)
         if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
-            return Stability(False, margin=-1.0, detail="no admissible stress field at any load", info=info)
+            return conic_program.limit_stability(None, info)
         if status not in ("Solved", "AlmostSolved"):
             raise NumericalFailure(f"clarabel ended {status} after {sol.iterations} iterations on the limit problem")
         x = np.asarray(sol.x)
-        lam = float(x[-1])
-        n_dofs = problem.load.size
-        mechanism = prog.displacement_from_dual(np.asarray(sol.z), n_dofs)
-        info["load_multiplier"] = lam
-        return Stability(
-            lam >= 1.0,
-            margin=lam - 1.0,
-            detail=f"load multiplier {lam:.5f}",
+        return conic_program.limit_stability(
+            float(x[-1]),
+            info,
             sigma=prog.sigma(x, problem.ops.n_components),
-            mechanism=mechanism,
-            info=info,
+            mechanism=prog.displacement_from_dual(np.asarray(sol.z), problem.load.size),
         )
 
     def stability(self, problem: Increment) -> Stability:

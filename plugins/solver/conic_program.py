@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from pfemkit.contracts import Cone, Increment
+from pfemkit.contracts import Cone, Increment, Stability
 
 
 @dataclass
@@ -141,3 +141,14 @@ def build(problem: Increment, cones: list[Cone], kind: str) -> ConicProgram:
         c_bar=c_bar,
         free=free,
     )
+
+
+def limit_stability(lam: float | None, info: dict, sigma=None, mechanism=None, label: str = "") -> Stability:
+    """The answer of a limit analysis: `lam` = λ, `np.inf` when unbounded, None when no stress field is admissible."""
+    if lam is None:
+        return Stability(False, margin=-1.0, detail="no admissible stress field at any load", info=info)
+    if np.isinf(lam):
+        return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
+    info["load_multiplier"] = lam
+    return Stability(lam >= 1.0, margin=lam - 1.0, detail=f"load multiplier {lam:.5f}{label}",
+                     sigma=sigma, mechanism=mechanism, info=info)

@@ -197,20 +197,16 @@ class CvxpyBackend(SolverBackend):
         status, x, y, iterations, info = self._run(prog, "limit")
         info["iterations"] = iterations
         if status in (cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE):
-            return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
+            return conic_program.limit_stability(np.inf, info)
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return Stability(False, margin=-1.0, detail="no admissible stress field at any load", info=info)
+            return conic_program.limit_stability(None, info)
         if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
             raise self._failure(status, "limit", prog)
-        lam = float(x[-1])
-        info["load_multiplier"] = lam
-        return Stability(
-            lam >= 1.0,
-            margin=lam - 1.0,
-            detail=f"load multiplier {lam:.5f}",
+        return conic_program.limit_stability(
+            float(x[-1]),
+            info,
             sigma=prog.sigma(x, problem.ops.n_components),
             mechanism=prog.displacement_from_dual(np.asarray(y), problem.load.size),
-            info=info,
         )
 
     def stability(self, problem: Increment) -> Stability:

@@ -215,20 +215,17 @@ class OsqpBackend(SolverBackend):
         qp = self._qp(problem, "limit", sigma_frozen)
         res, status, info = self._run(qp, "limit")
         if status in _DUAL_INFEASIBLE:
-            return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
+            return conic_program.limit_stability(np.inf, info)
         if status in _PRIMAL_INFEASIBLE:
-            return Stability(False, margin=-1.0, detail="no admissible stress field at any load", info=info)
+            return conic_program.limit_stability(None, info)
         if status not in _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
             raise self._failure(status, info, "limit", qp)
-        lam = float(res.x[-1])
-        info["load_multiplier"] = lam
-        return Stability(
-            lam >= 1.0,
-            margin=lam - 1.0,
-            detail=f"load multiplier {lam:.5f} ({self.settings.n_sides}-gon)",
+        return conic_program.limit_stability(
+            float(res.x[-1]),
+            info,
             sigma=qp.prog.sigma(res.x, problem.ops.n_components),
             mechanism=qp.prog.displacement_from_dual(qp.eq_dual(res.y), problem.load.size),
-            info=info,
+            label=f" ({self.settings.n_sides}-gon)",
         )
 
     def stability(self, problem: Increment) -> Stability:
