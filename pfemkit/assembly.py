@@ -83,10 +83,8 @@ def equilibrium_operator(mesh: Mesh, n_components: int) -> tuple[sp.csr_matrix, 
 
 def compliance_operator(areas: np.ndarray, compliance: np.ndarray) -> sp.csr_matrix:
     """Block-diagonal C: one (3·ns × 3·ns) block per element, A_e · LINEAR_MASS ⊗ D⁻¹."""
-    ns = compliance.shape[0]
     block = np.kron(LINEAR_MASS, compliance)  # (3ns, 3ns)
-    blocks = areas[:, None, None] * block[None]
-    return sp.block_diag(list(blocks), format="csr") if areas.size < 2 else _block_diag(blocks)
+    return _block_diag(areas[:, None, None] * block[None])
 
 
 def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
