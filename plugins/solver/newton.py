@@ -312,10 +312,20 @@ class NewtonBackend(SolverBackend):
         if r.status != "solved":
             failed.info["detail"] += "; the associated-flow start did not converge"
             return failed
-        t, step, du = 0.0, 0.5, r.du
+        return self._homotopy(
+            lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t),
+            failed, r.du, 0.5, total, substeps, "flow-rule", "; flow-rule continuation stalled at t = {t:.3f}",
+        )
+
+    @staticmethod
+    def _homotopy(solve_at, failed: IncrementResult, du, step: float, total: int, substeps: int, what: str,
+                  stalled: str) -> IncrementResult:
+        """Advance t from 0 to 1 by `solve_at(t, du)`, each solve from the last Δu: the step grows
+        ×1.5 after a success and halves after a failure, giving up below 1/64."""
+        t = 0.0
         while step >= 1.0 / 64:
             t_try = min(1.0, t + step)
-            r = self._newton(problem, du0=du, max_iter=limit, flow=t_try)
+            r = solve_at(t_try, du)
             total += r.iterations
             substeps += 1
             if r.status == "solved":
@@ -323,12 +333,12 @@ class NewtonBackend(SolverBackend):
                 if t >= 1.0:
                     r.iterations = total
                     r.info.update(continuation_substeps=substeps, newton_iterations=total)
-                    r.info["detail"] += f" (after continuation in {substeps} flow-rule substeps)"
+                    r.info["detail"] += f" (after continuation in {substeps} {what} substeps)"
                     return r
                 step *= 1.5
             else:
                 step *= 0.5
-        failed.info["detail"] += f"; flow-rule continuation stalled at t = {t:.3f}"
+        failed.info["detail"] += stalled.format(t=t)
         failed.iterations = total
         return failed
 
@@ -341,33 +351,16 @@ class NewtonBackend(SolverBackend):
             start_c, start_f, du = np.minimum(problem.rfc, 1.0), np.minimum(problem.rff, 1.0), None
         else:
             start_c, start_f, du = start
-        t, step = 0.0, 0.25
-        total = failed.iterations
-        substeps = 0
-        while step >= 1.0 / 64:
-            t_try = min(1.0, t + step)
-            sub = replace(
-                problem,
-                rfc=start_c + t_try * (problem.rfc - start_c),
-                rff=start_f + t_try * (problem.rff - start_f),
-            )
-            limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
-            r = self._newton(sub, du0=du, max_iter=limit)
-            total += r.iterations
-            substeps += 1
-            if r.status == "solved":
-                t, du = t_try, r.du
-                if t >= 1.0:
-                    r.iterations = total
-                    r.info.update(continuation_substeps=substeps, newton_iterations=total)
-                    r.info["detail"] += f" (after continuation in {substeps} strength substeps)"
-                    return r
-                step *= 1.5
-            else:
-                step *= 0.5
-        failed.info["detail"] += f"; continuation stalled at t = {t:.3f} of the strength path"
-        failed.iterations = total
-        return failed
+        limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
+
+        def solve_at(t, du):
+            sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
+            return self._newton(sub, du0=du, max_iter=limit)
+
+        return self._homotopy(
+            solve_at, failed, du, 0.25, failed.iterations, 0, "strength",
+            "; continuation stalled at t = {t:.3f} of the strength path",
+        )
 
     # ------------------------------------------------------------------ stability
     def _gravity_state(self, problem: Increment) -> np.ndarray | None:
