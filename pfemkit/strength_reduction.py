@@ -41,6 +41,24 @@ class FosResult:
     sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
 
 
+# first non-associated trial on the incremental path, as a fraction below the associated FOS
+NONASSOCIATED_START = 0.05
+
+
+def _secant_root(checks: dict[float, Stability]):
+    """Root of log λ interpolated linearly in log RF through the two trials nearest it (λ falls
+    roughly as a power of RF); None where margins do not allow it."""
+    known = [(r, c.margin) for r, c in checks.items()
+             if c.margin is not None and np.isfinite(c.margin) and c.margin > -1]
+    if len(known) < 2:
+        return None
+    (r1, m1), (r2, m2) = sorted(known, key=lambda rm: abs(math.log1p(rm[1])))[:2]
+    l1, l2 = math.log1p(m1), math.log1p(m2)
+    if l1 == l2 or r1 == r2:
+        return None
+    return math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
+
+
 def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
     if mode == "both":
         return rf, rf
@@ -80,13 +98,25 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
         sigma0 = grav.sigma if grav.status == "solved" else None
     guess = {"sigma": None, "rf": None}
+    path: dict[float, np.ndarray] = {}  # stable non-associated states by RF: the reduction path
+
+    def start(rf: float):
+        """(σ₀, σ̃ guess) of a trial: the state it is reduced from and the first frozen stress."""
+        below = [r for r in path if r < rf]
+        if cfg.path == "incremental" and below:
+            # no guess: the iteration starts from the associated answer, whose first substitute is
+            # feasible; a start at σ̃ = σ₀ failed by 19 substitutes where this fails by 2 (Case 1)
+            return path[max(below)], None
+        return sigma0, guess["sigma"]
 
     def check(rf: float) -> Stability:
         nonlocal solves
         rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
-        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess["sigma"]))
+        start_sigma, sigma_guess = start(rf)
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=start_sigma, sigma_guess=sigma_guess))
         if st.stable and st.sigma is not None and not model.law.associated:
             guess["sigma"] = st.sigma  # warm start for the next trial
+            path[rf] = st.sigma
         solves += st.solves
         checks[rf] = st
         trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})
@@ -98,7 +128,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     rf = cfg.rf_start
     if assoc is not None and assoc.found:
         hi = assoc.bracket[1]
-        rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
+        # incremental: start well below the associated FOS, where the iteration settles fast, and
+        # reduce from there; a first trial just below it from the full-strength state is the
+        # costliest of the search when it fails (Case 1: 15 substitutes)
+        below = 1 - (NONASSOCIATED_START if cfg.path == "incremental" else 3 * tol)
+        rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * below
         trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
     st = check(rf)
     while lo is None or hi is None:
@@ -145,23 +179,17 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         return "hi"
 
     while hi - lo > tol:
-        known = [(r, c.margin) for r, c in checks.items()
-                 if c.margin is not None and np.isfinite(c.margin) and c.margin > -1]
-        usable = len(known) >= 2
-        if usable:
-            # secant of log λ against log RF through the two trials nearest the root
-            (r1, m1), (r2, m2) = sorted(known, key=lambda rm: abs(math.log1p(rm[1])))[:2]
-            l1, l2 = math.log1p(m1), math.log1p(m2)
-            usable = l1 != l2 and r1 != r2
-        if usable and repeats < 2:
-            root = math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
+        root = _secant_root(checks)
+        if root is not None and not lo + 0.1 * tol < root < hi - 0.1 * tol:
+            root = None  # at or beyond an end already tried: says nothing new, bisect
+        if root is not None and repeats < 2:
             clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
             if hi - lo < 20 * tol:
                 end_moved = narrow(clamp(root - 0.4 * tol))
                 if end_moved == "lo" and hi - lo > tol:
                     end_moved = narrow(clamp(root + 0.4 * tol))
             else:
-                end_moved = narrow(clamp(root))
+                end_moved = narrow(root)
         else:
             end_moved = narrow(0.5 * (lo + hi))
         repeats = repeats + 1 if end_moved == last_end else 0

@@ -37,6 +37,11 @@ class ClarabelSettings(PluginSettings):
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
     verbose: bool = False
     retry_tol: float = Field(1e-6, gt=0, description="tolerance of the one retry after a stalled solve")
+    stall_iter: int = Field(
+        50, ge=1, description="static solves: iterations after which the load multiplier decides whether the "
+        "problem is infeasible before any retry (a near-limit infeasible substitute took 139 iterations, "
+        "9 s, to its certificate on Case 1; feasible ones take 10-30)"
+    )
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
@@ -78,7 +83,7 @@ class ClarabelBackend(SolverBackend):
     Settings = ClarabelSettings
     requires = "cone"
 
-    def _settings(self, relaxed: bool = False):
+    def _settings(self, relaxed: bool = False, max_iter: int | None = None):
         import clarabel
 
         s = self.settings
@@ -88,7 +93,7 @@ class ClarabelBackend(SolverBackend):
         st.tol_gap_rel = s.tol_gap_rel
         st.tol_feas = s.tol_feas
         st.tol_infeas_abs = s.tol_infeas_abs
-        st.max_iter = s.max_iter
+        st.max_iter = s.max_iter if max_iter is None else max_iter
         st.direct_solve_method = s.direct_solve_method
         st.equilibrate_enable = s.equilibrate
         if s.time_limit > 0:
@@ -99,7 +104,8 @@ class ClarabelBackend(SolverBackend):
             st.static_regularization_constant = 1e-7
         return st
 
-    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: "_Reuse | None" = None):
+    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: "_Reuse | None" = None,
+             max_iter: int | None = None):
         import clarabel
 
         t0 = time.perf_counter()
@@ -110,7 +116,7 @@ class ClarabelBackend(SolverBackend):
         else:
             cones = [clarabel.ZeroConeT(prog.n_eq)]
             cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
-            settings = self._settings(relaxed)
+            settings = self._settings(relaxed, max_iter)
             if reuse is not None:
                 settings.presolve_enable = False  # data updates need the unreduced problem
             solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, settings)
@@ -126,9 +132,22 @@ class ClarabelBackend(SolverBackend):
         cones = law.cones(problem.rfc, problem.rff, sigma_frozen)
         kind = "static" if problem.dt is None else "dynamic"
         prog = conic_program.build(problem, cones, kind)
-        sol, status, wall = self._run(prog, reuse=reuse)
+        stall = min(self.settings.stall_iter, self.settings.max_iter) if kind == "static" else None
+        sol, status, wall = self._run(prog, reuse=reuse, max_iter=stall)
         info = {"clarabel_status": status, "solve_s": wall}
         tried = [f"{status} at tolerance {self.settings.tol_gap_rel:g}"]
+        judged = False  # whether the load multiplier has been asked
+        if status not in _SOLVED + _INFEASIBLE and stall is not None:
+            # slow near the limit state: ask the load multiplier first (one well-posed solve)
+            judged = True
+            if self._beyond_limit(problem, sigma_frozen, tried):
+                info["detail"] = "static problem at or beyond its limit load (" + "; ".join(tried) + ")"
+                return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
+            if stall < self.settings.max_iter:
+                sol, status, wall2 = self._run(prog)
+                wall += wall2
+                tried.append(f"{status} at tolerance {self.settings.tol_gap_rel:g}")
+                info.update(clarabel_status=status, solve_s=wall)
         if status not in _SOLVED + _INFEASIBLE:
             # near the limit state the feasible set is thin and the interior-point method may
             # stall: retry at a looser tolerance, then let the load multiplier decide
@@ -136,11 +155,8 @@ class ClarabelBackend(SolverBackend):
             wall += wall2
             tried.append(f"{status} at tolerance {self.settings.retry_tol:g}")
             info.update(clarabel_status=status, solve_s=wall, retried=True)
-        if status not in _SOLVED + _INFEASIBLE and kind == "static":
-            lim = self.load_multiplier(problem, sigma_frozen)
-            lam = lim.info.get("load_multiplier", np.inf if lim.stable else 0.0)
-            tried.append(f"load multiplier {lam:.6f}")
-            if lam < 1.0 + self.settings.retry_tol:
+        if status not in _SOLVED + _INFEASIBLE and kind == "static" and not judged:
+            if self._beyond_limit(problem, sigma_frozen, tried):
                 info["detail"] = "static problem at or beyond its limit load (" + "; ".join(tried) + ")"
                 return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
         if status in _INFEASIBLE:
@@ -159,6 +175,13 @@ class ClarabelBackend(SolverBackend):
         n_dofs = problem.load.size
         du = prog.displacement(x, n_dofs) if kind == "dynamic" else prog.displacement_from_dual(z, n_dofs)
         return IncrementResult(status="solved", sigma=sigma, du=du, iterations=sol.iterations, info=info)
+
+    def _beyond_limit(self, problem: Increment, sigma_frozen, tried: list[str]) -> bool:
+        """Whether the load multiplier of the (substitute) problem is at or below 1."""
+        lim = self.load_multiplier(problem, sigma_frozen)
+        lam = lim.info.get("load_multiplier", np.inf if lim.stable else 0.0)
+        tried.append(f"load multiplier {lam:.6f}")
+        return lam < 1.0 + self.settings.retry_tol
 
     def solve(self, problem: Increment) -> IncrementResult:
         # one Clarabel solver serves all substitutes of a non-associated iteration
@@ -192,7 +215,8 @@ class ClarabelBackend(SolverBackend):
         result, history = solve_nonassociated(
             problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
         )
-        return iteration_stability(result, history, f"non-associated iteration converged in {len(history)} iterations")
+        return iteration_stability(result, history, f"non-associated iteration converged in {len(history)} iterations",
+                                   substitute_limit=lambda frozen: self.load_multiplier(problem, frozen))
 
 
 @hookimpl

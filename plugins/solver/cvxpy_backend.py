@@ -218,7 +218,8 @@ class CvxpyBackend(SolverBackend):
             problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
         )
         return iteration_stability(
-            result, history, f"non-associated iteration converged in {len(history)} iterations", self._totals()
+            result, history, f"non-associated iteration converged in {len(history)} iterations", self._totals(),
+            substitute_limit=lambda frozen: self.load_multiplier(problem, frozen),
         )
 
 

@@ -127,16 +127,32 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
 
 
 def iteration_stability(result: IncrementResult, history: list[float], default_detail: str,
-                        extra_info: dict | None = None) -> Stability:
+                        extra_info: dict | None = None, substitute_limit=None) -> Stability:
     """The `Stability` of a static feasibility check that solved increments (non-associated or not).
 
     Stable means the last increment was solved; its Δu from the initial state is the mechanism forming.
+    `substitute_limit(sigma_frozen) -> Stability`, if given, is the limit analysis of the substitute
+    cone frozen at the converged stress: its load multiplier λ* ≥ 1 (to the iteration's tolerance)
+    and it falls smoothly to 1 as the reduction approaches the non-associated limit (Case 1:
+    λ* = 1.075, 1.027, 1.012, 1.0013, 0.99997 at RF 1.2, 1.3, 1.34, 1.3568, 1.362), so λ* − 1 is
+    the margin that lets the FOS search interpolate instead of bisecting. Unstable checks get no
+    margin: λ* of the substitute that turned infeasible is below 1 but scattered (Case 1: 0.9998 at
+    RF 1.3676, 0.9983 at 1.3651), too noisy to interpolate.
     """
     info = dict(result.info)
     info.update(extra_info or {})
     detail = info.pop("detail", default_detail)
     stable = result.status == "solved"
-    return Stability(stable, margin=None, solves=max(len(history), 1), detail=detail, sigma=result.sigma,
+    margin, solves = None, max(len(history), 1)
+    if stable and history and substitute_limit is not None:
+        limit = substitute_limit(result.sigma)
+        solves += 1
+        lam = limit.info.get("load_multiplier")
+        if lam is not None and np.isfinite(lam):
+            margin = float(lam) - 1.0
+            info["substitute_load_multiplier"] = float(lam)
+            detail += f"; substitute load multiplier {lam:.5f}"
+    return Stability(stable, margin=margin, solves=solves, detail=detail, sigma=result.sigma,
                      mechanism=result.du if stable else None, info=info)
 
 

@@ -245,7 +245,8 @@ class OsqpBackend(SolverBackend):
                 problem, check, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
             )
             default = f"non-associated iteration converged in {len(history)} iterations"
-        return iteration_stability(result, history, default, self._clock)
+        limit = None if problem.law.associated else (lambda frozen: self.load_multiplier(problem, frozen))
+        return iteration_stability(result, history, default, self._clock, substitute_limit=limit)
 
 
 @hookimpl
