@@ -148,11 +148,6 @@ class StrengthReductionSection(Section):
     associated_bound: bool = Field(
         True, description="non-associated laws: bound the search by the associated counterpart's FOS first"
     )
-    path: Literal["incremental", "gravity"] = Field(
-        "incremental",
-        description="non-associated laws: 'incremental' starts each trial from the state at the highest stable RF "
-        "below it (strength reduced in stages), 'gravity' from the gravity-balanced state at full strength",
-    )
 
 
 class RemeshSection(PluginSection):

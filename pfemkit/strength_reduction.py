@@ -41,10 +41,6 @@ class FosResult:
     sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
 
 
-# first non-associated trial on the incremental path, as a fraction below the associated FOS
-NONASSOCIATED_START = 0.05
-
-
 def _secant_root(checks: dict[float, Stability]):
     """Root of log λ interpolated linearly in log RF through the two trials nearest it (λ falls
     roughly as a power of RF); None where margins do not allow it."""
@@ -98,25 +94,13 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
         sigma0 = grav.sigma if grav.status == "solved" else None
     guess = {"sigma": None, "rf": None}
-    path: dict[float, np.ndarray] = {}  # stable non-associated states by RF: the reduction path
-
-    def start(rf: float):
-        """(σ₀, σ̃ guess) of a trial: the state it is reduced from and the first frozen stress."""
-        below = [r for r in path if r < rf]
-        if cfg.path == "incremental" and below:
-            # no guess: the iteration starts from the associated answer, whose first substitute is
-            # feasible; a start at σ̃ = σ₀ failed by 19 substitutes where this fails by 2 (Case 1)
-            return path[max(below)], None
-        return sigma0, guess["sigma"]
 
     def check(rf: float) -> Stability:
         nonlocal solves
         rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
-        start_sigma, sigma_guess = start(rf)
-        st = model.backend.stability(model.increment(rfc, rff, sigma0=start_sigma, sigma_guess=sigma_guess))
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess["sigma"]))
         if st.stable and st.sigma is not None and not model.law.associated:
             guess["sigma"] = st.sigma  # warm start for the next trial
-            path[rf] = st.sigma
         solves += st.solves
         checks[rf] = st
         trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})
@@ -128,11 +112,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     rf = cfg.rf_start
     if assoc is not None and assoc.found:
         hi = assoc.bracket[1]
-        # incremental: start well below the associated FOS, where the iteration settles fast, and
-        # reduce from there; a first trial just below it from the full-strength state is the
-        # costliest of the search when it fails (Case 1: 15 substitutes)
-        below = 1 - (NONASSOCIATED_START if cfg.path == "incremental" else 3 * tol)
-        rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * below
+        rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
         trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
     st = check(rf)
     while lo is None or hi is None:

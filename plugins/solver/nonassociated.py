@@ -4,13 +4,15 @@ Krabbenhoft, Karim, Lyamin & Sloan (2012): freeze part of the friction at a stre
 solve the associated problem of the substitute cone, and update σ̃ from the answer
 until it stops changing. The fixed-point map σ̃ ↦ σ(σ̃) is accelerated with Anderson
 mixing (depth `anderson`), which cut the iterations from about 40 to about 10 on the
-seed's Case 1. How one associated problem is solved is the backend's business; this
+seed's Case 1 far from the limit; near it the damped plain iteration is steadier and confirms
+every static failure. How one associated problem is solved is the backend's business; this
 module owns the iteration and its convergence report.
 
 Feasibility of a non-associated static problem is judged as: the iteration starts from
 the associated answer (which satisfies the first substitute cone exactly), every
 substitute problem in the sequence is feasible (a substitute made infeasible by an
-Anderson extrapolation is retried with the plain fixed-point step first), and the relative change
+Anderson extrapolation is retried with the plain fixed-point step first; a failed run is
+confirmed by the damped plain iteration), and the relative change
 ‖σ − σ̃‖₂ / ‖σ‖₂ falls below `tol` within `max_iter` iterations. A substitute that is
 infeasible means the slope cannot stand with the frozen confinement; a sequence that
 does not settle is reported unstable too, with the last change in the detail, in the
@@ -33,10 +35,11 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
                         dynamic_passes: int = 0):
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
-    A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first; if it leads to
-    an infeasible substitute, the iteration restarts from the associated answer, whose
-    first substitute is feasible by construction. Returns (result, history), history
-    being the relative change of each iteration.
+    A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first. A static iteration
+    that fails is run again from the associated answer, whose first substitute is feasible by
+    construction, with the damped plain iteration (no Anderson mixing), so that a failure is not an
+    artifact of the warm start or the acceleration. Returns (result, history), history being the
+    relative change of each iteration.
 
     Dynamic increments are always feasible (inertia), so they start from σ̃ = σ₀, the stress
     at the start of the step, and an iteration that has not met `tol` is not a failure.
@@ -45,14 +48,20 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
     """
     if problem.dt is not None and dynamic_passes > 0:
         max_iter = dynamic_passes
-    if problem.sigma_guess is not None:
-        result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
-        if result.status == "solved":
-            return result, history
-        cold, cold_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson)
-        cold.iterations += result.iterations
-        return cold, history + cold_history
-    return _iterate(problem, solve_associated, tol, max_iter, anderson)
+    result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
+    if result.status == "solved" or problem.dt is not None or result.info.get("nonassociated_iterations") == 0:
+        return result, history
+    # a static verdict of failure must not be an artifact of the warm start or of the acceleration:
+    # confirm it from the associated answer with the damped plain iteration, slower but steadier
+    # near the limit (Case 1, RF 1.3593: Anderson failed at substitute 15, damped converged in 19)
+    slow, slow_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, 0)
+    slow.iterations += result.iterations
+    return slow, history + slow_history
+
+
+# relaxation ω of the plain iteration (anderson = 0) σ̃ ← σ̃ + ω (σ − σ̃): undamped (ω = 1) it
+# cycled at a change of 3e-2 on Case 1 at RF 1.3593, where ω = 0.5 converged in 19 passes
+PLAIN_RELAXATION = 0.5
 
 
 def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int):
@@ -109,7 +118,7 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             gamma = np.linalg.lstsq(dR, residual, rcond=None)[0]
             x, last_plain = F - dF @ gamma, F
         else:
-            x, last_plain = F, None
+            x, last_plain = (F if anderson > 0 else x + PLAIN_RELAXATION * residual), None
     else:
         if problem.dt is not None:
             result.info["nonassociated_converged"] = False
