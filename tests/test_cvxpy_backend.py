@@ -67,7 +67,10 @@ def test_nonassociated_matches_clarabel():
     b = cvx.backend.stability(cvx.increment(1.5, 1.5))
     assert a.stable and b.stable and a.solves == b.solves
     assert rel(b.sigma, a.sigma) < 1e-5
-    assert b.info["cvxpy_solves"] == b.solves + 1  # the associated start, then one per substitute
+    # the iteration: the associated start, then one per substitute (solves adds the final limit analysis)
+    assert b.info["cvxpy_solves"] == len(b.info["nonassociated_history"]) + 1
+    assert b.solves == len(b.info["nonassociated_history"]) + 1
+    assert abs(b.margin - a.margin) < 1e-5 * (1 + a.margin)  # the substitute's load multiplier − 1
 
 
 def test_statuses():
