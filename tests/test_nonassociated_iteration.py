@@ -1,0 +1,99 @@
+"""The non-associated fixed-point iteration on maps whose answers are known.
+
+`solve_nonassociated` only sees `solve_associated(problem, frozen) -> IncrementResult`, so
+a map σ̃ ↦ σ written by hand checks its control flow exactly: damping, the confirming run
+after a failure, and what a stability check reports as margin.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pfemkit.contracts import IncrementResult, Stability
+from pfemkit_plugins.solver.nonassociated import PLAIN_RELAXATION, iteration_stability, solve_nonassociated
+
+C = np.array([[2.0, -1.0, 0.5], [1.0, 3.0, -0.25]])  # the fixed point of the maps below is C / 2
+
+
+@dataclass
+class Problem:  # the fields of Increment the iteration reads
+    sigma_guess: np.ndarray | None = None
+    dt: float | None = None
+    sigma0: np.ndarray | None = None
+
+
+def reflecting_map(calls, infeasible_near=None):
+    """σ(σ̃) = C − σ̃: the undamped iteration cycles between two states for ever, the damped one
+    (ω = 1/2) lands on C/2 in one step. `infeasible_near`: substitutes frozen there are infeasible."""
+
+    def solve(problem, frozen=None):
+        calls.append(None if frozen is None else frozen.copy())
+        if frozen is None:
+            return IncrementResult(status="solved", sigma=np.zeros_like(C), du=None, iterations=1)
+        if infeasible_near is not None and np.linalg.norm(frozen - infeasible_near) < 1e-9:
+            return IncrementResult(status="unstable", iterations=1, info={})
+        return IncrementResult(status="solved", sigma=C - frozen, du=np.zeros(2), iterations=1)
+
+    return solve
+
+
+def test_plain_iteration_is_damped_and_reaches_the_fixed_point():
+    assert PLAIN_RELAXATION == 0.5
+    calls = []
+    result, history = solve_nonassociated(Problem(), reflecting_map(calls), tol=1e-12, max_iter=10, anderson=0)
+    assert result.status == "solved"
+    np.testing.assert_allclose(result.sigma, C / 2, rtol=0, atol=1e-15)
+    # associated start σ = 0, pass 1 frozen at 0 (σ = C), damped step to C/2, pass 2 converged
+    assert len(history) == 2 and history[-1] == 0.0
+    assert calls[0] is None and np.allclose(calls[2], C / 2)
+
+
+def test_a_failed_warm_start_is_confirmed_from_the_associated_answer_with_damping():
+    bad_guess = np.full_like(C, 7.0)
+    calls = []
+    result, history = solve_nonassociated(
+        Problem(sigma_guess=bad_guess), reflecting_map(calls, infeasible_near=bad_guess), tol=1e-12, max_iter=10
+    )
+    assert result.status == "solved"  # the warm start failed; the confirming run did not
+    np.testing.assert_allclose(result.sigma, C / 2, atol=1e-15)
+    assert np.allclose(calls[0], bad_guess) and calls[1] is None  # retry starts from the associated answer
+
+
+def test_a_static_failure_is_reported_only_after_the_confirming_run_fails_too():
+    calls = []
+
+    def infeasible_substitutes(problem, frozen=None):
+        calls.append(frozen)
+        if frozen is None:
+            return IncrementResult(status="solved", sigma=np.ones_like(C), du=None, iterations=1)
+        return IncrementResult(status="unstable", iterations=1, info={})
+
+    result, history = solve_nonassociated(Problem(), infeasible_substitutes, tol=1e-6, max_iter=5, anderson=5)
+    assert result.status == "unstable" and "substitute 1 is infeasible" in result.info["detail"]
+    # two runs, each: associated start, first substitute (infeasible)
+    assert [f is None for f in calls] == [True, False, True, False]
+
+
+def test_dynamic_increments_are_never_retried():
+    calls = []
+    result, history = solve_nonassociated(Problem(dt=0.5, sigma0=np.full_like(C, 3.0)), reflecting_map(calls),
+                                          tol=1e-12, max_iter=3, anderson=5, dynamic_passes=1)
+    assert len(calls) == 1 and np.allclose(calls[0], 3.0)  # the one-pass variant: σ̃ = σ₀, once
+    assert result.status == "solved"
+
+
+def test_stable_checks_report_the_substitute_load_multiplier_as_margin():
+    calls = []
+    result, history = solve_nonassociated(Problem(), reflecting_map(calls), tol=1e-12, max_iter=10, anderson=0)
+    seen = []
+
+    def limit(frozen):
+        seen.append(frozen)
+        return Stability(True, margin=0.25, info={"load_multiplier": 1.25})
+
+    st = iteration_stability(result, history, "converged", substitute_limit=limit)
+    assert st.stable and st.margin == 0.25 and st.solves == len(history) + 1
+    assert np.allclose(seen[0], C / 2)  # frozen at the converged stress
+    failed = IncrementResult(status="unstable", iterations=3, info={"detail": "associated substitute 3 is infeasible"})
+    st = iteration_stability(failed, [0.1, 0.2], "converged", substitute_limit=limit)
+    assert not st.stable and st.margin is None and len(seen) == 1  # no margin, no extra solve
