@@ -120,3 +120,40 @@ def test_no_velocity_stop_while_a_ramp_still_changes_the_factors():
     assert [s.step for s, _ in steps] == [1, 2, 3]
     assert all(r["mean_velocity"] == 0.0 for _, r in steps)
     assert steps[-1][0].stop_reason == "velocity" and steps[-1][0].t == pytest.approx(1.5)
+
+
+def _rotation_case():
+    from pfemkit.mesh import triangulate_polygon
+    from pfemkit_plugins.mapper.element_mapper import ElementMapper, ElementMapperSettings
+
+    mesh = triangulate_polygon(np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]]), 0.05)
+    omega, centre = 1.0, np.array([2.0, 1.0])  # rad/s about the centre of the block
+    r = mesh.nodes - centre
+    velocity = omega * np.stack([-r[:, 1], r[:, 0]], axis=1)  # rigid rotation: P2-exact, divergence-free
+    return mesh, velocity, centre, ElementMapper(ElementMapperSettings())
+
+
+def test_streamline_move_follows_a_rigid_rotation_and_keeps_the_area():
+    mesh, velocity, centre, mapper = _rotation_case()
+    dt, k = 0.5, mesh.n_corners  # 0.5 rad in one step
+    moved = dynamics.streamline_move(mapper, mesh, velocity, dt, 16)
+    c, s = np.cos(dt), np.sin(dt)
+    exact = centre + (mesh.nodes[:k] - centre) @ np.array([[c, s], [-s, c]])
+    # RK2: per substep the rotation is exact to O(h³) in angle and O(h⁴) in radius
+    assert np.max(np.linalg.norm(moved - exact, axis=1)) < 2e-4
+    # RK2's amplification of a rotation by θ = ω h is |1 + iθ − θ²/2| = (1 + θ⁴/4)^½ per substep
+    # (each straight-sided triangle is rotated and scaled, so the mesh area follows it exactly)
+    area = dynamics.straight_sided(mesh, moved).area()
+    theta = dt / 16
+    assert area / mesh.area() - 1 == pytest.approx(16 * theta**4 / 4, rel=1e-3)
+    # x + v·dt at once inflates every triangle by det(I + ∇Δu) = 1 + (ω dt)²
+    once = dynamics.streamline_move(mapper, mesh, velocity, dt, 1)
+    assert dynamics.straight_sided(mesh, once).area() == pytest.approx(mesh.area() * (1 + dt**2), rel=1e-12)
+
+
+def test_streamline_move_keeps_particles_at_rest_where_the_field_vanishes():
+    mesh, velocity, centre, mapper = _rotation_case()
+    velocity = velocity * (mesh.nodes[:, 1:2] > 1.0)  # lower half at rest (nodes on y = 1 too)
+    moved = dynamics.streamline_move(mapper, mesh, velocity, 0.1, 8)
+    low = mesh.nodes[: mesh.n_corners, 1] < 1.0 - 0.25  # one element away from the moving half
+    np.testing.assert_array_equal(moved[low], mesh.nodes[: mesh.n_corners][low])
