@@ -8,17 +8,10 @@ One step (seed Fig. 1, formulation notes §1 and §5), from a complete `RunState
    Euler evaluates the material there), and the PEEQ reached so far;
 3. solve the dynamic increment (backward Euler with inertia) for σ and Δu, v = Δu/Δt;
 4. PEEQ += equivalent plastic strain of ε(Δu) − D⁻¹Δσ at the stress nodes;
-5. move the particles (corner nodes) along the step's velocity field v = Δu/Δt for Δt
-   (`time.move_substeps` midpoint substeps, v evaluated by the mapper) and put the mid-side
-   nodes halfway between them: the element is straight-sided (assembly and mapping use only
-   the corners), so a mid-side node moved by its own Δu would only misplace it; the P2
-   displacement and velocity at every node, mid-side ones included, are kept and mapped.
-   Moving by x + Δu at once changes the area by ∫ (tr ∇Δu + det ∇Δu): the first term is the
-   elastic volume change (ψ = 0 flow is isochoric), the second is quadratic in the step's
-   displacement gradient, which reaches 1-4 in the fast steps of a slide, and it was all of
-   the area loss measured (Case 2, RFC = 8, max_area 0.32: ∫det ∇Δu = −0.19 to −0.36 m² a
-   step against |∫tr ∇Δu| ≤ 0.002); following the field's streamlines keeps the area that
-   the field keeps;
+5. move the particles (corner nodes) by Δu (updated Lagrangian) and put the mid-side nodes
+   halfway between them: the element is straight-sided (assembly and mapping use only the
+   corners), so a mid-side node moved by its own Δu would only misplace it; the P2
+   displacement and velocity at every node, mid-side ones included, are kept and mapped;
 6. every `remesh.every` steps: remesh the particles, map velocity and displacement (P2
    nodal fields) and stress and PEEQ (stress-node fields), drop nodes left without an
    element (detached particles), and return mapped stresses that left the yield set
@@ -212,25 +205,6 @@ def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:
     return Mesh(nodes=nodes, triangles=t, n_corners=mesh.n_corners)
 
 
-def streamline_move(mapper: Mapper | None, mesh: Mesh, velocity: np.ndarray, dt: float, substeps: int) -> np.ndarray:
-    """Corner positions after following the P2 velocity field (n_nodes, 2), frozen over the step,
-    for `dt` in `substeps` midpoint (RK2) substeps; one substep without a mapper is x + v·dt."""
-    k = mesh.n_corners
-    x = mesh.nodes[:k].copy()
-    if mapper is None or substeps <= 1:
-        return x + dt * velocity[:k]
-    empty = np.empty((0, 6), dtype=np.int64)
-
-    def v_at(points):
-        return mapper.map_nodal(mesh, Mesh(nodes=points, triangles=empty, n_corners=points.shape[0]), velocity)
-
-    h = dt / substeps
-    for i in range(substeps):
-        v = velocity[:k] if i == 0 else v_at(x)  # at the particles themselves: their own values
-        x = x + h * v_at(x + 0.5 * h * v)
-    return x
-
-
 def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
     used = np.zeros(mesh.n_nodes, dtype=bool)
@@ -292,22 +266,14 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
     du = res.du.reshape(-1, 2)
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     k = s.mesh.n_corners
-    substeps = loop.time.move_substeps if loop.remesher is not None else 1
-    t1 = time.perf_counter()
-    corners = streamline_move(loop.mapper, s.mesh, du / dt, dt, substeps)
-    move_s = time.perf_counter() - t1
-    mesh = straight_sided(s.mesh, corners)
-    moved = du.copy()
-    moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
-    fields = {"velocity": du / dt, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq}
+    mesh = straight_sided(s.mesh, s.mesh.nodes[:k] + du[:k])
+    fields = {"velocity": du / dt, "displacement": s.displacement + du, "sigma": res.sigma, "peeq": peeq}
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     if loop.remesher is not None and step % loop.scene.remesh.every == 0:
         tolerance = max(PROJECT_TOL * s.stress_scale, violation)
         mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
         times.update(rt)
-    # the move evaluates the velocity field with the mapper: its cost is mapping cost
-    times["map_s"] = times.get("map_s", 0.0) + move_s
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
         peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,

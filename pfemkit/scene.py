@@ -136,10 +136,6 @@ class TimeSection(Section):
     dt: float = Field(0.5, gt=0, description="time step, s")
     t_end: float = Field(60.0, gt=0, description="upper bound on simulated time, s")
     stop_velocity: float = Field(1e-4, gt=0, description="stop when the mean speed of moving nodes falls below it, m/s")
-    move_substeps: int = Field(
-        8, ge=1, description="particles follow the step's velocity field in this many midpoint substeps "
-        "(1: x + Δu at once, which changes the area by ∫det ∇Δu); runs without remeshing move at once"
-    )
 
 
 class StrengthReductionSection(Section):
