@@ -93,14 +93,13 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         grav = model.backend.solve(model.increment(1.0, 1.0))
         solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
         sigma0 = grav.sigma if grav.status == "solved" else None
-    guess = {"sigma": None, "rf": None}
 
     def check(rf: float) -> Stability:
+        # every trial starts from the associated answer at its RF, not from a neighbour's stresses:
+        # near the limit a warm start failed after ~19 passes where the cold start converged in 19
         nonlocal solves
         rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
-        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess["sigma"]))
-        if st.stable and st.sigma is not None and not model.law.associated:
-            guess["sigma"] = st.sigma  # warm start for the next trial
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0))
         solves += st.solves
         checks[rf] = st
         trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})

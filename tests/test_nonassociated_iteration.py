@@ -59,7 +59,7 @@ def test_a_failed_warm_start_is_confirmed_from_the_associated_answer_with_dampin
     assert np.allclose(calls[0], bad_guess) and calls[1] is None  # retry starts from the associated answer
 
 
-def test_a_static_failure_is_reported_only_after_the_confirming_run_fails_too():
+def test_a_static_failure_is_one_damped_run_or_a_warm_start_and_its_confirmation():
     calls = []
 
     def infeasible_substitutes(problem, frozen=None):
@@ -68,10 +68,22 @@ def test_a_static_failure_is_reported_only_after_the_confirming_run_fails_too():
             return IncrementResult(status="solved", sigma=np.ones_like(C), du=None, iterations=1)
         return IncrementResult(status="unstable", iterations=1, info={})
 
+    # static, no guess: the damped iteration from the associated answer is already the confirming one
     result, history = solve_nonassociated(Problem(), infeasible_substitutes, tol=1e-6, max_iter=5, anderson=5)
     assert result.status == "unstable" and "substitute 1 is infeasible" in result.info["detail"]
-    # two runs, each: associated start, first substitute (infeasible)
-    assert [f is None for f in calls] == [True, False, True, False]
+    assert [f is None for f in calls] == [True, False]  # associated start, first substitute
+    # a warm start that fails is confirmed from the associated answer
+    calls.clear()
+    result, history = solve_nonassociated(Problem(sigma_guess=2 * C), infeasible_substitutes, tol=1e-6, max_iter=5)
+    assert result.status == "unstable"
+    assert [f is None for f in calls] == [False, True, False]
+
+
+def test_static_checks_iterate_damped_whatever_the_anderson_depth():
+    calls = []
+    result, history = solve_nonassociated(Problem(), reflecting_map(calls), tol=1e-12, max_iter=10, anderson=5)
+    assert result.status == "solved" and len(history) == 2  # as with anderson = 0 above
+    np.testing.assert_allclose(result.sigma, C / 2, atol=1e-15)
 
 
 def test_dynamic_increments_are_never_retried():

@@ -44,7 +44,7 @@ class ClarabelSettings(PluginSettings):
     )
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
-    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
+    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
     dynamic_passes: int = Field(
         0, ge=0, description="non-associated passes per dynamic step; 0 iterates to nonassociated_tol, "
         "1 is the one-pass variant (σ̃ = stress at the start of the step)"

@@ -59,7 +59,7 @@ class CvxpySettings(PluginSettings):
     verbose: bool = False
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
-    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration")
+    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
 
     @field_validator("solver")
     @classmethod

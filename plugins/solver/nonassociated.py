@@ -2,17 +2,19 @@
 
 Krabbenhoft, Karim, Lyamin & Sloan (2012): freeze part of the friction at a stress σ̃,
 solve the associated problem of the substitute cone, and update σ̃ from the answer
-until it stops changing. The fixed-point map σ̃ ↦ σ(σ̃) is accelerated with Anderson
-mixing (depth `anderson`), which cut the iterations from about 40 to about 10 on the
-seed's Case 1 far from the limit; near it the damped plain iteration is steadier and confirms
-every static failure. How one associated problem is solved is the backend's business; this
-module owns the iteration and its convergence report.
+until it stops changing. Dynamic increments accelerate the fixed-point map σ̃ ↦ σ(σ̃) with
+Anderson mixing (depth `anderson`), which cut the iterations from about 40 to about 10 on
+the seed's Case 1 far from the limit. Static checks, whose strength-reduction trials sit near
+the limit, use the damped plain iteration σ̃ ← σ̃ + ½(σ − σ̃): there Anderson mixing wandered
+out of the feasible substitutes (Case 1, RF 1.3593: infeasible at substitute 15) where the
+damped map converged (19 passes), and the undamped one cycled at a change of 3e-2. How one
+associated problem is solved is the backend's business; this module owns the iteration and
+its convergence report.
 
 Feasibility of a non-associated static problem is judged as: the iteration starts from
 the associated answer (which satisfies the first substitute cone exactly), every
-substitute problem in the sequence is feasible (a substitute made infeasible by an
-Anderson extrapolation is retried with the plain fixed-point step first; a failed run is
-confirmed by the damped plain iteration), and the relative change
+substitute problem in the sequence is feasible (a failed warm start is confirmed from the
+associated answer), and the relative change
 ‖σ − σ̃‖₂ / ‖σ‖₂ falls below `tol` within `max_iter` iterations. A substitute that is
 infeasible means the slope cannot stand with the frozen confinement; a sequence that
 does not settle is reported unstable too, with the last change in the detail, in the
@@ -48,9 +50,15 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
     """
     if problem.dt is not None and dynamic_passes > 0:
         max_iter = dynamic_passes
+    if problem.dt is None:
+        # static checks (strength reduction) sit near the limit, where Anderson mixing wandered out
+        # of the feasible substitutes and the damped plain iteration settles (module docstring)
+        anderson = 0
     result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
     if result.status == "solved" or problem.dt is not None or result.info.get("nonassociated_iterations") == 0:
         return result, history
+    if anderson == 0 and problem.sigma_guess is None:
+        return result, history  # already the damped iteration from the associated answer
     # a static verdict of failure must not be an artifact of the warm start or of the acceleration:
     # confirm it from the associated answer with the damped plain iteration, slower but steadier
     # near the limit (Case 1, RF 1.3593: Anderson failed at substitute 15, damped converged in 19)
