@@ -8,7 +8,8 @@ One step (seed Fig. 1, formulation notes §1 and §5), from a complete `RunState
    Euler evaluates the material there), and the PEEQ reached so far;
 3. solve the dynamic increment (backward Euler with inertia) for σ and Δu, v = Δu/Δt;
 4. PEEQ += equivalent plastic strain of ε(Δu) − D⁻¹Δσ at the stress nodes;
-5. move the particles (corner nodes) by Δu (updated Lagrangian) and put the mid-side nodes
+5. move the particles (corner nodes) by Δu (updated Lagrangian), stopping those that would
+   cross a side wall or the base on it (`contained`), and put the mid-side nodes
    halfway between them: the element is straight-sided (assembly and mapping use only the
    corners), so a mid-side node moved by its own Δu would only misplace it; the P2
    displacement and velocity at every node, mid-side ones included, are kept and mapped;
@@ -205,6 +206,18 @@ def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:
     return Mesh(nodes=nodes, triangles=t, n_corners=mesh.n_corners)
 
 
+def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Particles kept inside the walls and above the base of the initial mesh, (xmin, xmax, ymin):
+    the sides carry no horizontal displacement at any height, so a slide that reaches one piles
+    up against it instead of flowing past the end of the section and falling below the base
+    (Case 2 at RFC = RFF = 3: particles at x = 20.4 m fell to y = −0.4 m and the run blew up).
+    Returns the points and the (n, 2) mask of the components a wall or the base stopped."""
+    lo = np.array([bounds[0], bounds[2]])
+    hi = np.array([bounds[1], np.inf])
+    kept = np.clip(points, lo, hi)
+    return kept, kept != points
+
+
 def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
     """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
     used = np.zeros(mesh.n_nodes, dtype=bool)
@@ -266,8 +279,12 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
     du = res.du.reshape(-1, 2)
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     k = s.mesh.n_corners
-    mesh = straight_sided(s.mesh, s.mesh.nodes[:k] + du[:k])
-    fields = {"velocity": du / dt, "displacement": s.displacement + du, "sigma": res.sigma, "peeq": peeq}
+    corners, stopped = contained(s.mesh.nodes[:k] + du[:k], s.bounds)
+    mesh = straight_sided(s.mesh, corners)
+    moved, velocity = du.copy(), du / dt
+    moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
+    velocity[:k][stopped] = 0.0
+    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq}
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     if loop.remesher is not None and step % loop.scene.remesh.every == 0:

@@ -120,3 +120,24 @@ def test_no_velocity_stop_while_a_ramp_still_changes_the_factors():
     assert [s.step for s, _ in steps] == [1, 2, 3]
     assert all(r["mean_velocity"] == 0.0 for _, r in steps)
     assert steps[-1][0].stop_reason == "velocity" and steps[-1][0].t == pytest.approx(1.5)
+
+
+def test_contained_stops_particles_on_the_walls_and_the_base():
+    bounds = np.array([0.0, 20.0, 0.0])
+    pts = np.array([[20.4, 2.1], [-0.2, 5.0], [10.0, -0.3], [5.0, 3.0], [21.0, -1.0]])
+    kept, stopped = dynamics.contained(pts, bounds)
+    np.testing.assert_array_equal(kept, [[20.0, 2.1], [0.0, 5.0], [10.0, 0.0], [5.0, 3.0], [20.0, 0.0]])
+    assert stopped.tolist() == [[True, False], [True, False], [False, True], [False, False], [True, True]]
+
+
+def test_a_slide_that_reaches_the_side_wall_piles_up_against_it():
+    # Case 2 at RFC = RFF = 3 reaches the right wall (x = 20 m, 2 m high): before the walls held
+    # at every height its front flowed past x = 20 and fell below the base, and the run blew up
+    loop, s0, _, steps = run_all(["reduction.rfc=3", "reduction.rff=3", "mesh.max_area=0.32", "time.t_end=8"])
+    on_wall0 = np.count_nonzero(np.isclose(s0.particles[:, 0], 20.0))
+    for state, _ in steps:
+        p = state.mesh.nodes[: state.mesh.n_corners]
+        assert p[:, 0].min() >= 0.0 and p[:, 0].max() <= 20.0 and p[:, 1].min() >= 0.0, f"step {state.step}"
+    last = steps[-1][0]
+    assert np.count_nonzero(np.isclose(last.particles[:, 0], 20.0)) > on_wall0  # the wall did stop some
+    assert last.stop_reason == "velocity"
