@@ -34,6 +34,11 @@ class ClarabelSettings(PluginSettings):
         "qdldl", description="sparse LDLᵀ factorization; qdldl was faster on 2 cores"
     )
     equilibrate: bool = Field(True, description="Clarabel's Ruiz equilibration")
+    refinement_tol: float = Field(
+        1e-8, gt=0, description="relative and absolute tolerance of Clarabel's iterative refinement of each "
+        "KKT solve: Clarabel's own 1e-13/1e-12 cost 15 % of a Case 2 dynamic step (3.16 s against 2.67 s) for "
+        "the same iterations and answer; 1e-6 was faster still but moved stresses by 5e-5 relative"
+    )
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
     verbose: bool = False
     retry_tol: float = Field(1e-6, gt=0, description="tolerance of the one retry after a stalled solve")
@@ -96,6 +101,7 @@ class ClarabelBackend(SolverBackend):
         st.max_iter = s.max_iter if max_iter is None else max_iter
         st.direct_solve_method = s.direct_solve_method
         st.equilibrate_enable = s.equilibrate
+        st.iterative_refinement_reltol = st.iterative_refinement_abstol = s.refinement_tol
         if s.time_limit > 0:
             st.time_limit = s.time_limit
         if relaxed:

@@ -35,8 +35,9 @@ from .nonassociated import iteration_stability, solve_increment, solve_nonassoci
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     # qdldl explicitly: cvxpy's automatic choice switched to faer at larger sizes, which was
     # slower on 2 cores and ended optimal_inaccurate
+    # and the clarabel backend's refinement tolerance, so that the two compare like for like
     "CLARABEL": {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
-                 "max_iter": 200},
+                 "max_iter": 200, "iterative_refinement_reltol": 1e-8, "iterative_refinement_abstol": 1e-8},
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000},
     "ECOS": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8, "max_iters": 200},
 }
