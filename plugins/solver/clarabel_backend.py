@@ -142,10 +142,8 @@ class ClarabelBackend(SolverBackend):
         sol, status, wall = self._run(prog, reuse=reuse, max_iter=stall)
         info = {"clarabel_status": status, "solve_s": wall}
         tried = [f"{status} at tolerance {self.settings.tol_gap_rel:g}"]
-        judged = False  # whether the load multiplier has been asked
         if status not in _SOLVED + _INFEASIBLE and stall is not None:
             # slow near the limit state: ask the load multiplier first (one well-posed solve)
-            judged = True
             if self._beyond_limit(problem, sigma_frozen, tried):
                 info["detail"] = "static problem at or beyond its limit load (" + "; ".join(tried) + ")"
                 return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
@@ -156,15 +154,11 @@ class ClarabelBackend(SolverBackend):
                 info.update(clarabel_status=status, solve_s=wall)
         if status not in _SOLVED + _INFEASIBLE:
             # near the limit state the feasible set is thin and the interior-point method may
-            # stall: retry at a looser tolerance, then let the load multiplier decide
+            # stall: retry at a looser tolerance (a static problem got here with λ ≥ 1)
             sol, status, wall2 = self._run(prog, relaxed=True)
             wall += wall2
             tried.append(f"{status} at tolerance {self.settings.retry_tol:g}")
             info.update(clarabel_status=status, solve_s=wall, retried=True)
-        if status not in _SOLVED + _INFEASIBLE and kind == "static" and not judged:
-            if self._beyond_limit(problem, sigma_frozen, tried):
-                info["detail"] = "static problem at or beyond its limit load (" + "; ".join(tried) + ")"
-                return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
         if status in _INFEASIBLE:
             return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
         if status not in _SOLVED:

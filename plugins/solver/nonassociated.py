@@ -38,10 +38,9 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
     A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first. A static iteration
-    that fails is run again from the associated answer, whose first substitute is feasible by
-    construction, with the damped plain iteration (no Anderson mixing), so that a failure is not an
-    artifact of the warm start or the acceleration. Returns (result, history), history being the
-    relative change of each iteration.
+    from it that fails is run again from the associated answer, whose first substitute is
+    feasible by construction, so that a failure is not an artifact of the warm start. Returns
+    (result, history), history being the relative change of each iteration.
 
     Dynamic increments are always feasible (inertia), so they start from σ̃ = σ₀, the stress
     at the start of the step, and an iteration that has not met `tol` is not a failure.
@@ -55,16 +54,12 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
         # of the feasible substitutes and the damped plain iteration settles (module docstring)
         anderson = 0
     result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
-    if result.status == "solved" or problem.dt is not None or result.info.get("nonassociated_iterations") == 0:
+    if result.status == "solved" or problem.dt is not None or problem.sigma_guess is None:
         return result, history
-    if anderson == 0 and problem.sigma_guess is None:
-        return result, history  # already the damped iteration from the associated answer
-    # a static verdict of failure must not be an artifact of the warm start or of the acceleration:
-    # confirm it from the associated answer with the damped plain iteration, slower but steadier
-    # near the limit (Case 1, RF 1.3593: Anderson failed at substitute 15, damped converged in 19)
-    slow, slow_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, 0)
-    slow.iterations += result.iterations
-    return slow, history + slow_history
+    # a static failure must not be an artifact of the warm start: confirm it from the associated answer
+    cold, cold_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson)
+    cold.iterations += result.iterations
+    return cold, history + cold_history
 
 
 # relaxation ω of the plain iteration (anderson = 0) σ̃ ← σ̃ + ω (σ − σ̃): undamped (ω = 1) it
