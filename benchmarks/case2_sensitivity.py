@@ -242,11 +242,17 @@ def main() -> None:
     post = sorted([*rfc_runs[1:], *rff_runs[1:]], key=lambda r: (r["rff"], r["rfc"]))
     plot_velocity(pngs[1], [crit_full, *post])
     plot_profiles(pngs[2], fig6)
-    if a.figures:
-        fig_dir = Path(a.figures)
-        fig_dir.mkdir(parents=True, exist_ok=True)
-        for p in pngs:
-            (fig_dir / p.name).write_bytes(p.read_bytes())
+    copy_figures(pngs, a.figures)
+
+
+def copy_figures(pngs, figures: str | None) -> None:
+    """Copy the plots into the docs' figure folder (`--figures`), if one was given."""
+    if not figures:
+        return
+    fig_dir = Path(figures)
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    for p in pngs:
+        (fig_dir / p.name).write_bytes(p.read_bytes())
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from case2_sensitivity import FULL_AREA, RF_CRIT, run_point  # noqa: E402
+from case2_sensitivity import FULL_AREA, RF_CRIT, run_point, copy_figures  # noqa: E402
 
 VARIANTS = {"iterated": (), "one-pass": ("solver.dynamic_passes=1",), "associated": ("material.psi=30",)}
 PARTS = ("assembly_s", "solve_s", "remesh_s", "map_s")
@@ -108,9 +108,7 @@ def main() -> None:
     png = out / "step_cost.png"
     fig.savefig(png, dpi=100)
     plt.close(fig)
-    if a.figures:
-        Path(a.figures).mkdir(parents=True, exist_ok=True)
-        (Path(a.figures) / png.name).write_bytes(png.read_bytes())
+    copy_figures([png], a.figures)
 
 
 if __name__ == "__main__":

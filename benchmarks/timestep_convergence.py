@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from case2_sensitivity import RF_CRIT, run_point  # noqa: E402
+from case2_sensitivity import RF_CRIT, run_point, copy_figures  # noqa: E402
 
 QUANTITIES = (("mean_displacement", "D (m)"), ("max_displacement", "max displacement (m)"), ("t", "time to stop (s)"))
 
@@ -101,9 +101,7 @@ def main() -> None:
     png = out / "timestep_convergence.png"
     fig.savefig(png, dpi=100)
     plt.close(fig)
-    if a.figures:
-        Path(a.figures).mkdir(parents=True, exist_ok=True)
-        (Path(a.figures) / png.name).write_bytes(png.read_bytes())
+    copy_figures([png], a.figures)
 
 
 if __name__ == "__main__":

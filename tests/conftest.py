@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -65,3 +66,30 @@ def column_data():
         "material": {"law": "mohr-coulomb", "E": 1.0e7, "nu": 0.3, "rho": 2000.0, "c": 1.0e9, "phi": 0.0},
         "gravity": {"g": 9.81},
     }
+
+
+# backends whose Python package can be missing: the package each one imports
+BACKEND_LIBRARIES = {"cvxpy": "cvxpy", "osqp": "osqp", "clarabel": "clarabel"}
+
+
+def require_backend(backend: str) -> None:
+    """Skip, saying why, when a backend's library or plugin is not installed."""
+    if backend in BACKEND_LIBRARIES:
+        lib = BACKEND_LIBRARIES[backend]
+        pytest.importorskip(lib, reason=f"backend {backend!r} needs the {lib} package")
+    from pfemkit import registry
+    from pfemkit.errors import SceneError
+
+    try:
+        registry.load("solver", backend)
+    except SceneError as exc:
+        pytest.skip(f"backend {backend!r} is not available: {exc}")
+
+
+def ngon_bound(n: int = 24, phi_deg: float = 30.0) -> float:
+    """1 − r: the polygon contains the Mohr–Coulomb disc with c cos(π/n) and sin φ' = cos(π/n) sin φ,
+    so strength and FOS are low by at most 1 − r, r = min(cos(π/n), tan φ'/tan φ) (docs/backends.md)."""
+    k = math.cos(math.pi / n)
+    phi = math.radians(phi_deg)
+    r = k if phi_deg == 0 else min(k, math.tan(math.asin(k * math.sin(phi))) / math.tan(phi))
+    return 1.0 - r

@@ -27,20 +27,17 @@ gravity column.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from conftest import REPO
+from conftest import REPO, ngon_bound
+from conftest import require_backend as require
 
 from pfemkit.commands.compare import loaded_for_backend, scene_data
-from pfemkit.errors import SceneError
 from pfemkit.model import build_model
 from pfemkit.strength_reduction import factor_of_safety
 
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]
-LIBRARIES = {"cvxpy": "cvxpy", "osqp": "osqp", "clarabel": "clarabel"}
 TIGHT = {
     "clarabel": ["solver.tol_gap_abs=1e-10", "solver.tol_gap_rel=1e-10", "solver.tol_feas=1e-10"],
     "cvxpy": ["solver.solver_options={tol_gap_abs = 1e-10, tol_gap_rel = 1e-10, tol_feas = 1e-10}"],
@@ -51,27 +48,6 @@ TIGHT["clarabel"] += ["solver.nonassociated_tol=1e-6", "solver.nonassociated_max
 TIGHT["cvxpy"] += ["solver.nonassociated_tol=1e-6", "solver.nonassociated_max_iter=200"]
 FINER_OSQP = ["solver.n_sides=96", "solver.eps_abs=1e-6", "solver.eps_rel=1e-6"]
 CONIC_TOL = 1e-5
-
-
-def ngon_bound(n: int = 24, phi_deg: float = 30.0) -> float:
-    """1 − r: the polygon contains the Mohr–Coulomb disc with c cos(π/n) and sin φ' = cos(π/n) sin φ,
-    so strength and FOS are low by at most 1 − r, r = min(cos(π/n), tan φ'/tan φ) (docs/backends.md)."""
-    k = math.cos(math.pi / n)
-    phi = math.radians(phi_deg)
-    r = k if phi_deg == 0 else min(k, math.tan(math.asin(k * math.sin(phi))) / math.tan(phi))
-    return 1.0 - r
-
-
-def require(backend: str) -> None:
-    """Skip, saying why, when a backend's library or plugin is not installed."""
-    if backend in LIBRARIES:
-        pytest.importorskip(LIBRARIES[backend], reason=f"backend {backend!r} needs the {LIBRARIES[backend]} package")
-    from pfemkit import registry
-
-    try:
-        registry.load("solver", backend)
-    except SceneError as exc:
-        pytest.skip(f"backend {backend!r} is not available: {exc}")
 
 
 def model(backend: str, overrides=(), scene="case2.toml", tight=True, extra=()):

@@ -23,6 +23,13 @@ def trial_stresses(ns, n=400, seed=0):
     return np.random.default_rng(seed).normal(size=(n, ns)) * 3 * C
 
 
+def random_trials(name, psi, seed=0):
+    """The law, its compliance D⁻¹, random trial stresses and unit reduction factors."""
+    law = make(name, psi)
+    trial = trial_stresses(law.n_components, seed=seed)
+    return law, compliance(E, NU, law.n_components), trial, np.ones(trial.shape[0])
+
+
 def grad_yield(law, sigma, h=1e-3):
     ones = np.ones(sigma.shape[0])
     g = np.zeros_like(sigma)
@@ -44,11 +51,7 @@ def potential_gradient(law, sigma):
 @pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
 @pytest.mark.parametrize("psi", [PHI, 0.0])
 def test_on_surface_with_normal_flow(name, psi):
-    law = make(name, psi)
-    ns = law.n_components
-    Dinv = compliance(E, NU, ns)
-    trial = trial_stresses(ns)
-    ones = np.ones(trial.shape[0])
+    law, Dinv, trial, ones = random_trials(name, psi)
     sigma, _, lam = law.return_mapping(trial, Dinv, ones, ones)
     f_trial = law.yield_function(trial, ones, ones)
     f = law.yield_function(sigma, ones, ones)
@@ -75,11 +78,8 @@ def test_on_surface_with_normal_flow(name, psi):
 @pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
 @pytest.mark.parametrize("psi", [PHI, 0.0])
 def test_consistent_tangent_matches_finite_differences(name, psi):
-    law = make(name, psi)
+    law, Dinv, trial, ones = random_trials(name, psi, seed=1)
     ns = law.n_components
-    Dinv = compliance(E, NU, ns)
-    trial = trial_stresses(ns, seed=1)
-    ones = np.ones(trial.shape[0])
     _, T, _ = law.return_mapping(trial, Dinv, ones, ones)
     fd = {}
     for step in (1e-2, 1e-3):  # Pa; two steps tell kinks (FD disagrees with itself) from smooth points

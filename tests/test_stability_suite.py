@@ -26,15 +26,14 @@ Where a backend cannot handle a case it is listed in docs/backends.md.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from conftest import REPO, model_from
+from conftest import REPO, model_from, ngon_bound
+from conftest import require_backend as require
 
 from pfemkit.commands.compare import loaded_for_backend, scene_data
-from pfemkit.errors import NumericalFailure, SceneError
+from pfemkit.errors import NumericalFailure
 from pfemkit.mesh import quadratic_mesh
 from pfemkit.model import build_model
 from pfemkit.scene import LoadedScene, resolve, validate_data
@@ -49,26 +48,6 @@ def with_known(known: dict[str, str]):
     not hidden, and the test says so the day one is fixed."""
     return [pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=known[b])) if b in known else b
             for b in BACKENDS]
-
-
-def require(backend):
-    if backend in ("cvxpy", "osqp", "clarabel"):
-        pytest.importorskip(backend, reason=f"backend {backend!r} needs the {backend} package")
-    from pfemkit import registry
-
-    try:
-        registry.load("solver", backend)
-    except SceneError as exc:
-        pytest.skip(f"backend {backend!r} is not available: {exc}")
-
-
-def ngon_bound(n: int = 24, phi_deg: float = 30.0) -> float:
-    """1 − r: the polygon contains the Mohr–Coulomb disc with c cos(π/n) and sin φ' = cos(π/n) sin φ,
-    so strength and FOS are low by at most 1 − r, r = min(cos(π/n), tan φ'/tan φ) (docs/backends.md)."""
-    k = math.cos(math.pi / n)
-    phi = math.radians(phi_deg)
-    r = k if phi_deg == 0 else min(k, math.tan(math.asin(k * math.sin(phi))) / math.tan(phi))
-    return 1.0 - r
 
 
 class Clean(Exception):
