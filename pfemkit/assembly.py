@@ -4,6 +4,10 @@
 - `C`  (n_stress_dofs, n_stress_dofs): block-diagonal compliance Σ_e ∫ N_σᵀ D⁻¹ N_σ dA.
 - `M`  (n_u_dofs, n_u_dofs): consistent mass ∫ ρ Nᵀ N dA (a row-sum lumped P2 mass has
   zero corner entries, which is why it is not offered).
+- `mass_root` (12·n_elements, n_u_dofs): R with RᵀR = M, element by element (R_e = √(ρA) Lᵀ with
+  L the Cholesky factor of the reference P2 mass, once per displacement direction). It lets a
+  conic program carry inertia as ½‖r‖² with Rᵀr in equilibrium, whose KKT system fills in no more
+  than the static one (formulation.md §1).
 - `f`  (n_u_dofs,): gravity load ∫ ρ Nᵀ (0, −g) dA.
 
 Stress dof (e, j, k) is at index (3e + j)·ns + k; displacement dof (node, d) at 2·node + d.
@@ -38,6 +42,7 @@ class Operators:
     C: sp.csr_matrix
     M: sp.csr_matrix
     f: np.ndarray
+    mass_root: sp.csr_matrix
     areas: np.ndarray  # (m,)
     n_components: int
 
@@ -96,12 +101,35 @@ def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(m * k, m * k))
 
 
+# ∫ N_a N_b dA / A of the P2 shape functions (exact with the degree-4 rule), and its Cholesky factor.
+_N4 = p2_shape(QUAD4_POINTS)
+P2_MASS = np.einsum("q,qa,qb->ab", QUAD4_WEIGHTS, _N4, _N4)
+P2_MASS_CHOLESKY = np.linalg.cholesky(P2_MASS)  # lower: P2_MASS = L Lᵀ
+
+
+def mass_root(mesh: Mesh, rho) -> sp.csr_matrix:
+    """R (12 m, 2 n) with RᵀR = M: rows (e, direction d, k) hold √(ρ_e A_e) (Lᵀ)_kj at dof 2·t[e, j] + d."""
+    area, _ = geometry(mesh.nodes[mesh.corner_triangles])
+    rho_e = np.broadcast_to(np.asarray(rho, dtype=float), area.shape)
+    m = mesh.n_triangles
+    Lt = P2_MASS_CHOLESKY.T  # (k, j), upper triangular
+    k_idx, j_idx = np.nonzero(Lt)
+    vals = np.sqrt(rho_e * area)[:, None] * Lt[k_idx, j_idx][None, :]  # (m, nnz)
+    t = mesh.triangles
+    rows, cols, data = [], [], []
+    for d in (0, 1):
+        rows.append((np.arange(m)[:, None] * 12 + 6 * d + k_idx[None, :]).ravel())
+        cols.append((2 * t[:, j_idx] + d).ravel())
+        data.append(vals.ravel())
+    return sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(12 * m, 2 * mesh.n_nodes))
+
+
 def mass_and_gravity(mesh: Mesh, rho, g: float) -> tuple[sp.csr_matrix, np.ndarray]:
     corners = mesh.nodes[mesh.corner_triangles]
     area, _ = geometry(corners)
     rho_e = np.broadcast_to(np.asarray(rho, dtype=float), area.shape)
-    N4 = p2_shape(QUAD4_POINTS)  # (q, 6)
-    Me = np.einsum("q,qa,qb->ab", QUAD4_WEIGHTS, N4, N4)[None] * (rho_e * area)[:, None, None]
+    Me = P2_MASS[None] * (rho_e * area)[:, None, None]
     t = mesh.triangles
     m = mesh.n_triangles
     rows = np.broadcast_to(t[:, :, None], (m, 6, 6))
@@ -122,7 +150,7 @@ def assemble(mesh: Mesh, compliance: np.ndarray, rho, g: float) -> Operators:
     B, area = equilibrium_operator(mesh, ns)
     C = compliance_operator(area, compliance)
     M, f = mass_and_gravity(mesh, rho, g)
-    return Operators(B=B, C=C, M=M, f=f, areas=area, n_components=ns)
+    return Operators(B=B, C=C, M=M, f=f, mass_root=mass_root(mesh, rho), areas=area, n_components=ns)
 
 
 def stress_at_nodes(mesh: Mesh, sigma: np.ndarray) -> np.ndarray:

@@ -132,3 +132,14 @@ def test_consistent_mass_of_one_element():
         [0, -4, 0, 16, 16, 32],
     ]) * m.area() / 180
     np.testing.assert_allclose(Ms, ref, atol=1e-12)
+
+
+def test_mass_root_squares_to_the_mass(mesh):
+    """RᵀR = M to rounding, with per-element density too: the conic programs' inertia rests on it."""
+    ops = ops_for(mesh)
+    R = ops.mass_root
+    assert R.shape == (12 * mesh.n_triangles, 2 * mesh.n_nodes)
+    assert abs(R.T @ R - ops.M).max() <= 1e-12 * abs(ops.M).max()
+    rho = np.linspace(1000.0, 3000.0, mesh.n_triangles)
+    heavy = assemble(mesh, compliance(2e7, 0.25, 3), rho, G)
+    assert abs(heavy.mass_root.T @ heavy.mass_root - heavy.M).max() <= 1e-12 * abs(heavy.M).max()

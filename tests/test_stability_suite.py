@@ -201,11 +201,7 @@ def test_tiny_time_step_is_free_fall(backend):
     np.testing.assert_allclose(res.du[1::2][top], -G * dt**2, rtol=2e-3)
 
 
-@pytest.mark.parametrize("backend", with_known({
-    "osqp": "Δt = 100 s: OSQP reports 'solved' with σ right but Δu 5x too small (not diagnosed; at Δt = 100 s "
-            "the inertia weight M/Δt² on Δu is ~1e-10 of the stiffness, so ADMM's stopping rule barely sees Δu): "
-            "a silent wrong answer",
-}))
+@pytest.mark.parametrize("backend", BACKENDS)
 @clean_exit_is_a_pass
 def test_long_time_step_is_the_static_increment(backend):
     """Δt = 100 s from the gravity state at RF 1.5: the same as the static increment from it."""

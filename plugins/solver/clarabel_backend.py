@@ -173,7 +173,7 @@ class ClarabelBackend(SolverBackend):
         ns = problem.ops.n_components
         sigma = prog.sigma(x, ns)
         n_dofs = problem.load.size
-        du = prog.displacement(x, n_dofs) if kind == "dynamic" else prog.displacement_from_dual(z, n_dofs)
+        du = prog.displacement_from_dual(z, n_dofs)
         return IncrementResult(status="solved", sigma=sigma, du=du, iterations=sol.iterations, info=info)
 
     def _beyond_limit(self, problem: Increment, sigma_frozen, tried: list[str]) -> bool:

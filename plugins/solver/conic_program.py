@@ -1,18 +1,25 @@
 """The incremental Hellinger–Reissner problem as a conic program, in scaled units.
 
-Shared by the conic backends. Variables are x = [σ̂ (n_s·ns), ŵ (n_free) if dynamic,
+Shared by the conic backends. Variables are x = [σ̂ (n_s·ns), r̂ (n_w) if dynamic,
 λ if limit analysis], with σ = S σ̂ (S the problem's stress scale). Rows: equilibrium
 (zero cone), then one second-order cone per stress node and cone block, in the order
 Clarabel wants (rows follow the cone list). With h̄ a typical element size and c̄ the
 mean diagonal of C:
 
     static   min ½ (σ̂−σ̂₀)ᵀ Ĉ (σ̂−σ̂₀)            s.t. B̂ᵀσ̂ = f̂
-    dynamic  min ½ ŵᵀ M̂ ŵ + ½ (σ̂−σ̂₀)ᵀ Ĉ (σ̂−σ̂₀)  s.t. M̂ ŵ + B̂ᵀσ̂ = p̂
+    dynamic  min ½ r̂ᵀr̂ + ½ (σ̂−σ̂₀)ᵀ Ĉ (σ̂−σ̂₀)     s.t. R̂ᵀr̂ + B̂ᵀσ̂ = p̂
     limit    max λ                               s.t. B̂ᵀσ̂ = λ f̂
 
-with Ĉ = C/c̄, B̂ = B/h̄, f̂ = f/(S h̄), and Δu = U ŵ, U = S c̄ / h̄ (an elastic displacement
-scale). In the dynamic problem M̂ = (M/Δt²)·U/(S h̄) in the equality and (M/Δt²)·U²/(S² c̄)
-in the objective: the same matrix in two scalings, so the KKT point is the physical one.
+with Ĉ = C/c̄, B̂ = B/h̄, f̂ = f/(S h̄), and the displacement Δu = −U ẑ from the multipliers ẑ
+of equilibrium, U = S c̄ / h̄ (an elastic displacement scale), in every kind.
+
+Inertia: the backward-Euler problem is min ½ΔuᵀM̃Δu + ½(σ−σ₀)ᵀC(σ−σ₀) s.t. M̃Δu + Bᵀσ = p,
+M̃ = M/Δt². With M = RᵀR element by element (`assembly.mass_root`), R̂ = R·√(U/(S h̄))/Δt:
+stationarity in r̂ gives r̂ = −R̂ẑ, so R̂ᵀr̂ = M̃Δu/(S h̄) and the KKT point is the same. Written
+with Δu as a variable instead, the KKT matrix holds M twice and its factorization fills in as
+M M⁻¹ M: 7× the time per interior-point iteration of the static problem on Case 2 (1,557
+triangles: 173 against 24 ms); with r̂ the inertia adds only the element cliques that
+equilibrium already has.
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ class ConicProgram:
     n_eq: int
     cone_dims: list[int]  # one entry per stress node and cone block, in row order
     n_sigma: int
-    n_w: int
+    n_w: int  # inertia variables r̂ (dynamic)
     has_lambda: bool
     S: float  # stress scale, Pa
     U: float  # displacement scale, m
@@ -46,14 +53,9 @@ class ConicProgram:
         return (self.S * x[: self.n_sigma]).reshape(-1, ns)
 
     def displacement_from_dual(self, z: np.ndarray, n_dofs: int) -> np.ndarray:
-        """Δu from the equilibrium multipliers (static problem), m."""
+        """Δu from the equilibrium multipliers (any kind; the mechanism of a limit analysis), m."""
         du = np.zeros(n_dofs)
-        du[self.free] = -z[: self.n_eq] * self.S * self.c_bar / self.h_bar
-        return du
-
-    def displacement(self, x: np.ndarray, n_dofs: int) -> np.ndarray:
-        du = np.zeros(n_dofs)
-        du[self.free] = self.U * x[self.n_sigma : self.n_sigma + self.n_w]
+        du[self.free] = -z[: self.n_eq] * self.U
         return du
 
 
@@ -92,7 +94,11 @@ def build(problem: Increment, cones: list[Cone], kind: str) -> ConicProgram:
     U = S * c_bar / h_bar
     Bt = (ops.B.T.tocsr()[free] / h_bar).tocsc()  # (n_free, n_sigma)
     n_free = free.size
-    n_w = n_free if kind == "dynamic" else 0
+    if kind == "dynamic":
+        R = ops.mass_root.tocsc()[:, free].tocsr()
+        R = R[np.diff(R.indptr) > 0]  # rows of elements whose dofs are all fixed carry nothing
+        R_hat = (R * (np.sqrt(U / (S * h_bar)) / problem.dt)).T.tocsc()  # (n_free, n_w)
+    n_w = R_hat.shape[1] if kind == "dynamic" else 0
     has_lambda = kind == "limit"
     n_cols = n_sigma + n_w + int(has_lambda)
 
@@ -108,14 +114,10 @@ def build(problem: Increment, cones: list[Cone], kind: str) -> ConicProgram:
     else:
         q_sigma = -(C_hat @ sigma0_hat)
         if kind == "dynamic":
-            dt = problem.dt
-            M_free = ops.M.tocsr()[free][:, free] / dt**2
-            p = problem.load[free] + (ops.M @ problem.v0)[free] / dt
-            M_eq = M_free * (U / (S * h_bar))
-            M_obj = M_free * (U**2 / (S**2 * c_bar))
-            P = sp.block_diag([C_hat, M_obj], format="csc")
+            p = problem.load[free] + (ops.M @ problem.v0)[free] / problem.dt
+            P = sp.block_diag([C_hat, sp.identity(n_w, format="csc")], format="csc")
             q = np.concatenate([q_sigma, np.zeros(n_w)])
-            A_eq = sp.hstack([Bt, M_eq], format="csc")
+            A_eq = sp.hstack([Bt, R_hat], format="csc")
             b_eq = p / (S * h_bar)
         else:
             P = C_hat

@@ -166,12 +166,9 @@ class CvxpyBackend(SolverBackend):
             raise self._failure(status, kind, prog)
         n_dofs = problem.load.size
         sigma = prog.sigma(x, problem.ops.n_components)
-        if kind == "dynamic":
-            du = prog.displacement(x, n_dofs)
-        else:
-            # cvxpy's dual of `A x == b` enters the Lagrangian as +yᵀ(A x − b), Clarabel's z
-            # as −zᵀ(b − A x): the same sign, so z = y
-            du = prog.displacement_from_dual(np.asarray(y), n_dofs)
+        # cvxpy's dual of `A x == b` enters the Lagrangian as +yᵀ(A x − b), Clarabel's z
+        # as −zᵀ(b − A x): the same sign, so z = y
+        du = prog.displacement_from_dual(np.asarray(y), n_dofs)
         return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
 
     def solve(self, problem: Increment) -> IncrementResult:

@@ -196,7 +196,7 @@ class OsqpBackend(SolverBackend):
             raise self._failure(status, info, kind, qp)
         prog, n_dofs = qp.prog, problem.load.size
         sigma = prog.sigma(res.x, problem.ops.n_components)
-        du = prog.displacement(res.x, n_dofs) if kind == "dynamic" else prog.displacement_from_dual(qp.eq_dual(res.y), n_dofs)
+        du = prog.displacement_from_dual(qp.eq_dual(res.y), n_dofs)
         return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
 
     def _reset_clock(self):
