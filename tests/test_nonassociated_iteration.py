@@ -109,3 +109,27 @@ def test_stable_checks_report_the_substitute_load_multiplier_as_margin():
     failed = IncrementResult(status="unstable", iterations=3, info={"detail": "associated substitute 3 is infeasible"})
     st = iteration_stability(failed, [0.1, 0.2], "converged", substitute_limit=limit)
     assert not st.stable and st.margin is None and len(seen) == 1  # no margin, no extra solve
+
+
+def test_inexact_passes_ask_for_the_accuracy_the_last_change_needs():
+    """Each pass gets gap = min(LOOSE_GAP, 0.1·change²) of the pass before (the first: LOOSE_GAP),
+    so the loose tolerance of early passes cannot stop an iteration that has not converged."""
+    from pfemkit_plugins.solver.nonassociated import LOOSE_GAP, pass_gap
+
+    gaps = []
+
+    def halving(problem, frozen=None, gap=None):  # σ(σ̃) = (C + σ̃)/2: the change halves each pass
+        gaps.append(gap)
+        sigma = np.zeros_like(C) if frozen is None else 0.5 * (C + frozen)
+        return IncrementResult(status="solved", sigma=sigma, du=np.zeros(2), iterations=1)
+
+    result, history = solve_nonassociated(Problem(dt=1.0, sigma0=np.zeros_like(C)), halving, tol=1e-4,
+                                          max_iter=40, anderson=0, inexact=True)
+    assert result.status == "solved" and history[-1] < 1e-4
+    assert gaps[0] == LOOSE_GAP
+    assert gaps[1:] == [pass_gap(c) for c in history[:-1]]
+    assert gaps[-1] == 0.1 * history[-2] ** 2 < LOOSE_GAP
+    # without `inexact` the backend is never asked
+    solve_nonassociated(Problem(dt=1.0, sigma0=np.zeros_like(C)), lambda p, f=None: halving(p, f, gap="unused"),
+                        tol=1e-4, max_iter=40, anderson=0)
+    assert gaps[-1] == "unused"

@@ -34,9 +34,14 @@ class ClarabelSettings(PluginSettings):
         "qdldl", description="sparse LDLᵀ factorization; qdldl was faster on 2 cores"
     )
     equilibrate: bool = Field(True, description="Clarabel's Ruiz equilibration")
+    refinement: bool = Field(
+        True, description="Clarabel's iterative refinement of each KKT solve at the full tolerance (inexact "
+        "non-associated passes skip it): without it an elastic gravity balance was good to 2.6e-6 of the stress "
+        "scale instead of 7e-9; plastic answers, good to ~6e-5 at gap 1e-8 anyway, did not change"
+    )
     refinement_tol: float = Field(
-        1e-8, gt=0, description="relative and absolute tolerance of Clarabel's iterative refinement of each "
-        "KKT solve: Clarabel's own 1e-13/1e-12 cost 15 % of a Case 2 dynamic step (3.16 s against 2.67 s) for "
+        1e-8, gt=0, description="with `refinement`: relative and absolute tolerance of Clarabel's iterative "
+        "refinement of each KKT solve: Clarabel's own 1e-13/1e-12 cost 15 % of a Case 2 dynamic step (3.16 s against 2.67 s) for "
         "the same iterations and answer; 1e-6 was faster still but moved stresses by 5e-5 relative"
     )
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
@@ -49,6 +54,10 @@ class ClarabelSettings(PluginSettings):
     )
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
+    inexact_passes: bool = Field(
+        True, description="non-associated iteration: passes stop at a duality gap of 0.1·(last change)² "
+        "(at most 1e-4, at least the tolerances above) instead of the full tolerance"
+    )
     nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
     dynamic_passes: int = Field(
         0, ge=0, description="non-associated passes per dynamic step; 0 iterates to nonassociated_tol, "
@@ -88,7 +97,7 @@ class ClarabelBackend(SolverBackend):
     Settings = ClarabelSettings
     requires = "cone"
 
-    def _settings(self, relaxed: bool = False, max_iter: int | None = None):
+    def _settings(self, relaxed: bool = False, max_iter: int | None = None, gap: float | None = None):
         import clarabel
 
         s = self.settings
@@ -101,9 +110,15 @@ class ClarabelBackend(SolverBackend):
         st.max_iter = s.max_iter if max_iter is None else max_iter
         st.direct_solve_method = s.direct_solve_method
         st.equilibrate_enable = s.equilibrate
+        st.iterative_refinement_enable = s.refinement
         st.iterative_refinement_reltol = st.iterative_refinement_abstol = s.refinement_tol
         if s.time_limit > 0:
             st.time_limit = s.time_limit
+        if gap is not None and gap <= s.tol_gap_rel:
+            gap = None  # as tight as the backend's own tolerance: a full solve
+        if gap is not None:  # an inexact non-associated pass: its answer only feeds the next σ̃
+            st.iterative_refinement_enable = False
+            st.tol_gap_abs, st.tol_gap_rel, st.tol_feas = (max(t, gap) for t in (s.tol_gap_abs, s.tol_gap_rel, s.tol_feas))
         if relaxed:
             st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = s.retry_tol
             st.max_iter = 2 * s.max_iter
@@ -111,18 +126,19 @@ class ClarabelBackend(SolverBackend):
         return st
 
     def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: "_Reuse | None" = None,
-             max_iter: int | None = None):
+             max_iter: int | None = None, gap: float | None = None):
         import clarabel
 
         t0 = time.perf_counter()
+        settings = self._settings(relaxed, max_iter, gap)
         if reuse is not None and not relaxed and reuse.matches(prog):
             # only b moved (a non-associated substitute): keep the factorization's symbolic setup
+            settings.presolve_enable = False
             solver = reuse.solver
-            solver.update(b=prog.b)
+            solver.update(b=prog.b, settings=settings)
         else:
             cones = [clarabel.ZeroConeT(prog.n_eq)]
             cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
-            settings = self._settings(relaxed, max_iter)
             if reuse is not None:
                 settings.presolve_enable = False  # data updates need the unreduced problem
             solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, settings)
@@ -133,15 +149,16 @@ class ClarabelBackend(SolverBackend):
         return sol, _status_name(sol.status), wall
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None, reuse: "_Reuse | None" = None) -> IncrementResult:
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, reuse: "_Reuse | None" = None,
+                          gap: float | None = None) -> IncrementResult:
         law = problem.law
         cones = law.cones(problem.rfc, problem.rff, sigma_frozen)
         kind = "static" if problem.dt is None else "dynamic"
         prog = conic_program.build(problem, cones, kind)
         stall = min(self.settings.stall_iter, self.settings.max_iter) if kind == "static" else None
-        sol, status, wall = self._run(prog, reuse=reuse, max_iter=stall)
+        sol, status, wall = self._run(prog, reuse=reuse, max_iter=stall, gap=gap)
         info = {"clarabel_status": status, "solve_s": wall}
-        tried = [f"{status} at tolerance {self.settings.tol_gap_rel:g}"]
+        tried = [f"{status} at tolerance {max(self.settings.tol_gap_rel, gap or 0):g}"]
         if status not in _SOLVED + _INFEASIBLE and stall is not None:
             # slow near the limit state: ask the load multiplier first (one well-posed solve)
             if self._beyond_limit(problem, sigma_frozen, tried):
@@ -213,7 +230,8 @@ class ClarabelBackend(SolverBackend):
             return self.load_multiplier(problem)
         s = self.settings
         result, history = solve_nonassociated(
-            problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+            problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol,
+            s.nonassociated_max_iter, s.nonassociated_anderson, inexact=s.inexact_passes,
         )
         return iteration_stability(result, history, f"non-associated iteration converged in {len(history)} iterations",
                                    substitute_limit=lambda frozen: self.load_multiplier(problem, frozen))

@@ -61,6 +61,10 @@ class CvxpySettings(PluginSettings):
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+    inexact_passes: bool = Field(
+        True, description="with solver CLARABEL: non-associated passes stop at a duality gap of 0.1·(last change)² "
+        "(at most 1e-4), as in the clarabel backend; other solvers solve every pass at their own tolerance"
+    )
 
     @field_validator("solver")
     @classmethod
@@ -109,11 +113,17 @@ class CvxpyBackend(SolverBackend):
         super().__init__(settings)
         self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
 
-    def _options(self) -> dict[str, Any]:
+    def _options(self, gap: float | None = None) -> dict[str, Any]:
         s = self.settings
-        return {**DEFAULT_OPTIONS.get(s.solver, {}), **s.solver_options}
+        out = {**DEFAULT_OPTIONS.get(s.solver, {}), **s.solver_options}
+        if gap is not None and s.solver == "CLARABEL" and gap > out.get("tol_gap_rel", 1e-8):
+            # an inexact non-associated pass, as the clarabel backend solves it
+            for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+                out[key] = max(out.get(key, 1e-8), gap)
+            out["iterative_refinement_enable"] = False
+        return out
 
-    def _run(self, prog: conic_program.ConicProgram, kind: str):
+    def _run(self, prog: conic_program.ConicProgram, kind: str, gap: float | None = None):
         """Solve; returns (status, x, eq dual, info)."""
         import cvxpy as cp
 
@@ -125,7 +135,7 @@ class CvxpyBackend(SolverBackend):
         try:
             with warnings.catch_warnings():  # "may be inaccurate": the status goes to info instead
                 warnings.simplefilter("ignore", UserWarning)
-                problem.solve(solver=s.solver, verbose=s.verbose, **self._options())
+                problem.solve(solver=s.solver, verbose=s.verbose, **self._options(gap))
         except cp.error.SolverError as exc:
             raise NumericalFailure(
                 f"cvxpy solver {s.solver} failed on a {kind} increment ({prog.A.shape[1]} variables, "
@@ -153,13 +163,13 @@ class CvxpyBackend(SolverBackend):
         )
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None) -> IncrementResult:
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, gap: float | None = None) -> IncrementResult:
         import cvxpy as cp
 
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         kind = "static" if problem.dt is None else "dynamic"
         prog = conic_program.build(problem, cones, kind)
-        status, x, y, iterations, info = self._run(prog, kind)
+        status, x, y, iterations, info = self._run(prog, kind, gap)
         if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             return IncrementResult(status="unstable", iterations=iterations, info=info)
         if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
@@ -213,7 +223,8 @@ class CvxpyBackend(SolverBackend):
         self._reset_clock()
         s = self.settings
         result, history = solve_nonassociated(
-            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson,
+            inexact=s.inexact_passes,
         )
         return iteration_stability(
             result, history, f"non-associated iteration converged in {len(history)} iterations", self._totals(),

@@ -34,7 +34,7 @@ from pfemkit.contracts import Increment, IncrementResult, Stability
 
 
 def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5,
-                        dynamic_passes: int = 0):
+                        dynamic_passes: int = 0, inexact: bool = False):
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
     A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first. A static iteration
@@ -46,6 +46,10 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
     at the start of the step, and an iteration that has not met `tol` is not a failure.
     `dynamic_passes > 0` caps their passes: 1 is the one-pass variant (σ̃ = σ₀) of the
     formulation notes, first order in the stress change of a step.
+
+    `inexact`: the backend's `solve_associated` takes `gap=`, a duality-gap tolerance the pass
+    may stop at (`pass_gap`): early passes, whose answer only feeds the next σ̃, are solved
+    loosely, later ones as tightly as the change still to come needs.
     """
     if problem.dt is not None and dynamic_passes > 0:
         max_iter = dynamic_passes
@@ -53,11 +57,12 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
         # static checks (strength reduction) sit near the limit, where Anderson mixing wandered out
         # of the feasible substitutes and the damped plain iteration settles (module docstring)
         anderson = 0
-    result, history = _iterate(problem, solve_associated, tol, max_iter, anderson)
+    result, history = _iterate(problem, solve_associated, tol, max_iter, anderson, inexact)
     if result.status == "solved" or problem.dt is not None or problem.sigma_guess is None:
         return result, history
     # a static failure must not be an artifact of the warm start: confirm it from the associated answer
-    cold, cold_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson)
+    cold, cold_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson,
+                                  inexact)
     cold.iterations += result.iterations
     return cold, history + cold_history
 
@@ -66,15 +71,31 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
 # cycled at a change of 3e-2 on Case 1 at RF 1.3593, where ω = 0.5 converged in 19 passes
 PLAIN_RELAXATION = 0.5
 
+# Inexact passes: an interior-point answer at duality gap g has stress errors of about √g/10 of
+# the stress scale (Case 2, 1,557 triangles: g = 1e-8 → 1.3e-5), so a pass may stop at
+# g = 0.1·change² of the pass before, which keeps its error a tenth of the change still to come,
+# and at LOOSE_GAP at most (10 interior-point iterations at 1e-3 and 12 at 1e-4 against 16 at 1e-8).
+LOOSE_GAP = 1e-4
 
-def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int):
+
+def pass_gap(change: float | None) -> float:
+    return LOOSE_GAP if change is None else min(LOOSE_GAP, 0.1 * change**2)
+
+
+def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int, inexact: bool = False):
     history: list[float] = []
     total_iterations = 0
+
+    def solve(frozen):
+        if not inexact:
+            return solve_associated(problem, frozen)
+        return solve_associated(problem, frozen, gap=pass_gap(history[-1] if history else None))
+
     frozen = problem.sigma_guess
     if frozen is None and problem.dt is not None:
         frozen = problem.sigma0
     if frozen is None:
-        first = solve_associated(problem, None)
+        first = solve(None)
         total_iterations += first.iterations
         if first.status != "solved":
             first.info.update(
@@ -91,7 +112,7 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
     result = None
     last_plain = None  # the last un-extrapolated iterate, to fall back on
     for k in range(1, max_iter + 1):
-        result = solve_associated(problem, x.reshape(shape))
+        result = solve(x.reshape(shape))
         total_iterations += result.iterations
         if result.status != "solved" and last_plain is not None:
             # an Anderson extrapolation can step outside where substitutes are feasible:
@@ -177,5 +198,6 @@ def solve_increment(problem: Increment, solve_associated, settings) -> Increment
     result, _ = solve_nonassociated(
         problem, solve_associated, settings.nonassociated_tol, settings.nonassociated_max_iter,
         settings.nonassociated_anderson, getattr(settings, "dynamic_passes", 0),
+        getattr(settings, "inexact_passes", False),
     )
     return result
