@@ -8,6 +8,7 @@ after a failure, and what a stability check reports as margin.
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 
 from pfemkit.contracts import IncrementResult, Stability
 from pfemkit_plugins.solver.nonassociated import PLAIN_RELAXATION, iteration_stability, solve_nonassociated
@@ -133,3 +134,48 @@ def test_inexact_passes_ask_for_the_accuracy_the_last_change_needs():
     solve_nonassociated(Problem(dt=1.0, sigma0=np.zeros_like(C)), lambda p, f=None: halving(p, f, gap="unused"),
                         tol=1e-4, max_iter=40, anderson=0)
     assert gaps[-1] == "unused"
+
+
+def floor_map(amplitude):
+    """σ(σ̃) = C/2 + amplitude·(±1) alternating between calls: the change settles at a floor of
+    about `amplitude`·‖1‖/‖C/2‖ instead of falling to 0 (the accuracy floor of a real map)."""
+    calls = []
+
+    def solve(problem, frozen=None):
+        calls.append(frozen)
+        sign = 1.0 if len(calls) % 2 else -1.0
+        return IncrementResult(status="solved", sigma=C / 2 + amplitude * sign, du=np.zeros(2), iterations=1)
+
+    return solve, calls
+
+
+def test_a_stalled_static_iteration_is_judged_by_the_substitute_load_multiplier():
+    from pfemkit_plugins.solver.nonassociated import STALL_CEILING, STALL_MIN_PASSES
+
+    tol = 1e-3
+    solve, calls = floor_map(amplitude=2e-3)  # a floor between tol and STALL_CEILING·tol
+    result, history = solve_nonassociated(Problem(), solve, tol=tol, max_iter=30, anderson=0)
+    assert tol < history[-1] < STALL_CEILING * tol
+    assert len(history) == STALL_MIN_PASSES  # stopped as soon as the stall was seen, not at max_iter
+    assert result.status == "unstable" and result.info["nonassociated_stalled"]
+    for lam, verdict in ((1.01, True), (0.99, False)):
+        seen = []
+
+        def limit(frozen, lam=lam):
+            seen.append(frozen)
+            return Stability(lam >= 1, margin=lam - 1, info={"load_multiplier": lam})
+
+        st = iteration_stability(result, history, "converged", substitute_limit=limit)
+        assert st.stable is verdict and "stalled" in st.detail
+        assert np.allclose(seen[0], result.sigma)  # the substitute frozen at the last stress
+        assert st.margin == (pytest.approx(0.01) if verdict else None)
+        assert st.solves == len(history) + 1
+
+
+def test_an_iteration_that_stays_above_the_stall_ceiling_is_unstable_without_a_limit_analysis():
+    solve, calls = floor_map(amplitude=5e-2)  # change ~ 5e-2, far above 5 × tol
+    result, history = solve_nonassociated(Problem(), solve, tol=1e-3, max_iter=20, anderson=0)
+    assert len(history) == 20 and not result.info["nonassociated_stalled"]
+    st = iteration_stability(result, history, "converged",
+                             substitute_limit=lambda frozen: pytest.fail("no limit analysis for a non-stalled failure"))
+    assert not st.stable and "did not converge" in st.detail

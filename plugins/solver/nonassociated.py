@@ -22,6 +22,16 @@ way displacement-based SSR codes take non-convergence as failure. On Case 1 the 
 stalls near 1e-3 (the accuracy floor of the map, solver tolerance included) where the
 slope stands, and grows to 1e-2 and beyond before infeasibility where it does not;
 the default tol = 2e-3 sits between.
+
+That floor is not mesh-independent: on Case 2 at 1,780 triangles the change stalled at
+2.2-2.5e-3 for 30 passes at RF 1.8799-1.8907 while the stable check at 1.8763 had a substitute
+load multiplier λ* = 1.0175 and substitutes turned infeasible only from about 1.92 on, so
+"not below tol" read a floor as collapse (FOS 1.878, against 1.934 at 898 triangles). A static
+iteration that *stalls* - after `STALL_MIN_PASSES` passes the change has not fallen by a fifth
+over the last `STALL_WINDOW`, or `max_iter` is reached, with the change below `STALL_CEILING`·tol
+- is therefore judged by the limit analysis of the substitute frozen at its last stress:
+stable if λ* ≥ 1, i.e. if the slope carries its weight with the confinement it has reached.
+A change above the ceiling at the end, or an infeasible substitute, is unstable as before.
 """
 
 from __future__ import annotations
@@ -70,6 +80,11 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
 # relaxation ω of the plain iteration (anderson = 0) σ̃ ← σ̃ + ω (σ − σ̃): undamped (ω = 1) it
 # cycled at a change of 3e-2 on Case 1 at RF 1.3593, where ω = 0.5 converged in 19 passes
 PLAIN_RELAXATION = 0.5
+
+# stalled static iterations (module docstring): judged by λ* instead of "not converged"
+STALL_MIN_PASSES = 12
+STALL_WINDOW = 6
+STALL_CEILING = 5.0
 
 # Inexact passes: an interior-point answer at duality gap g has stress errors of about √g/10 of
 # the stress scale (Case 2, 1,557 triangles: g = 1e-8 → 1.3e-5), so a pass may stop at
@@ -134,6 +149,14 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
         history.append(change)
         if change < tol:
             break
+        if (problem.dt is None and k >= STALL_MIN_PASSES and change < STALL_CEILING * tol
+                and change > 0.8 * history[-1 - STALL_WINDOW]):
+            result = replace(result, status="unstable")
+            result.info = dict(result.info, nonassociated_stalled=True, detail=(
+                f"non-associated iteration stalled at change {change:.2e} after {k} iterations"))
+            result.iterations = total_iterations
+            result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
+            return result, history
         F_hist = (F_hist + [F])[-(anderson + 1) :]
         R_hist = (R_hist + [residual])[-(anderson + 1) :]
         if anderson > 0 and len(R_hist) > 1:
@@ -150,9 +173,12 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
             return result, history
         result = replace(result, status="unstable")
+        stalled = history[-1] < STALL_CEILING * tol
         result.info = dict(
             result.info,
-            detail=f"non-associated iteration did not converge: change {history[-1]:.2e} after {max_iter} iterations",
+            nonassociated_stalled=stalled,
+            detail=f"non-associated iteration {'stalled' if stalled else 'did not converge'}: change "
+                   f"{history[-1]:.2e} after {max_iter} iterations",
         )
     result.iterations = total_iterations
     result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
@@ -176,15 +202,22 @@ def iteration_stability(result: IncrementResult, history: list[float], default_d
     info.update(extra_info or {})
     detail = info.pop("detail", default_detail)
     stable = result.status == "solved"
+    stalled = bool(info.get("nonassociated_stalled")) and result.sigma is not None
     margin, solves = None, max(len(history), 1)
-    if stable and history and substitute_limit is not None:
+    if (stable or stalled) and history and substitute_limit is not None:
         limit = substitute_limit(result.sigma)
         solves += 1
         lam = limit.info.get("load_multiplier")
+        if stalled:  # a stalled iteration is judged by the substitute at its last stress
+            lam_value = np.inf if lam is None and limit.stable else (lam if lam is not None else 0.0)
+            stable = bool(lam_value >= 1.0)
+            detail += f"; substitute load multiplier {lam_value:.5f}: " + ("stable" if stable else "unstable")
         if lam is not None and np.isfinite(lam):
-            margin = float(lam) - 1.0
             info["substitute_load_multiplier"] = float(lam)
-            detail += f"; substitute load multiplier {lam:.5f}"
+            if stable:
+                margin = float(lam) - 1.0
+                if not stalled:
+                    detail += f"; substitute load multiplier {lam:.5f}"
     return Stability(stable, margin=margin, solves=solves, detail=detail, sigma=result.sigma,
                      mechanism=result.du if stable else None, info=info)
 
