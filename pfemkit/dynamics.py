@@ -37,7 +37,7 @@ import numpy as np
 from .assembly import assemble
 from .boundary import default_fixed_dofs
 from .contracts import IncrementResult, Mapper, Remesher
-from .element import EDGES
+from .element import EDGES, geometry
 from .errors import NumericalFailure, SceneError
 from .fields import equivalent_strain, plastic_strain
 from .mesh import Mesh
@@ -261,10 +261,40 @@ def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, to
     return new, out, int(len(result.detached)), int(np.count_nonzero(outside)), {"remesh_s": t1 - t0, "map_s": t2 - t1}
 
 
+def second_order_area_change(mesh: Mesh, du_corners: np.ndarray) -> float:
+    """Σ_e A_e det ∇Δu_e of the straight-sided update (Δu linear between the corners, m²).
+
+    A triangle moved by x + Δu has the area A·det(I + ∇Δu) = A (1 + tr ∇Δu + det ∇Δu): the
+    trace is the volumetric strain the solution carries, the determinant is what the finite
+    update adds beyond it. It vanishes as Δt², so it measures the time-discretization error of
+    the move; it was four fifths of the area lost by Case 2 at RFC = 8 (docs/benchmarks-dynamic.md).
+    """
+    t = mesh.corner_triangles
+    area, grad = geometry(mesh.nodes[t])  # grad[e, k, j] = dL_k/dx_j
+    G = np.einsum("mki,mkj->mij", du_corners[t], grad)  # (∇Δu)_ij
+    return float(np.sum(area * (G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0])))
+
+
+_SUMMED = ("solver_iterations", "nonassociated_iterations", "assembly_s", "solve_s", "remesh_s", "map_s",
+           "detached", "projected", "substeps")
+
+
 def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
-    """One dynamic step from a complete state to the next one (the input is not modified)."""
+    """One dynamic step of `time.dt` from a complete state to the next one (the input is not modified).
+
+    A step whose second-order area change (`second_order_area_change`) exceeds
+    `time.split_area_change` of the domain is redone as two half steps (recursively, at most
+    `time.max_splits` halvings); the record then sums the work of every attempt, the rejected
+    ones included, and `substeps` says how many steps made it.
+    """
     tw = time.perf_counter()
-    dt = loop.time.dt
+    new, record = _advance(loop, s, loop.time.dt, 0)
+    record["wall_s"] = time.perf_counter() - tw
+    return new, record
+
+
+def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, dict]:
+    tw = time.perf_counter()
     step = s.step + 1
     ops = operators(loop, s.mesh, step)
     fixed = fixed_dofs(s.mesh, s.bounds)
@@ -280,6 +310,23 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     k = s.mesh.n_corners
     corners, stopped = contained(s.mesh.nodes[:k] + du[:k], s.bounds)
+    tm = loop.time
+    if tm.split_area_change > 0 and depth < tm.max_splits:
+        added = abs(second_order_area_change(s.mesh, corners - s.mesh.nodes[:k])) / s.mesh.area()
+        if added > tm.split_area_change:
+            half, first = _advance(loop, s, 0.5 * dt, depth + 1)
+            new, second = _advance(loop, replace(half, step=s.step), 0.5 * dt, depth + 1)
+            record = dict(second)
+            for key in _SUMMED:
+                record[key] = first[key] + second[key]
+            record["assembly_s"] += times["assembly_s"]  # the rejected attempt
+            record["solve_s"] += times["solve_s"]
+            record["solver_iterations"] += int(res.iterations)
+            record["nonassociated_iterations"] += int(res.info.get("nonassociated_iterations", 0))
+            record["converged"] = bool(first["converged"] and second["converged"])
+            record["yield_violation"] = max(first["yield_violation"], second["yield_violation"])
+            record["wall_s"] = time.perf_counter() - tw
+            return new, record
     mesh = straight_sided(s.mesh, corners)
     moved, velocity = du.copy(), du / dt
     moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
@@ -301,6 +348,7 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
         new = replace(new, peak_mean_velocity=mv, t_peak=t_new)
     record = _record(new, res, times, detached, projected)
     record["yield_violation"] = violation / s.stress_scale
+    record["substeps"] = 1
     record["wall_s"] = time.perf_counter() - tw
     return new, record
 

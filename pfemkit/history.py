@@ -14,6 +14,7 @@ COLUMNS = (
     "wall_s", "assembly_s", "solve_s", "remesh_s", "map_s", "n_triangles", "detached",
     # beyond the seed's figures
     "projected", "yield_violation", "below_base", "nonassociated_iterations", "converged", "elapsed_s",
+    "substeps",
 )
 
 

@@ -136,6 +136,11 @@ class TimeSection(Section):
     dt: float = Field(0.5, gt=0, description="time step, s")
     t_end: float = Field(60.0, gt=0, description="upper bound on simulated time, s")
     stop_velocity: float = Field(1e-4, gt=0, description="stop when the mean speed of moving nodes falls below it, m/s")
+    split_area_change: float = Field(
+        1e-3, ge=0, description="a step whose second-order area change |Σ A_e det ∇Δu_e| / A (the area the finite "
+        "update adds beyond the volumetric strain, ∝ Δt²) exceeds this is redone as two half steps; 0 never splits"
+    )
+    max_splits: int = Field(3, ge=0, le=10, description="halvings of dt at most within one step (dt / 2^max_splits)")
 
 
 class StrengthReductionSection(Section):

@@ -41,7 +41,8 @@ def test_stable_slope_stays_put_and_stops_at_once(psi, rel):
 
 
 def test_weakened_slope_accelerates_kinematics_consistent():
-    loop, s0, _, steps = run_all(["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false"])
+    loop, s0, _, steps = run_all(["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false",
+                                  "time.split_area_change=0"])  # one solve per step: Δu = v·Δt exactly
     assert [s.step for s, _ in steps] == [1, 2, 3]
     assert steps[-1][0].stop_reason == "t_end" and steps[-1][0].t == pytest.approx(1.5)
     v = [r["mean_velocity"] for _, r in steps]
@@ -63,6 +64,44 @@ def test_weakened_slope_accelerates_kinematics_consistent():
     assert np.all(last.displacement.ravel()[fixed] == 0.0)
     assert mean_displacement(last) > 0.1  # D counts nodes that moved more than 0.1 m
     assert np.all(last.peeq >= s0.peeq) and last.peeq.max() > 0
+
+
+def test_second_order_area_change_is_the_exact_area_change_beyond_the_trace():
+    """A(x + Δu) − A(x) = Σ A_e tr ∇Δu_e + Σ A_e det ∇Δu_e for straight-sided triangles, exactly."""
+    from pfemkit.element import geometry
+    from pfemkit.mesh import triangulate_polygon
+
+    mesh = triangulate_polygon(np.array([[0, 0], [4, 0], [4, 1], [0, 3]], float), max_area=0.5)
+    rng = np.random.default_rng(3)
+    du = 0.05 * rng.standard_normal((mesh.n_corners, 2))
+    t = mesh.corner_triangles
+    area, grad = geometry(mesh.nodes[t])
+    moved, _ = geometry(mesh.nodes[t] + du[t])
+    trace = np.einsum("mki,mki->m", du[t], grad)
+    added = dynamics.second_order_area_change(mesh, du)
+    assert np.sum(moved) - np.sum(area) == pytest.approx(np.sum(area * trace) + added, rel=1e-12)
+    assert abs(added) > 1e-4 * np.sum(area)  # not trivially zero for this field
+    # a rigid translation adds nothing; a uniform stretch (1 + a) adds a² per unit area
+    assert dynamics.second_order_area_change(mesh, np.tile([0.3, -0.2], (mesh.n_corners, 1))) == pytest.approx(0, abs=1e-12)
+    stretch = 0.1 * mesh.nodes[: mesh.n_corners]
+    assert dynamics.second_order_area_change(mesh, stretch) == pytest.approx(0.01 * mesh.area(), rel=1e-12)
+
+
+def test_steps_that_add_area_are_split_and_conserve_it_better():
+    """RF = 3: the fast steps are redone as half steps; the recorded steps stay at multiples of Δt."""
+    common = ["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false"]
+    _, s0, _, plain = run_all(common + ["time.split_area_change=0"])
+    loop, _, _, split = run_all(common + ["time.split_area_change=5e-4", "time.max_splits=2"])
+    assert [s.step for s, _ in split] == [1, 2, 3]
+    assert [s.t for s, _ in split] == pytest.approx([0.5, 1.0, 1.5])
+    subs = [r["substeps"] for _, r in split]
+    assert all(r["substeps"] == 1 for _, r in plain) and max(subs) > 1 and all(n <= 4 for n in subs)
+    loss = lambda steps: abs(steps[-1][0].mesh.area() - s0.area_initial)  # noqa: E731
+    assert loss(split) < 0.7 * loss(plain)
+    # the work of every attempt is counted: more solver iterations where a step was split
+    for (_, a), (_, b) in zip(plain, split):
+        if b["substeps"] > 1:
+            assert b["solver_iterations"] > a["solver_iterations"]
 
 
 def test_remeshing_keeps_particles_and_state_consistent():

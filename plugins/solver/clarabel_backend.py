@@ -52,6 +52,11 @@ class ClarabelSettings(PluginSettings):
         "problem is infeasible before any retry (a near-limit infeasible substitute took 139 iterations, "
         "9 s, to its certificate on Case 1; feasible ones take 10-30)"
     )
+    limit_tol: float = Field(
+        1e-6, gt=0, description="duality-gap and feasibility tolerance of limit analyses (load multipliers, FOS "
+        "trials): λ to about 1e-6 (Case 1 near the limit: λ within 7e-7 of the 1e-8 answer in 23-24 instead of "
+        "29-36 interior-point iterations, several of which ended AlmostSolved at 1e-8)"
+    )
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     inexact_passes: bool = Field(
@@ -209,7 +214,7 @@ class ClarabelBackend(SolverBackend):
         """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = conic_program.build(problem, cones, "limit")
-        sol, status, wall = self._run(prog)
+        sol, status, wall = self._run(prog, gap=self.settings.limit_tol)
         info = {"clarabel_status": status, "solve_s": wall, "iterations": sol.iterations}
         if status in ("DualInfeasible", "AlmostDualInfeasible"):
             return conic_program.limit_stability(np.inf, info)

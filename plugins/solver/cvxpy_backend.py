@@ -61,6 +61,10 @@ class CvxpySettings(PluginSettings):
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+    limit_tol: float = Field(
+        1e-6, gt=0, description="with solver CLARABEL: duality-gap and feasibility tolerance of limit analyses, "
+        "as in the clarabel backend; other solvers use their own tolerance"
+    )
     inexact_passes: bool = Field(
         True, description="with solver CLARABEL: non-associated passes stop at a duality gap of 0.1·(last change)² "
         "(at most 1e-4), as in the clarabel backend; other solvers solve every pass at their own tolerance"
@@ -202,7 +206,7 @@ class CvxpyBackend(SolverBackend):
         self._reset_clock()
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = conic_program.build(problem, cones, "limit")
-        status, x, y, iterations, info = self._run(prog, "limit")
+        status, x, y, iterations, info = self._run(prog, "limit", self.settings.limit_tol)
         info["iterations"] = iterations
         if status in (cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE):
             return conic_program.limit_stability(np.inf, info)
