@@ -257,8 +257,10 @@ STRENGTH = {
 
 
 KNOWN_STRENGTH = {
-    ("newton", "cohesionless"): "c = 0: Newton does not converge from the stress-free apex and brackets a "
-                                "FOS far below the limit analysis's (silent wrong answer)",
+    ("newton", "cohesionless"): "c = 0: at the stress-free apex the consistent tangent vanishes; with "
+                                "`tangent_floor` Newton converges there but slowly, and its non-convergence "
+                                "criterion brackets 1.129 against clarabel's 1.152 (-2 %, safe side, outside "
+                                "the bisection tolerance; 0.464 without the floor)",
 }
 
 

@@ -80,6 +80,11 @@ class NewtonSettings(PluginSettings):
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
     )
+    tangent_floor: float = Field(
+        1e-6, ge=0, lt=1, description="Jacobian rows whose consistent tangent vanishes (stress nodes returned to "
+        "the cone apex, e.g. c = 0 at the free surface) get this fraction of the elastic tangent; the residual, "
+        "hence the answer, is unchanged (quasi-Newton there); 0: the exact, singular tangent"
+    )
     local_tol: float = Field(1e-12, gt=0, description="return mapping: scaled residual to stop")
     local_max_iter: int = Field(60, ge=1, description="return mapping: semismooth-Newton iteration limit")
 
@@ -172,6 +177,15 @@ class NewtonBackend(SolverBackend):
         m = ops.areas.size
         # element block: dσ/dε (W⁻¹ ⊗ I) with dσ/dε = T (I ⊗ D)
         right = np.kron(_L_ELEMENT, st.D)  # (I ⊗ D)(W⁻¹ ⊗ I)·A
+        floor = self.settings.tangent_floor
+        if floor > 0:
+            # quasi-Newton where the consistent tangent vanishes (a stress node returned to the cone
+            # apex: c = 0 at the stress-free surface): those rows get `floor` of the elastic one
+            dead = np.linalg.norm(T, axis=-1) < 1e-9
+            if np.any(dead):
+                T = T.copy()
+                e, i = np.nonzero(dead)
+                T[e, i, i] += floor
         blocks = (T @ right) / ops.areas[:, None, None]
         k = 3 * ns
         base = (np.arange(m) * k)[:, None, None]
