@@ -168,6 +168,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
     f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
     record["yield_violation"] = max(float(np.max(f)), 0.0) / state.stress_scale
+    record["substeps"] = 0  # not a step
     record["wall_s"] = time.perf_counter() - t0
     return state, record
 
