@@ -94,7 +94,7 @@ def fos_row(max_area: float, psi: float, out: Path) -> dict:
 
 def history(run_dir: Path) -> list[dict]:
     with open(run_dir / "history.csv", newline="") as fh:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+        return [{k: float(v) if v != "" else float("nan") for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
 def dynamic_row(max_area: float, backend: str, steps: int, out: Path) -> dict:
