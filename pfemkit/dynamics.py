@@ -164,6 +164,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         area_initial=mesh.area(),
         stress_scale=float(model.stress_scale),
         unconverged=int(res.status != "solved"),
+        remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
     )
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
     f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
@@ -276,6 +277,16 @@ def second_order_area_change(mesh: Mesh, du_corners: np.ndarray) -> float:
     return float(np.sum(area * (G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0])))
 
 
+def remesh_due(loop: Loop, s: RunState, corners: np.ndarray) -> bool:
+    """Whether a scheduled remesh is needed: some particle moved more than `remesh.min_motion` of the
+    element size since the last remesh (always, when that position is unknown or the mesh changed)."""
+    frac = loop.scene.remesh.min_motion
+    if frac <= 0 or s.remeshed_at.shape != corners.shape:
+        return True
+    moved = float(np.max(np.linalg.norm(corners - s.remeshed_at, axis=1))) if corners.size else 0.0
+    return moved > frac * np.sqrt(loop.element_size)
+
+
 _SUMMED = ("solver_iterations", "nonassociated_iterations", "assembly_s", "solve_s", "remesh_s", "map_s",
            "detached", "projected", "substeps")
 
@@ -335,14 +346,16 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq}
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
-    if loop.remesher is not None and step % loop.scene.remesh.every == 0:
+    remeshed_at = s.remeshed_at
+    if loop.remesher is not None and step % loop.scene.remesh.every == 0 and remesh_due(loop, s, corners):
         tolerance = max(PROJECT_TOL * s.stress_scale, violation)
         mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
         times.update(rt)
+        remeshed_at = mesh.nodes[: mesh.n_corners].copy()
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
         peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
-        unconverged=s.unconverged + int(res.status != "solved"), stop_reason="",
+        unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
     )
     mv = mean_velocity(new)
     if mv > new.peak_mean_velocity:

@@ -158,6 +158,11 @@ class StrengthReductionSection(Section):
 class RemeshSection(PluginSection):
     method: str = Field("alpha-shape", description="remesher plugin name")
     every: int = Field(1, ge=1, description="remesh every this many steps")
+    min_motion: float = Field(
+        1e-3, ge=0, description="skip a due remesh while no particle has moved more than this fraction of the "
+        "element size √max_area since the last one: remeshing a body at rest only adds mapping noise (the coarse "
+        "real case crept at 3-8e-4 m/s with a remesh every step, and came to rest without); 0 remeshes always"
+    )
     enabled: bool = Field(True, description="remesh in dynamic runs; false keeps the initial connectivity "
                           "(updated-Lagrangian FEM without PFEM remeshing)")
 

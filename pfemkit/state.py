@@ -11,7 +11,7 @@ mid-side nodes are rebuilt at every remesh and are not material points.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, field, fields
 
 import numpy as np
 
@@ -42,6 +42,9 @@ class RunState:
     projected: int = 0  # mapped stresses returned onto the yield set so far
     unconverged: int = 0  # steps whose non-associated iteration stopped at its limit
     stop_reason: str = ""  # "" while running, else "velocity" or "t_end"
+    # particle positions at the last remesh (or the start), to skip remeshing a body at rest;
+    # empty: the next due remesh happens
+    remeshed_at: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def particles(self) -> np.ndarray:
@@ -61,8 +64,9 @@ class RunState:
                     n_corners=int(data["n_corners"]))
         kw = {}
         for f in fields(cls):
-            if f.name == "mesh":
-                continue
+            has_default = f.default is not MISSING or f.default_factory is not MISSING
+            if f.name == "mesh" or (f.name not in data and has_default):
+                continue  # a checkpoint older than a field with a default: the default
             v = np.array(data[f.name])
             if f.type in ("float",):
                 v = float(v)

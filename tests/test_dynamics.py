@@ -180,3 +180,41 @@ def test_a_slide_that_reaches_the_side_wall_piles_up_against_it():
     last = steps[-1][0]
     assert np.count_nonzero(np.isclose(last.particles[:, 0], 20.0)) > on_wall0  # the wall did stop some
     assert last.stop_reason == "velocity"
+
+
+def test_a_body_at_rest_is_not_remeshed_until_it_has_moved():
+    """RF = 1 (stable): the particles move by ~1e-7 of the element size, so no remesh is due with
+    `remesh.min_motion` and the mesh is the initial one; with min_motion = 0 it is remeshed every step."""
+    def three_steps(extra):
+        loop = dynamics.setup(load_scene(CASE2, COARSE + ["reduction.rfc=1", "reduction.rff=1"] + extra))
+        state, _ = dynamics.gravity_balance(loop)
+        out = []
+        for _ in range(3):  # `advance` directly: the run would stop on the velocity at once
+            state, rec = dynamics.advance(loop, state)
+            out.append((state, rec))
+        return loop, out
+
+    loop, steps = three_steps([])
+    s0 = dynamics.gravity_balance(loop)[0]
+    for s, rec in steps:
+        assert rec["remesh_s"] == 0.0 and np.array_equal(s.mesh.triangles, s0.mesh.triangles)  # never remeshed
+        np.testing.assert_array_equal(s.remeshed_at, s0.particles)
+    _, always = three_steps(["remesh.min_motion=0"])
+    assert all(rec["remesh_s"] > 0 for _, rec in always)
+    # a slide that moves is remeshed as usual (RF 3: particles move by metres)
+    _, _, _, moving = run_all(["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.0"])
+    assert all(rec["remesh_s"] > 0 for _, rec in moving)
+    assert np.array_equal(moving[-1][0].remeshed_at, moving[-1][0].particles)
+
+
+def test_a_checkpoint_without_a_newer_field_reads_with_its_default(tmp_path):
+    from pfemkit import checkpoint
+
+    loop, s0, _, steps = run_all(["reduction.rfc=1", "reduction.rff=1", "time.t_end=0.5"])
+    checkpoint.write(tmp_path, steps[-1][0], {"name": "t"}, [])
+    data = dict(np.load(tmp_path / checkpoint.FILE))
+    del data["remeshed_at"]  # as written before the field existed
+    np.savez(tmp_path / checkpoint.FILE, **data)
+    state, _, _ = checkpoint.read(tmp_path)
+    assert state.remeshed_at.shape == (0, 2)  # unknown: the next due remesh happens
+    assert state.t == steps[-1][0].t and np.array_equal(state.sigma, steps[-1][0].sigma)
