@@ -121,7 +121,7 @@ class ClarabelBackend(SolverBackend):
             st.time_limit = s.time_limit
         if gap is not None and gap <= s.tol_gap_rel:
             gap = None  # as tight as the backend's own tolerance: a full solve
-        if gap is not None:  # an inexact non-associated pass: its answer only feeds the next σ̃
+        if gap is not None:  # a looser solve: an inexact non-associated pass or a limit analysis (`limit_tol`)
             st.iterative_refinement_enable = False
             st.tol_gap_abs, st.tol_gap_rel, st.tol_feas = (max(t, gap) for t in (s.tol_gap_abs, s.tol_gap_rel, s.tol_feas))
         if relaxed:
