@@ -99,3 +99,22 @@ def test_fos_equals_clarabel():
     assert fc.found and fn.found
     assert abs(fn.fos - fc.fos) <= 0.02 * fc.fos
     assert all("converged" in t["detail"] for t in fn.trials if t["stable"])
+
+
+def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeypatch):
+    """Case 2's first dynamic step at RF 1.953 (456 triangles) needs the flow-rule continuation;
+    substeps whose residual grows tenfold stop after 4 iterations, so the homotopy halves sooner:
+    fewer iterations, the same successful path, bit-identical σ and Δu."""
+    import pfemkit_plugins.solver.newton as newton
+
+    m = build_model(load_scene(CASE2, ["solver.backend=newton", "mesh.max_area=0.32"]))
+    g = m.backend.solve(m.increment(1.0, 1.0))
+    inc = m.increment(1.953, 1.953, sigma0=g.sigma, dt=0.5, v0=np.zeros(2 * m.mesh.n_nodes))
+    fast = m.backend.solve(inc)
+    assert "flow-rule substeps" in fast.info["detail"]
+    monkeypatch.setattr(newton, "DYNAMIC_ABORT_GROWTH", None)
+    full = m.backend.solve(inc)
+    assert fast.status == full.status == "solved"
+    assert fast.iterations < full.iterations
+    np.testing.assert_array_equal(fast.du, full.du)
+    np.testing.assert_array_equal(fast.sigma, full.sigma)

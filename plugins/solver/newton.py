@@ -59,6 +59,12 @@ from .return_mapping import return_map
 _L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
 _L_NODE = np.ones((1, 1))
 
+# Continuation substeps of a dynamic increment stop once ‖R‖ has grown this much over its start
+# (after 4 iterations): on Case 2's first step the failing substeps climbed from ~1e-1 to 1e2 and
+# ran their whole 20 iterations (4-6 s each) before the homotopy halved the step. Static
+# stability checks keep the full attempts (non-convergence is their failure criterion).
+DYNAMIC_ABORT_GROWTH = 10.0
+
 
 class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
@@ -208,7 +214,7 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, abort_growth=None) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
         associated) to the law's plastic potential (1); only 1 is the increment's problem."""
         t0 = time.perf_counter()
@@ -285,6 +291,10 @@ class NewtonBackend(SolverBackend):
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
                 break
+            if abort_growth is not None and it >= 4 and res > abort_growth * history[0]:
+                # a continuation substep that diverges: the homotopy halves its step sooner
+                reason = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}"
+                break
         else:
             reason = f"no convergence in {max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
         if status == "solved":
@@ -326,8 +336,9 @@ class NewtonBackend(SolverBackend):
         if r.status != "solved":
             failed.info["detail"] += "; the associated-flow start did not converge"
             return failed
+        growth = DYNAMIC_ABORT_GROWTH if problem.dt is not None else None
         return self._homotopy(
-            lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t),
+            lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t, abort_growth=growth),
             failed, r.du, 0.5, total, substeps, "flow-rule", "; flow-rule continuation stalled at t = {t:.3f}",
         )
 
@@ -367,9 +378,11 @@ class NewtonBackend(SolverBackend):
             start_c, start_f, du = start
         limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
 
+        growth = DYNAMIC_ABORT_GROWTH if problem.dt is not None else None
+
         def solve_at(t, du):
             sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
-            return self._newton(sub, du0=du, max_iter=limit)
+            return self._newton(sub, du0=du, max_iter=limit, abort_growth=growth)
 
         return self._homotopy(
             solve_at, failed, du, 0.25, failed.iterations, 0, "strength",
