@@ -112,7 +112,7 @@ def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeyp
     inc = m.increment(1.953, 1.953, sigma0=g.sigma, dt=0.5, v0=np.zeros(2 * m.mesh.n_nodes))
     fast = m.backend.solve(inc)
     assert "flow-rule substeps" in fast.info["detail"]
-    monkeypatch.setattr(newton, "DYNAMIC_ABORT_GROWTH", None)
+    monkeypatch.setattr(newton, "DYNAMIC_ABORT_GROWTH", np.inf)  # never abort
     full = m.backend.solve(inc)
     assert fast.status == full.status == "solved"
     assert fast.iterations < full.iterations

@@ -94,11 +94,12 @@ def build(problem: Increment, cones: list[Cone], kind: str) -> ConicProgram:
     U = S * c_bar / h_bar
     Bt = (ops.B.T.tocsr()[free] / h_bar).tocsc()  # (n_free, n_sigma)
     n_free = free.size
+    n_w = 0
     if kind == "dynamic":
         R = ops.mass_root.tocsc()[:, free].tocsr()
         R = R[np.diff(R.indptr) > 0]  # rows of elements whose dofs are all fixed carry nothing
         R_hat = (R * (np.sqrt(U / (S * h_bar)) / problem.dt)).T.tocsc()  # (n_free, n_w)
-    n_w = R_hat.shape[1] if kind == "dynamic" else 0
+        n_w = R_hat.shape[1]
     has_lambda = kind == "limit"
     n_cols = n_sigma + n_w + int(has_lambda)
 

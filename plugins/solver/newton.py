@@ -214,9 +214,10 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, abort_growth=None) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
-        associated) to the law's plastic potential (1); only 1 is the increment's problem."""
+        associated) to the law's plastic potential (1); only 1 is the increment's problem.
+        `substep`: a continuation substep, which a dynamic increment abandons once it diverges."""
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
@@ -291,7 +292,7 @@ class NewtonBackend(SolverBackend):
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
                 break
-            if abort_growth is not None and it >= 4 and res > abort_growth * history[0]:
+            if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
                 reason = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}"
                 break
@@ -336,9 +337,8 @@ class NewtonBackend(SolverBackend):
         if r.status != "solved":
             failed.info["detail"] += "; the associated-flow start did not converge"
             return failed
-        growth = DYNAMIC_ABORT_GROWTH if problem.dt is not None else None
         return self._homotopy(
-            lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t, abort_growth=growth),
+            lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t, substep=True),
             failed, r.du, 0.5, total, substeps, "flow-rule", "; flow-rule continuation stalled at t = {t:.3f}",
         )
 
@@ -378,11 +378,9 @@ class NewtonBackend(SolverBackend):
             start_c, start_f, du = start
         limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
 
-        growth = DYNAMIC_ABORT_GROWTH if problem.dt is not None else None
-
         def solve_at(t, du):
             sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
-            return self._newton(sub, du0=du, max_iter=limit, abort_growth=growth)
+            return self._newton(sub, du0=du, max_iter=limit, substep=True)
 
         return self._homotopy(
             solve_at, failed, du, 0.25, failed.iterations, 0, "strength",

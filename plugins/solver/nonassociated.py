@@ -125,6 +125,7 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
     F_hist: list[np.ndarray] = []
     R_hist: list[np.ndarray] = []
     result = None
+    converged = False
     last_plain = None  # the last un-extrapolated iterate, to fall back on
     for k in range(1, max_iter + 1):
         result = solve(x.reshape(shape))
@@ -148,15 +149,11 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
         change = float(np.linalg.norm(residual) / max(np.linalg.norm(F), 1e-300))
         history.append(change)
         if change < tol:
+            converged = True
             break
         if (problem.dt is None and k >= STALL_MIN_PASSES and change < STALL_CEILING * tol
                 and change > 0.8 * history[-1 - STALL_WINDOW]):
-            result = replace(result, status="unstable")
-            result.info = dict(result.info, nonassociated_stalled=True, detail=(
-                f"non-associated iteration stalled at change {change:.2e} after {k} iterations"))
-            result.iterations = total_iterations
-            result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
-            return result, history
+            break  # stalled: more passes would not settle it
         F_hist = (F_hist + [F])[-(anderson + 1) :]
         R_hist = (R_hist + [residual])[-(anderson + 1) :]
         if anderson > 0 and len(R_hist) > 1:
@@ -166,19 +163,16 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             x, last_plain = F - dF @ gamma, F
         else:
             x, last_plain = (F if anderson > 0 else x + PLAIN_RELAXATION * residual), None
-    else:
-        if problem.dt is not None:
-            result.info["nonassociated_converged"] = False
-            result.iterations = total_iterations
-            result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
-            return result, history
+    if not converged and problem.dt is not None:
+        result.info["nonassociated_converged"] = False
+    elif not converged:
         result = replace(result, status="unstable")
         stalled = history[-1] < STALL_CEILING * tol
         result.info = dict(
             result.info,
             nonassociated_stalled=stalled,
             detail=f"non-associated iteration {'stalled' if stalled else 'did not converge'}: change "
-                   f"{history[-1]:.2e} after {max_iter} iterations",
+                   f"{history[-1]:.2e} after {len(history)} iterations",
         )
     result.iterations = total_iterations
     result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
