@@ -33,6 +33,8 @@ class PluginSettings(BaseModel):
 class Cone:
     """One second-order cone per stress node: s = h − G σ ∈ Q^k, i.e. ‖s[1:]‖ ≤ s[0].
 
+    k = 1 is a half-space, s[0] ≥ 0 (a linear constraint such as a tension cut-off).
+
     G is (k, ns) when the same for every node or (n, k, ns); h is (n, k).
     """
 

@@ -97,9 +97,30 @@ def test_mc_nonassociated_substitute_is_exact_at_the_frozen_stress():
     phi = np.radians(35.0)
     on = in_plane_mc_states(C, phi, np.array([-6e4, -1e4, 0.0]), np.linspace(0, np.pi, 5))
     one = np.ones(len(on))
-    (cone,) = law.cones(one, one, sigma_frozen=on)
+    cone, apex = law.cones(one, one, sigma_frozen=on)
     s = cone.slack(on)
     np.testing.assert_allclose(np.linalg.norm(s[:, 1:], axis=1) - s[:, 0], 0.0, atol=1e-9 * C)
+    assert apex.dim == 1 and np.all(apex.slack(on)[:, 0] >= 0)  # these states are below the apex
+
+
+@pytest.mark.parametrize("law", [MohrCoulomb(MohrCoulombSettings(c=C, phi=30.0, psi=0.0)),
+                                 DruckerPrager(DruckerPragerSettings(c=C, phi=30.0, psi=0.0))], ids=lambda l: l.name)
+def test_nonassociated_substitute_stops_tension_at_the_true_apex(law):
+    """The ψ = 0 substitute alone is a cylinder (any tension passes); its apex plane is that of the
+    true cone, so a frozen state beyond the apex admits no stress beyond it either."""
+    one = np.ones(3)
+    ns = law.n_components
+    frozen = np.zeros((3, ns))
+    frozen[:, [0, 1]] = [[-5 * C], [0.0], [5 * C]]  # compressive, stress-free, far in tension
+    if ns == 4:
+        frozen[:, 3] = frozen[:, 0]
+    cone, apex = law.cones(one, one, sigma_frozen=frozen)
+    true = law.cones(one, one)[0]
+    np.testing.assert_allclose(apex.G_per_node(3)[:, 0], true.G_per_node(3)[:, 0])
+    np.testing.assert_allclose(apex.h[:, 0], true.h[:, 0])
+    tension = frozen[2:] * 10 / 5  # 10 C of isotropic tension
+    assert cone.slack(tension)[0, 0] >= np.linalg.norm(cone.slack(tension)[0, 1:])  # the cylinder admits it
+    assert apex.slack(tension)[0, 0] < 0  # the apex plane does not
 
 
 # ------------------------------------------------------------------ projection

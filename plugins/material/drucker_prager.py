@@ -12,7 +12,8 @@ which gives α = tanφ/√(9 + 12 tan²φ), k = 3c/√(9 + 12 tan²φ) for ψ = 
 α = sinφ/3, k = c cosφ for ψ = 0 (the pairs of the formulation notes); for φ = 0, k = c r.
 `"compression"` / `"extension"` are the 3-D cones through the MC compression or extension
 meridians. Non-associated flow uses the frozen-stress substitute of Krabbenhoft et al.:
-√J2 + β I1 ≤ k − (α − β) Ĩ1.
+√J2 + β I1 ≤ k − (α − β) Ĩ1, with the apex plane of the true cone α I1 ≤ k beside it (a
+half-space; see mohr_coulomb.py).
 """
 
 from __future__ import annotations
@@ -108,7 +109,10 @@ class DruckerPrager(MaterialLaw):
         G[:, 1:, :] = _G_DEV
         h = np.zeros(n + (5,))
         h[:, 0] = h0
-        return [Cone(G=G, h=h)]
+        if sigma_frozen is None or self.associated:
+            return [Cone(G=G, h=h)]
+        apex = (alpha[:, None] * _I1)[:, None, :]
+        return [Cone(G=G, h=h), Cone(G=apex, h=np.asarray(k, float)[:, None])]
 
     def return_cones(self, rfc, rff):
         """(G_y (n, 4, 4), h (n, 4), G_f (n, 4, 4)) for return mapping: √J2 + αI1 ≤ k written

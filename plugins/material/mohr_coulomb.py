@@ -7,7 +7,12 @@ Non-associated flow (ψ < φ) follows Krabbenhoft et al. (2012): with a frozen s
 
 an associated cone of friction ψ whose apex moves with σ̃; at σ = σ̃ it is the true
 yield condition, while the flow is normal to the ψ cone. The right side is clipped at
-zero (no strength beyond the apex).
+zero (no strength beyond the apex). That cone reaches past the true apex (for ψ = 0 it is a
+cylinder: unlimited tension), so the substitute also carries the apex plane of the true cone,
+(σx+σy) sinφ ≤ 2c cosφ, a half-space (`Cone` of dimension 1) whose flow is volumetric: the
+tension cut-off that the Newton backend's return mapping has at the apex (`apex_flow`).
+Without it, a dynamic step of Case 2 (ψ = 0) ended with two surface nodes in tension 3 % of
+ρgH beyond the apex.
 """
 
 from __future__ import annotations
@@ -66,7 +71,11 @@ class MohrCoulomb(MaterialLaw):
         G[:, 2, 2] = -2.0
         h = np.zeros(n + (3,))
         h[:, 0] = h0
-        return [Cone(G=G, h=h)]
+        if sigma_frozen is None or self.associated:
+            return [Cone(G=G, h=h)]
+        apex = np.zeros(n + (1, 3))
+        apex[:, 0, 0] = apex[:, 0, 1] = np.sin(phi)
+        return [Cone(G=G, h=h), Cone(G=apex, h=(2 * c * np.cos(phi))[:, None])]
 
     def return_cones(self, rfc, rff):
         """(G_y (n, 3, 3), h (n, 3), G_f (n, 3, 3)) for return mapping: the yield cone and the cone

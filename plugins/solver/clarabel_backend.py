@@ -143,7 +143,8 @@ class ClarabelBackend(SolverBackend):
             solver.update(b=prog.b, settings=settings)
         else:
             cones = [clarabel.ZeroConeT(prog.n_eq)]
-            cones += [clarabel.SecondOrderConeT(k) for k in prog.cone_dims]
+            for k, count in conic_program.cone_runs(prog.cone_dims):
+                cones += [clarabel.NonnegativeConeT(count)] if k == 1 else [clarabel.SecondOrderConeT(k)] * count
             if reuse is not None:
                 settings.presolve_enable = False  # data updates need the unreduced problem
             solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, settings)

@@ -59,6 +59,16 @@ class ConicProgram:
         return du
 
 
+def cone_runs(dims: list[int]) -> list[tuple[int, int]]:
+    """(k, count) of each run of equal-size cones in row order (k = 1: half-spaces s ≥ 0)."""
+    dims = np.asarray(dims)
+    if dims.size == 0:
+        return []
+    starts = np.flatnonzero(np.r_[True, dims[1:] != dims[:-1]])
+    ends = np.r_[starts[1:], dims.size]
+    return [(int(dims[i]), int(j - i)) for i, j in zip(starts, ends)]
+
+
 def cone_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, row0: int, n_cols: int):
     """A and b rows of s = ĥ − Ĝσ̂ ∈ Q for every node of every cone block, node-major per block."""
     rows, cols, vals, b, dims = [], [], [], [], []

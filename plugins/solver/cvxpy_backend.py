@@ -83,7 +83,8 @@ class CvxpySettings(PluginSettings):
 def cvxpy_problem(prog: conic_program.ConicProgram):
     """The conic program as a cvxpy problem: (problem, x, equilibrium constraint).
 
-    Each run of equal-size cones is one `cp.SOC(t, X, axis=0)`: rows are node-major
+    Each run of equal-size cones is one `cp.SOC(t, X, axis=0)` (a run of half-spaces one
+    inequality): rows are node-major
     (node i, component j at row i·k + j), so row slices with step k give t and X.
     """
     import cvxpy as cp
@@ -92,14 +93,11 @@ def cvxpy_problem(prog: conic_program.ConicProgram):
     x = cp.Variable(A.shape[1])
     eq = A[: prog.n_eq] @ x == prog.b[: prog.n_eq]
     constraints = [eq]
-    dims = np.asarray(prog.cone_dims)
-    starts = np.flatnonzero(np.r_[True, dims[1:] != dims[:-1]])
     r = prog.n_eq
-    for i, j in zip(starts, np.r_[starts[1:], dims.size]):
-        k, n = int(dims[i]), int(j - i)
+    for k, n in conic_program.cone_runs(prog.cone_dims):
         rows, b = A[r : r + n * k], prog.b[r : r + n * k]
         parts = [b[c::k] - rows[c::k] @ x for c in range(k)]
-        constraints.append(cp.SOC(parts[0], cp.vstack(parts[1:]), axis=0))
+        constraints.append(parts[0] >= 0 if k == 1 else cp.SOC(parts[0], cp.vstack(parts[1:]), axis=0))
         r += n * k
     cost = prog.q @ x
     if prog.P.nnz:

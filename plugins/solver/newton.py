@@ -140,8 +140,8 @@ class NewtonBackend(SolverBackend):
             self._solved = []
         return self._setup
 
-    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones, associated=None):
-        """Stresses, element tangent blocks and multipliers at displacement increment du."""
+    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones, associated=None, tangent=True):
+        """Stresses, element tangent blocks (None unless `tangent`) and multipliers at displacement increment du."""
         ops = st.ops
         ns = ops.n_components
         m = ops.areas.size
@@ -166,8 +166,11 @@ class NewtonBackend(SolverBackend):
             z0=z0,
             tol=s.local_tol,
             max_iter=s.local_max_iter,
+            tangent=tangent,
             apex_flow=not (problem.law.associated if associated is None else associated),
         )
+        if T is None:
+            return sigma.reshape(-1, ns), None, z, its
         T = T.reshape(m, 3 // p, p * ns, p * ns)
         if p == 1:  # node blocks -> element block diagonal
             Te = np.zeros((m, 3, ns, 3, ns))
@@ -238,8 +241,9 @@ class NewtonBackend(SolverBackend):
         u_el = np.max(np.abs(self._elastic_displacement(st)))
         u_el_norm = np.linalg.norm(self._elastic_displacement(st))
 
-        def evaluate(du, z0):
-            sigma, T, z, its = self._local(st, problem, du, z0, cones, associated)
+        def evaluate(du, z0, tangent=False):
+            # line-search trials need no tangent: it is formed once, at the accepted point
+            sigma, T, z, its = self._local(st, problem, du, z0, cones, associated, tangent)
             R = (st.BT @ sigma.ravel())[free] - rhs
             if dynamic:
                 R = R + mass_factor * (st.M_ff @ du[free])
@@ -247,7 +251,7 @@ class NewtonBackend(SolverBackend):
 
         energy_ls = s.line_search == "energy" or (s.line_search == "auto" and associated)
         du = np.zeros(problem.load.size) if du0 is None else du0.copy()
-        sigma, T, z, R, local_its = evaluate(du, None)
+        sigma, T, z, R, local_its = evaluate(du, None, tangent=True)
         res = np.linalg.norm(R) / ref
         history = [res]
         alphas = []
@@ -258,6 +262,8 @@ class NewtonBackend(SolverBackend):
         factorizations = 0
         max_iter = s.max_iter if max_iter is None else max_iter
         for it in range(1, max_iter + 1):
+            if T is None:
+                T = self._local(st, problem, du, z, cones, associated)[1]
             K = self._jacobian(st, T, mass_factor)
             try:
                 d = spla.splu(K).solve(-R)

@@ -39,8 +39,14 @@ def polygon_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, n_sides: in
     cos_half = np.cos(np.pi / n_sides)
     blocks, bounds = [], []
     for cone in cones:
+        if cone.dim == 1:  # a half-space G₀σ ≤ h₀ is linear already
+            G = cone.G_per_node(n_nodes)[:, :1, :]
+            norm = np.maximum(np.linalg.norm(G, axis=2), 1e-300)
+            blocks.append(G / norm[..., None])
+            bounds.append(cone.h / S / norm)
+            continue
         if cone.dim != 3:
-            raise ValueError(f"polygonal cones need Q³ cones, got a Q^{cone.dim} cone")
+            raise ValueError(f"polygonal cones need Q³ cones or half-spaces, got a Q^{cone.dim} cone")
         G = cone.G_per_node(n_nodes)  # (n, 3, ns)
         h = cone.h / S  # (n, 3)
         # (cos(π/n) G₀ − cos αⱼ G₁ − sin αⱼ G₂) σ̂ ≤ cos(π/n) ĥ₀ − cos αⱼ ĥ₁ − sin αⱼ ĥ₂
