@@ -10,7 +10,9 @@ Non-associated (ψ = 0): the conic reference iterates its associated substitutes
 relative stress change of 1e-6 (default 2e-3, whose error is larger than the change: the
 fixed-point iteration contracts slowly); Newton returns along the plastic potential and
 must agree to the same 1e-5. Dynamic steps carry σ from step to step, so the allowance is
-1e-5 per step, and Δu is measured against the largest |Δu| of the steps.
+1e-5 per step, and Δu is measured against the largest |Δu| of the steps. Two ψ = 0 steps past
+failure check the apex: without the true apex plane in the substitutes (mohr_coulomb.py) Newton
+and clarabel differed there by 4e-3 of the stress scale.
 
 osqp solves a different problem (inscribed 24-gons, ADMM at 1e-4), with the n-gon bound
 δ = 1 − r, r = min(cos(π/n), tan φ'/tan φ), sin φ' = cos(π/n) sin φ (the polygon contains that
@@ -152,10 +154,12 @@ def test_plastic_static_nonassociated(backend, static_reference):
 # --------------------------------------------------------------------------- dynamic steps
 
 
-def steps(m, n=3, rf=1.5, dt=0.5):
-    grav = m.backend.solve(m.increment(1.0, 1.0))
-    assert grav.status == "solved"
-    sigma, v, out = grav.sigma, np.zeros_like(grav.du), []
+def steps(m, n=3, rf=1.5, dt=0.5, sigma0=None):
+    if sigma0 is None:
+        grav = m.backend.solve(m.increment(1.0, 1.0))
+        assert grav.status == "solved"
+        sigma0 = grav.sigma
+    sigma, v, out = sigma0, np.zeros(m.ops.f.size), []
     for _ in range(n):
         r = m.backend.solve(m.increment(rf, rf, sigma0=sigma, dt=dt, v0=v))
         assert r.status == "solved"
@@ -208,3 +212,29 @@ def test_fos_within_bisection_tolerance(backend, fos_reference):
         assert ref * (1 - ngon_bound()) - tol <= r.fos <= ref + tol, (r.fos, ref)
     else:
         assert abs(r.fos - ref) <= tol, (r.fos, ref)
+
+
+@pytest.fixture(scope="module")
+def nonassociated_steps_reference():
+    # one gravity state for all (a static non-associated iteration at 1e-6 need not settle)
+    m = model("clarabel", ["material.psi=0.0"], tight=False)
+    sigma0 = m.backend.solve(m.increment(1.0, 1.0)).sigma
+    return sigma0, steps(model("clarabel", ["material.psi=0.0"]), n=2, rf=2.5, sigma0=sigma0)
+
+
+@pytest.mark.parametrize("backend", ["cvxpy", "newton"])
+def test_dynamic_steps_nonassociated(backend, nonassociated_steps_reference):
+    """ψ = 0 past failure (RF 2.5): the slope flows and surface stress nodes reach the cone apex,
+    where the conic substitutes need the true apex plane to stop tension as Newton's return
+    does (without it they differed by 3 % of the stress scale there)."""
+    require(backend)
+    m = model(backend, ["material.psi=0.0"])
+    sigma0, ref = nonassociated_steps_reference
+    got = steps(m, n=2, rf=2.5, sigma0=sigma0)
+    u_scale = max(np.max(np.abs(rdu)) for _, rdu in ref)
+    for k, ((s, du), (rs, rdu)) in enumerate(zip(got, ref)):
+        ds, dd = stress_error(m, s, rs), float(np.max(np.abs(du - rdu)) / u_scale)
+        tol = CONIC_TOL * (k + 1)
+        assert ds <= tol and dd <= tol, f"{backend} step {k + 1}: max|Δσ|/S = {ds:.2e}, max|Δu| = {dd:.2e} (allowed {tol:.0e})"
+    f = m.law.yield_function(got[-1][0], m.uniform(2.5), m.uniform(2.5))
+    assert f.max() <= 1e-5 * m.stress_scale
