@@ -79,6 +79,9 @@ def _block_diag_batch(G: np.ndarray) -> np.ndarray:
 def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter=60, tangent=True, apex_flow=False):
     """Coupled return of groups of p stress nodes.
 
+    Groups whose trial stresses are all admissible and whose warm start is zero are elastic
+    (Φ(0) = −P_Q(−s_tr) = 0 exactly): σ = σ_trial, tangent I, z = 0, without the local solve.
+
     `apex_flow` (non-associated flow): the cone of the plastic potential has no direction
     that reduces the mean stress when ψ = 0, so a trial stress beyond the apex could not be
     returned at all. An extra multiplier y ≥ 0, complementary to s[0] ≥ 0, adds the flow
@@ -89,6 +92,30 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     Returns sigma (g, p, ns), dsigma/dsigma_trial (g, p·ns, p·ns) or None, z (g, p, k) (scaled:
     the plastic strain is D̄⁻¹·S·Σ_k L_jk G_fᵀ z_k with D̄ = max|D|), iterations.
     """
+    g, p, ns = sigma_trial.shape
+    k = h.shape[-1] + int(apex_flow)
+    s_tr = h - np.einsum("gpkn,gpn->gpk", Gy, sigma_trial)
+    outside = np.linalg.norm(s_tr[..., 1:], axis=-1) > s_tr[..., 0]
+    active = np.any(outside, axis=1)
+    if z0 is not None:
+        active |= np.any(z0.reshape(g, -1) != 0, axis=1)
+    if np.all(active):
+        return _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, apex_flow)
+    sigma = sigma_trial.copy()
+    z = np.zeros((g, p, k))
+    T = np.broadcast_to(np.eye(p * ns), (g, p * ns, p * ns)).copy() if tangent else None
+    it = 0
+    a = np.flatnonzero(active)
+    if a.size:
+        sub = _return_groups(sigma_trial[a], D, L, Gy[a], h[a], Gf[a], S, None if z0 is None else z0.reshape(g, p, k)[a],
+                             tol, max_iter, tangent, apex_flow)
+        sigma[a], z[a], it = sub[0], sub[2], sub[3]
+        if tangent:
+            T[a] = sub[1]
+    return sigma, T, z, it
+
+
+def _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, apex_flow):
     g, p, ns = sigma_trial.shape
     k_cone = h.shape[-1]
     if apex_flow:
@@ -184,8 +211,14 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
         plastic = np.flatnonzero(np.any(np.abs(dPb).reshape(g, -1) > 0, axis=1))
         T = np.broadcast_to(np.eye(p * ns), (g, p * ns, p * ns)).copy()
         if plastic.size:
-            Jp = np.linalg.pinv(J[plastic], rcond=1e-12)
-            T[plastic] -= A[plastic] @ Jp @ dPb[plastic] @ Gyb[plastic]
+            # J⁺Y as the Tikhonov limit (JᵀJ + εI)⁻¹JᵀY, ε = 1e-14·‖J‖²: a batched solve where the
+            # SVD of pinv cost 12 ms per call (half the Newton step's local work on Case 2)
+            Jq = J[plastic]
+            JT = Jq.transpose(0, 2, 1)
+            N = JT @ Jq
+            eps = 1e-14 * np.einsum("gii->g", N)[:, None, None]
+            X = np.linalg.solve(N + eps * eye, JT @ (dPb[plastic] @ Gyb[plastic]))
+            T[plastic] -= A[plastic] @ X
     return sigma, T, z.reshape(g, p, k), it
 
 
