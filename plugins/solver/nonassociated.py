@@ -101,10 +101,13 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
     history: list[float] = []
     total_iterations = 0
 
+    used = [0.0]  # the duality gap the last pass was solved at (0: the backend's own tolerance)
+
     def solve(frozen):
         if not inexact:
             return solve_associated(problem, frozen)
-        return solve_associated(problem, frozen, gap=pass_gap(history[-1] if history else None))
+        used[0] = pass_gap(history[-1] if history else None)
+        return solve_associated(problem, frozen, gap=used[0])
 
     frozen = problem.sigma_guess
     if frozen is None and problem.dt is not None:
@@ -148,7 +151,9 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
         residual = F - x
         change = float(np.linalg.norm(residual) / max(np.linalg.norm(F), 1e-300))
         history.append(change)
-        if change < tol:
+        # a pass solved at a gap whose stress error (about √gap/10) is not a tenth of tol below
+        # (the first, at LOOSE_GAP, of a step near rest) is not the answer yet: one more pass
+        if change < tol and used[0] <= tol**2:
             converged = True
             break
         if (problem.dt is None and k >= STALL_MIN_PASSES and change < STALL_CEILING * tol
