@@ -101,15 +101,35 @@ def test_fos_equals_clarabel():
     assert all("converged" in t["detail"] for t in fn.trials if t["stable"])
 
 
+def first_weakened_step(extra=()):
+    """Case 2's first dynamic step at RF 1.953 (456 triangles) from the gravity state."""
+    m = build_model(load_scene(CASE2, ["solver.backend=newton", "mesh.max_area=0.32", *extra]))
+    g = m.backend.solve(m.increment(1.0, 1.0))
+    return m, m.increment(1.953, 1.953, sigma0=g.sigma, dt=0.5, v0=np.zeros(2 * m.mesh.n_nodes))
+
+
+def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
+    """The first weakened step converges directly in more than `direct_max_iter` = 20 iterations
+    (its residual keeps falling); cut at 20 (max_iter = 20) it needs the flow-rule continuation
+    and costs more iterations for the same answer (to the tolerance)."""
+    m, inc = first_weakened_step()
+    direct = m.backend.solve(inc)
+    assert direct.status == "solved" and "substeps" not in direct.info["detail"]
+    assert m.backend.settings.direct_max_iter < direct.iterations <= m.backend.settings.max_iter
+    m20, inc20 = first_weakened_step(["solver.max_iter=20"])
+    cut = m20.backend.solve(inc20)
+    assert cut.status == "solved" and "flow-rule substeps" in cut.info["detail"]
+    assert cut.iterations > direct.iterations
+    np.testing.assert_allclose(cut.du, direct.du, atol=1e-6 * np.abs(direct.du).max())
+
+
 def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeypatch):
-    """Case 2's first dynamic step at RF 1.953 (456 triangles) needs the flow-rule continuation;
-    substeps whose residual grows tenfold stop after 4 iterations, so the homotopy halves sooner:
-    fewer iterations, the same successful path, bit-identical σ and Δu."""
+    """With the direct attempt cut at 20 iterations (max_iter = 20) the first weakened step needs
+    the flow-rule continuation; substeps whose residual grows tenfold stop after 4 iterations, so
+    the homotopy halves sooner: fewer iterations, the same successful path, bit-identical σ and Δu."""
     import pfemkit_plugins.solver.newton as newton
 
-    m = build_model(load_scene(CASE2, ["solver.backend=newton", "mesh.max_area=0.32"]))
-    g = m.backend.solve(m.increment(1.0, 1.0))
-    inc = m.increment(1.953, 1.953, sigma0=g.sigma, dt=0.5, v0=np.zeros(2 * m.mesh.n_nodes))
+    m, inc = first_weakened_step(["solver.max_iter=20"])
     fast = m.backend.solve(inc)
     assert "flow-rule substeps" in fast.info["detail"]
     monkeypatch.setattr(newton, "DYNAMIC_ABORT_GROWTH", np.inf)  # never abort

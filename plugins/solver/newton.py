@@ -65,6 +65,17 @@ _L_NODE = np.ones((1, 1))
 # stability checks keep the full attempts (non-convergence is their failure criterion).
 DYNAMIC_ABORT_GROWTH = 10.0
 
+# The residual line search starts from min(1, LS_GROWTH × the last accepted step) rather than 1:
+# on Case 2's dynamic steps most iterations accept 1/16-1/4, and every halving from 1 costs a
+# return mapping (9 steps: 1.90 -> 1.65 s per step, 174 -> 178 iterations).
+LS_GROWTH = 4.0
+
+
+def _factor(K: sp.csc_matrix):
+    """Sparse LU of the (structurally symmetric) tangent: minimum degree on Kᵀ + K and threshold
+    partial pivoting, 2-3x faster than SuperLU's default COLAMD here (Case 2, 3,596 dofs: 31 -> 10-18 ms)."""
+    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+
 
 class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
@@ -82,7 +93,9 @@ class NewtonSettings(PluginSettings):
     continuation: bool = Field(
         True, description="if Newton fails in `solve`, retry by continuation in the strength factors from 1"
     )
-    direct_max_iter: int = Field(20, ge=1, description="iteration limit of the direct attempt and of each continuation substep")
+    direct_max_iter: int = Field(
+        20, ge=1, description="iteration limit of the direct attempt of a static increment (a dynamic one runs to "
+        "max_iter) and of each continuation substep")
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
     )
@@ -212,7 +225,7 @@ class NewtonBackend(SolverBackend):
             T = np.broadcast_to(np.eye(3 * ns), (m, 3 * ns, 3 * ns))
             K = self._jacobian(st, T, None)
             u = np.zeros(st.ops.f.size)
-            u[st.free] = spla.spsolve(K, st.ops.f[st.free])
+            u[st.free] = _factor(K).solve(st.ops.f[st.free])
             st._u_el = u
         return st._u_el
 
@@ -266,7 +279,7 @@ class NewtonBackend(SolverBackend):
                 T = self._local(st, problem, du, z, cones, associated)[1]
             K = self._jacobian(st, T, mass_factor)
             try:
-                d = spla.splu(K).solve(-R)
+                d = _factor(K).solve(-R)
             except RuntimeError as exc:  # singular tangent: a mechanism
                 reason = f"singular tangent at iteration {it} ({exc})"
                 break
@@ -277,7 +290,8 @@ class NewtonBackend(SolverBackend):
             if energy_ls:
                 best = _slope_line_search(evaluate, du, d, free, z, R, s.ls_max, ref)
             else:
-                best = _residual_line_search(evaluate, du, d, free, z, res, s.ls_max, s.ls_c, ref)
+                alpha0 = min(1.0, LS_GROWTH * alphas[-1]) if alphas else 1.0
+                best = _residual_line_search(evaluate, du, d, free, z, res, s.ls_max, s.ls_c, ref, alpha0)
             if best is None:
                 reason = f"return mapping failed along the whole line search at iteration {it}"
                 break
@@ -320,8 +334,11 @@ class NewtonBackend(SolverBackend):
 
     def solve(self, problem: Increment) -> IncrementResult:
         s = self.settings
-        # with continuation as the fallback, a slow direct attempt is cut short
-        result = self._newton(problem, max_iter=min(s.max_iter, s.direct_max_iter) if s.continuation else None)
+        # with continuation as the fallback, a slow static direct attempt is cut short; a dynamic one
+        # runs to max_iter (it still stops on a stall or a blow-up): on Case 2 its residual kept
+        # falling and it converged in 40 and 24 iterations where the continuation took 161 and 94
+        direct = s.max_iter if problem.dt is not None or not s.continuation else min(s.max_iter, s.direct_max_iter)
+        result = self._newton(problem, max_iter=direct)
         if result.status != "solved" and s.continuation and not problem.law.associated:
             result = self._flow_continuation(problem, result)
         if result.status != "solved" and s.continuation:
@@ -450,10 +467,10 @@ class NewtonBackend(SolverBackend):
         )
 
 
-def _residual_line_search(evaluate, du, d, free, z, res, ls_max, c, ref):
-    """Backtracking from the full step until ‖R‖ decreases by the Armijo fraction; the best
+def _residual_line_search(evaluate, du, d, free, z, res, ls_max, c, ref, alpha0=1.0):
+    """Backtracking from `alpha0` until ‖R‖ decreases by the Armijo fraction; the best
     trial if none does."""
-    alpha, best = 1.0, None
+    alpha, best = alpha0, None
     for _ in range(ls_max + 1):
         trial = du.copy()
         trial[free] += alpha * d
