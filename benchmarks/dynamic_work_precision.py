@@ -18,7 +18,8 @@ Error of a step: max|Δu − Δu_ref| / u and max|σ − σ_ref| / S, u the larg
 the steps (as in tests/test_backend_agreement.py: a step near rest has a tiny Δu, and the conic
 backends' Δu, the equilibrium multipliers, an absolute error floor) and S the stress scale.
 Per setting: mean wall per step and the largest error over the steps. "At equal error" is read
-off the ladders: for an error level e, the cheapest setting of each backend whose error ≤ e.
+off the ladders: for an error level e, each backend's wall per step interpolated (log-log)
+between its two settings around e (`time_at_error`).
 
 Writes DIR/dynamic_work_precision.csv (one row per backend, setting and step; columns
 backend, setting, step, n_triangles, error_u, error_sigma, wall_s, iterations, status),
@@ -112,14 +113,31 @@ def errors(r, ref, problem, u_scale):
     return eu, es
 
 
+def time_at_error(points: list[tuple[float, float]], e: float) -> float:
+    """Wall per step of a backend at error e, from its ladder [(error, wall)]: log-log interpolation
+    between the two settings around e; the cheapest setting if even the loosest is below e; NaN if
+    no setting reaches e."""
+    pts = sorted((err, wall) for err, wall in points if np.isfinite(err) and err > 0)
+    if not pts or e < pts[0][0]:
+        return np.nan
+    ok = [wall for err, wall in pts if err <= e]
+    if e >= pts[-1][0]:
+        return min(ok)
+    for (e0, w0), (e1, w1) in zip(pts, pts[1:]):
+        if e0 <= e <= e1:
+            f = (np.log(e) - np.log(e0)) / (np.log(e1) - np.log(e0))
+            return min(float(np.exp(np.log(w0) + f * (np.log(w1) - np.log(w0)))), min(ok))
+    return min(ok)
+
+
 def equal_error_table(summary: list[dict], levels) -> list[dict]:
-    """For each error level: the cheapest setting of each backend that reaches it."""
+    """For each error level: each backend's wall per step there (`time_at_error`)."""
     rows = []
     for e in levels:
         row = {"error_level": e}
         for name in ("clarabel", "cvxpy", "newton"):
-            ok = [s for s in summary if s["backend"] == name and s["error_u"] <= e and s["failed"] == 0]
-            row[name] = min((s["wall_per_step_s"] for s in ok), default=np.nan)
+            pts = [(s["error_u"], s["wall_per_step_s"]) for s in summary if s["backend"] == name and s["failed"] == 0]
+            row[name] = time_at_error(pts, e)
         rows.append(row)
     return rows
 
@@ -132,7 +150,14 @@ def main() -> None:
     ap.add_argument("--psi", type=float, default=0.0, help="dilation angle, degrees (30: associated)")
     ap.add_argument("--t-end", type=float, default=None, help="time.t_end of the recorded run (s)")
     ap.add_argument("--backends", default="clarabel,cvxpy,newton")
+    ap.add_argument("--table", action="store_true", help="only print the equal-error table of DIR's summary CSV")
     a = ap.parse_args()
+    if a.table:
+        with open(Path(a.out) / "dynamic_work_precision_summary.csv") as fh:
+            rows = [{k: (float(v) if k not in ("backend", "setting") else v) for k, v in r.items()}
+                    for r in csv.DictReader(fh)]
+        print_table(rows)
+        return
     area = a.area or (0.64 if a.quick else 0.16)
     t_end = a.t_end or (2.0 if a.quick else 60.0)
     out = Path(a.out)
@@ -186,14 +211,17 @@ def main() -> None:
         w = csv.DictWriter(fh, fieldnames=list(summary[0]))
         w.writeheader()
         w.writerows(summary)
-    levels = [1e-2, 1e-3, 1e-4, 1e-5]
-    print("\ntime per step at equal error (cheapest setting reaching max|du| error <= level):")
+    print_table(summary)
+    plot(summary, out / "dynamic_work_precision.png", area, a.psi, increments[0].ops.areas.size)
+    print(f"\nwrote {out}/dynamic_work_precision.csv, _summary.csv, .png; {time.perf_counter() - t0:.0f} s in all")
+
+
+def print_table(summary, levels=(1e-2, 3e-3, 1e-3, 1e-4, 1e-5)) -> None:
+    print("\ntime per step at equal error (log-log interpolation along each ladder; max|du| error = level):")
     print(f"{'level':>8s} {'clarabel':>9s} {'cvxpy':>9s} {'newton':>9s} {'newton/clarabel':>16s} {'cvxpy/clarabel':>15s}")
     for row in equal_error_table(summary, levels):
         c, v, n = row["clarabel"], row["cvxpy"], row["newton"]
         print(f"{row['error_level']:8.0e} {c:9.3f} {v:9.3f} {n:9.3f} {n / c:16.2f} {v / c:15.2f}")
-    plot(summary, out / "dynamic_work_precision.png", area, a.psi, increments[0].ops.areas.size)
-    print(f"\nwrote {out}/dynamic_work_precision.csv, _summary.csv, .png; {time.perf_counter() - t0:.0f} s in all")
 
 
 def plot(summary, path, area, psi, n_tri):
