@@ -172,26 +172,34 @@ def _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, 
                 step = -np.linalg.solve(JT @ J + (mu + 1e-30) * eye, rhs)[..., 0]
             except np.linalg.LinAlgError:  # an exactly singular J with Φ ~ 0: a floor on μ
                 step = -np.linalg.solve(JT @ J + (mu + 1e-12) * eye, rhs)[..., 0]
-            # backtracking on ‖Φ‖, re-evaluating only the groups whose step is not yet accepted
-            alpha = 1.0
-            todo = np.arange(a.size)
+            # backtracking on ‖Φ‖: the full step for all, then the halvings 1/2 … 2^-14 of the groups
+            # that refused it in one batched evaluation, each group taking its first acceptable one
+            # (the same choice as halving one at a time: 2 projection calls per iteration, not ~6)
             z_new = z[a].copy()
-            for _ in range(30):
-                idx = a[todo]
-                z_try = z[idx] + alpha * step[todo]
-                w = (z_try - s_tr[idx] - np.einsum("gij,gj->gi", H[idx], z_try)).reshape(idx.size, p, k)
-                P, dP_try = _projection(w, k_cone)
-                Phi_try = z_try - P.reshape(idx.size, p * k)
-                n_try = np.linalg.norm(Phi_try, axis=1)
-                # near the solution (and at round-off) the full semismooth-Newton step is taken
-                ok = (n_try <= (1 - 1e-4 * alpha) * norm[idx]) | (norm[idx] <= 1e-6 * scale[idx]) | (alpha < 1e-4)
-                acc = idx[ok]
-                z_new[todo[ok]] = z_try[ok]
-                Phi[acc], dP[acc], norm[acc] = Phi_try[ok], dP_try[ok], n_try[ok]
-                todo = todo[~ok]
+            alphas = 0.5 ** np.arange(15)  # 2^-14 < 1e-4 is always accepted
+            todo = np.arange(a.size)
+            for batch in (alphas[:1], alphas[1:]):
                 if todo.size == 0:
                     break
-                alpha *= 0.5
+                idx = a[todo]
+                nb = batch.size
+                z_try = (z[idx][None] + batch[:, None, None] * step[todo][None]).reshape(nb * idx.size, p * k)
+                rep = np.tile(idx, nb)
+                w = (z_try - s_tr[rep] - np.einsum("gij,gj->gi", H[rep], z_try)).reshape(-1, p, k)
+                P, dP_try = _projection(w, k_cone)
+                Phi_try = z_try - P.reshape(-1, p * k)
+                n_try = np.linalg.norm(Phi_try, axis=1).reshape(nb, idx.size)
+                # near the solution (and at round-off) the full semismooth-Newton step is taken
+                ok = ((n_try <= (1 - 1e-4 * batch[:, None]) * norm[idx][None]) | (norm[idx] <= 1e-6 * scale[idx])[None]
+                      | (batch < 1e-4)[:, None])
+                found = ok.any(axis=0)
+                first = np.argmax(ok, axis=0)[found]
+                cols = np.flatnonzero(found)
+                pick = first * idx.size + cols  # row of (alpha, group) in the flattened trials
+                acc = idx[cols]
+                z_new[todo[cols]] = z_try[pick]
+                Phi[acc], dP[acc], norm[acc] = Phi_try[pick], dP_try.reshape(-1, p, k, k)[pick], n_try[first, cols]
+                todo = todo[~found]
             z[a] = z_new
         it_total += it
     it = it_total
