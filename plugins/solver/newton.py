@@ -70,6 +70,12 @@ DYNAMIC_ABORT_GROWTH = 10.0
 # return mapping (9 steps: 1.90 -> 1.65 s per step, 174 -> 178 iterations).
 LS_GROWTH = 4.0
 
+# A dynamic direct attempt that has not lowered ‖R‖ by 5 % over its last 10 iterations has stalled
+# (Case 2, Newton's own run, step 4: flat at 5.3e-2 from iteration 8 to its limit of 60, 4.3 s);
+# it gives way to the continuation then. Slow but steady attempts pass (the first weakened step:
+# ×0.84 per 10 iterations on its slowest stretch, converged at 40).
+PROGRESS_WINDOW, PROGRESS_FACTOR = 10, 0.95
+
 
 def _factor(K: sp.csc_matrix):
     """Sparse LU of the (structurally symmetric) tangent: minimum degree on Kᵀ + K and threshold
@@ -311,6 +317,11 @@ class NewtonBackend(SolverBackend):
                 break
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
+                break
+            if (dynamic and not substep and it >= PROGRESS_WINDOW
+                    and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]):
+                reason = f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} " \
+                         f"{PROGRESS_WINDOW} iterations before"
                 break
             if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
