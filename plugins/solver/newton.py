@@ -411,6 +411,11 @@ class NewtonBackend(SolverBackend):
         else:
             start_c, start_f, du = start
         limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
+        if np.array_equal(start_c, problem.rfc) and np.array_equal(start_f, problem.rff):
+            # no path (a problem at factors ≤ 1, e.g. the gravity balance): every substep would be
+            # the failed problem itself (Case 2 ψ = 0 gravity: 5 more failed solves, 100 iterations)
+            failed.info["detail"] += "; no strength continuation: the factors are already at its start"
+            return failed
 
         def solve_at(t, du):
             sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
