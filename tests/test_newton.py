@@ -110,30 +110,37 @@ def first_weakened_step(extra=()):
 
 def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
     """The first weakened step converges directly in more than `direct_max_iter` = 20 iterations
-    (its residual keeps falling); cut at 20 (max_iter = 20) it needs the flow-rule continuation
-    and costs more iterations for the same answer (to the tolerance)."""
+    (its residual keeps falling); cut at 20 (max_iter = 20) it needs a continuation (the strength
+    path, tried first for a dynamic increment) and costs more iterations for the same answer."""
     m, inc = first_weakened_step()
     direct = m.backend.solve(inc)
     assert direct.status == "solved" and "substeps" not in direct.info["detail"]
     assert m.backend.settings.direct_max_iter < direct.iterations <= m.backend.settings.max_iter
     m20, inc20 = first_weakened_step(["solver.max_iter=20"])
     cut = m20.backend.solve(inc20)
-    assert cut.status == "solved" and "flow-rule substeps" in cut.info["detail"]
+    assert cut.status == "solved" and "strength substeps" in cut.info["detail"]
     assert cut.iterations > direct.iterations
     np.testing.assert_allclose(cut.du, direct.du, atol=1e-6 * np.abs(direct.du).max())
 
 
 def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeypatch):
-    """With the direct attempt cut at 20 iterations (max_iter = 20) the first weakened step needs
-    the flow-rule continuation; substeps whose residual grows tenfold stop after 4 iterations, so
-    the homotopy halves sooner: fewer iterations, the same successful path, bit-identical σ and Δu."""
+    """The first weakened step through the flow-rule continuation (after a direct attempt cut at
+    20 iterations; `solve` itself tries the strength path first on dynamic increments): substeps
+    whose residual grows tenfold stop after 4 iterations, so the homotopy halves sooner: fewer
+    iterations, the same successful path, bit-identical σ and Δu."""
     import pfemkit_plugins.solver.newton as newton
 
     m, inc = first_weakened_step(["solver.max_iter=20"])
-    fast = m.backend.solve(inc)
+
+    def through_flow_rule():
+        failed = m.backend._newton(inc, max_iter=20)
+        assert failed.status != "solved"
+        return m.backend._flow_continuation(inc, failed)
+
+    fast = through_flow_rule()
     assert "flow-rule substeps" in fast.info["detail"]
     monkeypatch.setattr(newton, "DYNAMIC_ABORT_GROWTH", np.inf)  # never abort
-    full = m.backend.solve(inc)
+    full = through_flow_rule()
     assert fast.status == full.status == "solved"
     assert fast.iterations < full.iterations
     np.testing.assert_array_equal(fast.du, full.du)

@@ -236,10 +236,12 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False,
+                progress=False) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
         associated) to the law's plastic potential (1); only 1 is the increment's problem.
-        `substep`: a continuation substep, which a dynamic increment abandons once it diverges."""
+        `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
+        `progress`: stop once ‖R‖ has not fallen by PROGRESS_FACTOR in PROGRESS_WINDOW iterations."""
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
@@ -318,8 +320,7 @@ class NewtonBackend(SolverBackend):
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
                 break
-            if (dynamic and not substep and it >= PROGRESS_WINDOW
-                    and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]):
+            if progress and it >= PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
                 reason = f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} " \
                          f"{PROGRESS_WINDOW} iterations before"
                 break
@@ -349,11 +350,16 @@ class NewtonBackend(SolverBackend):
         # runs to max_iter (it still stops on a stall or a blow-up): on Case 2 its residual kept
         # falling and it converged in 40 and 24 iterations where the continuation took 161 and 94
         direct = s.max_iter if problem.dt is not None or not s.continuation else min(s.max_iter, s.direct_max_iter)
-        result = self._newton(problem, max_iter=direct)
-        if result.status != "solved" and s.continuation and not problem.law.associated:
-            result = self._flow_continuation(problem, result)
-        if result.status != "solved" and s.continuation:
-            result = self._continuation(problem, result)
+        result = self._newton(problem, max_iter=direct, progress=problem.dt is not None and s.continuation)
+        fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
+        if problem.dt is not None:
+            # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
+            # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
+            fallbacks.reverse()
+        for fallback in fallbacks if s.continuation else []:
+            if result.status == "solved":
+                break
+            result = fallback(problem, result)
         if result.status != "solved" and problem.dt is not None:
             raise NumericalFailure(
                 f"Newton did not converge on a dynamic increment: {result.info['detail']}; "
