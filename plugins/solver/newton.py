@@ -320,7 +320,10 @@ class NewtonBackend(SolverBackend):
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
                 break
-            if progress and it >= PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
+            # (not with the energy line search, which lowers the energy, not ‖R‖: the associated first
+            # weakened step of Case 2 converged in 19 iterations where this cut it at 10)
+            if (progress and not energy_ls and it >= PROGRESS_WINDOW
+                    and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]):
                 reason = f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} " \
                          f"{PROGRESS_WINDOW} iterations before"
                 break
