@@ -137,23 +137,28 @@ def test_inexact_passes_ask_for_the_accuracy_the_last_change_needs():
 
 
 def test_a_loose_pass_is_not_taken_as_converged():
-    """A step near rest: the first pass (at LOOSE_GAP, error about √1e-4/10 = 1e-3 of the stress
-    scale) already changes σ̃ by less than tol; its answer is not kept, one more pass at the gap
-    its change asks for is (accepted once the pass gap is at most tol²)."""
+    """A step near rest with a tight tolerance: the first pass (at LOOSE_GAP, stress error about
+    √1e-4/10 = 1e-3 of the stress scale) already changes σ̃ by less than tol = 2e-5; its answer is
+    not kept, one more pass at the gap its change asks for is (accepted once √gap/10 ≤ tol). At the
+    default tol = 2e-3 the first pass's error estimate is within tol and it is kept."""
     from pfemkit_plugins.solver.nonassociated import LOOSE_GAP, pass_gap
 
     gaps = []
 
-    def near_rest(problem, frozen=None, gap=None):  # σ(σ̃) = σ̃ + 1e-4·C/(1 + pass): tiny changes
+    def near_rest(problem, frozen=None, gap=None):  # σ(σ̃) = σ̃ + 1e-6·C/(pass): tiny changes
         gaps.append(gap)
-        return IncrementResult(status="solved", sigma=frozen + 1e-4 * C / len(gaps), du=np.zeros(2), iterations=1)
+        return IncrementResult(status="solved", sigma=frozen + 1e-6 * C / len(gaps), du=np.zeros(2), iterations=1)
 
-    tol = 2e-3
+    tol = 2e-5
     result, history = solve_nonassociated(Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=tol, max_iter=40,
                                           anderson=0, inexact=True)
     assert result.status == "solved"
     assert history[0] < tol and len(history) == 2  # converged at pass 1 by its change, kept pass 2
-    assert gaps == [LOOSE_GAP, pass_gap(history[0])] and gaps[1] <= tol**2
+    assert gaps == [LOOSE_GAP, pass_gap(history[0])] and gaps[1] <= 100 * tol**2
+    gaps.clear()
+    result, history = solve_nonassociated(Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=2e-3, max_iter=40,
+                                          anderson=0, inexact=True)
+    assert result.status == "solved" and len(history) == 1 and gaps == [LOOSE_GAP]
 
 
 def floor_map(amplitude):

@@ -151,9 +151,10 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
         residual = F - x
         change = float(np.linalg.norm(residual) / max(np.linalg.norm(F), 1e-300))
         history.append(change)
-        # a pass solved at a gap whose stress error (about √gap/10) is not a tenth of tol below
-        # (the first, at LOOSE_GAP, of a step near rest) is not the answer yet: one more pass
-        if change < tol and used[0] <= tol**2:
+        # a pass solved at a gap whose stress error (about √gap/10, see LOOSE_GAP) exceeds tol is
+        # not the answer yet, even if its change is below tol: one more pass (the first pass of a
+        # step near rest, at LOOSE_GAP, with a tolerance tighter than 1e-3)
+        if change < tol and used[0] <= 100 * tol**2:
             converged = True
             break
         if (problem.dt is None and k >= STALL_MIN_PASSES and change < STALL_CEILING * tol
