@@ -79,7 +79,8 @@ PROGRESS_WINDOW, PROGRESS_FACTOR = 10, 0.95
 
 def _factor(K: sp.csc_matrix):
     """Sparse LU of the (structurally symmetric) tangent: minimum degree on Kᵀ + K and threshold
-    partial pivoting, 2-3x faster than SuperLU's default COLAMD here (Case 2, 3,596 dofs: 31 -> 10-18 ms)."""
+    partial pivoting, faster than SuperLU's default COLAMD here (Case 2, 3,596 dofs: 31 -> 10-18 ms timed
+    alone; in the 9 replayed steps about 20 -> 12 ms per factorization, 1.65 -> 1.49 s per step)."""
     return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
 
 
@@ -368,6 +369,7 @@ class NewtonBackend(SolverBackend):
                 f"Newton did not converge on a dynamic increment: {result.info['detail']}; "
                 f"tried: line search (≤ {self.settings.ls_max} halvings), {self.settings.max_iter} iterations"
                 + (", continuation in the strength factors from 1" if self.settings.continuation else "")
+                + (" and in the flow rule" if self.settings.continuation and not problem.law.associated else "")
             )
         return result
 
