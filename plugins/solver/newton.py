@@ -55,6 +55,7 @@ from pfemkit.fields import strain_at_stress_nodes
 from pfemkit.hookspecs import hookimpl
 
 from .return_mapping import return_map
+from .tangent_assembly import Factorization, TangentAssembler
 
 _L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
 _L_NODE = np.ones((1, 1))
@@ -129,6 +130,11 @@ class _Setup:
         self.B = ops.B.tocsr()
         self.BT = self.B.T.tocsr()
         self.M_ff = ops.M.tocsr()[self.free][:, self.free]
+        self.right = np.kron(_L_ELEMENT, self.D)  # (I ⊗ D)(W⁻¹ ⊗ I)·A
+        try:
+            self.assembler = TangentAssembler(self.B, 3 * ns, self.free, ops.B.shape[1], self.M_ff)
+        except ValueError:  # operators without uniform element cliques: sparse products
+            self.assembler = None
         self._u_el = None
 
     def same(self, ops, free) -> bool:
@@ -200,12 +206,8 @@ class NewtonBackend(SolverBackend):
             T = T[:, 0]
         return sigma.reshape(-1, ns), T, z, its
 
-    def _jacobian(self, st: _Setup, T: np.ndarray, mass_factor: float | None) -> sp.csc_matrix:
-        ops = st.ops
-        ns = ops.n_components
-        m = ops.areas.size
-        # element block: dσ/dε (W⁻¹ ⊗ I) with dσ/dε = T (I ⊗ D)
-        right = np.kron(_L_ELEMENT, st.D)  # (I ⊗ D)(W⁻¹ ⊗ I)·A
+    def _element_tangent(self, st: _Setup, T: np.ndarray) -> np.ndarray:
+        """Element blocks (m, 3·ns, 3·ns) of the tangent, dσ/dε (W⁻¹ ⊗ I) with dσ/dε = T (I ⊗ D)."""
         floor = self.settings.tangent_floor
         if floor > 0:
             # quasi-Newton where the consistent tangent vanishes (a stress node returned to the cone
@@ -215,24 +217,29 @@ class NewtonBackend(SolverBackend):
                 T = T.copy()
                 e, i = np.nonzero(dead)
                 T[e, i, i] += floor
-        blocks = (T @ right) / ops.areas[:, None, None]
-        k = 3 * ns
+        return (T @ st.right) / st.ops.areas[:, None, None]
+
+    def _factor_tangent(self, st: _Setup, T: np.ndarray, mass_factor: float | None):
+        """LU of the Jacobian on the free dofs, with a `solve(rhs)` in free-dof order."""
+        G = self._element_tangent(st, T)
+        if st.assembler is not None:
+            return st.assembler.factor(G, mass_factor)
+        m, k = G.shape[0], G.shape[1]
         base = (np.arange(m) * k)[:, None, None]
         r, c = np.broadcast_arrays(base + np.arange(k)[None, :, None], base + np.arange(k)[None, None, :])
-        G = sp.csr_matrix((blocks.ravel(), (r.ravel(), c.ravel())), shape=(m * k, m * k))
-        K = (st.BT @ (G @ st.B)).tocsr()[st.free][:, st.free]
+        Gs = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(m * k, m * k))
+        K = (st.BT @ (Gs @ st.B)).tocsr()[st.free][:, st.free]
         if mass_factor is not None:
             K = K + mass_factor * st.M_ff
-        return K.tocsc()
+        return Factorization(_factor(K.tocsc()), np.arange(st.free.size))
 
     def _elastic_displacement(self, st: _Setup) -> np.ndarray:
         if st._u_el is None:
             ns = st.ops.n_components
             m = st.ops.areas.size
             T = np.broadcast_to(np.eye(3 * ns), (m, 3 * ns, 3 * ns))
-            K = self._jacobian(st, T, None)
             u = np.zeros(st.ops.f.size)
-            u[st.free] = _factor(K).solve(st.ops.f[st.free])
+            u[st.free] = self._factor_tangent(st, T, None).solve(st.ops.f[st.free])
             st._u_el = u
         return st._u_el
 
@@ -286,9 +293,8 @@ class NewtonBackend(SolverBackend):
         for it in range(1, max_iter + 1):
             if T is None:
                 T = self._local(st, problem, du, z, cones, associated)[1]
-            K = self._jacobian(st, T, mass_factor)
             try:
-                d = _factor(K).solve(-R)
+                d = self._factor_tangent(st, T, mass_factor).solve(-R)
             except RuntimeError as exc:  # singular tangent: a mechanism
                 reason = f"singular tangent at iteration {it} ({exc})"
                 break
