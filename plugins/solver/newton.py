@@ -40,7 +40,7 @@ the continuation cannot advance (step below 1/64 of the remaining path) or blows
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -54,7 +54,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.fields import strain_at_stress_nodes
 from pfemkit.hookspecs import hookimpl
 
-from .return_mapping import return_map
+from .return_mapping import prepare, return_map
 from .tangent_assembly import Factorization, TangentAssembler
 
 _L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
@@ -116,6 +116,15 @@ class NewtonSettings(PluginSettings):
     local_max_iter: int = Field(60, ge=1, description="return mapping: semismooth-Newton iteration limit")
 
 
+@dataclass
+class _Anchor:
+    """A return and its sensitivity: trial stresses (g, p, ns), multipliers z (g, p, k), dz/dσ̂_trial."""
+
+    trial: np.ndarray
+    z: np.ndarray
+    dz: np.ndarray
+
+
 class _Setup:
     """What one set of operators gives, computed once: free-dof slices, D, elastic data."""
 
@@ -166,37 +175,49 @@ class NewtonBackend(SolverBackend):
             self._solved = []
         return self._setup
 
-    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, cones, associated=None, tangent=True):
-        """Stresses, element tangent blocks (None unless `tangent`) and multipliers at displacement increment du."""
+    def _local_cones(self, st: _Setup, problem: Increment, cones, associated=None):
+        """The return mapping's arguments that do not depend on Δu, grouped and prepared once per solve."""
+        ns = st.ops.n_components
+        p, L = (3, _L_ELEMENT) if self.settings.local == "element" else (1, _L_NODE)
+        g = st.ops.n_stress_nodes // p
+        Gy, h, Gf = cones
+        k = h.shape[-1]
+        args = (st.D, L, Gy.reshape(g, p, k, ns), h.reshape(g, p, k), Gf.reshape(g, p, k, ns))
+        apex_flow = not (problem.law.associated if associated is None else associated)
+        return args, apex_flow, prepare(*args, S=problem.stress_scale, apex_flow=apex_flow)
+
+    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, local_cones, tangent=True):
+        """Stresses, element tangent blocks (None unless `tangent`), multipliers and iterations at displacement
+        increment du, and with `tangent` the `_Anchor` of this return. `z0`: a warm start, or an anchor,
+        from which the warm start is extrapolated to first order (z + dz/dσ_trial·Δσ_trial: on Case 2's
+        dynamic steps 2-3 local iterations per line-search trial instead of 4-6)."""
         ops = st.ops
         ns = ops.n_components
         m = ops.areas.size
         eps = strain_at_stress_nodes(ops, du)
         trial = problem.sigma0 + eps @ st.D.T
-        Gy, h, Gf = cones
         s = self.settings
-        if s.local == "element":
-            p, L = 3, _L_ELEMENT
-        else:
-            p, L = 1, _L_NODE
+        args, apex_flow, prepared = local_cones
+        p = args[1].shape[0]
         g = ops.n_stress_nodes // p
-        k = h.shape[-1]
-        sigma, T, z, its = return_map(
-            trial.reshape(g, p, ns),
-            st.D,
-            L,
-            Gy.reshape(g, p, k, ns),
-            h.reshape(g, p, k),
-            Gf.reshape(g, p, k, ns),
+        trial = trial.reshape(g, p, ns)
+        if isinstance(z0, _Anchor):
+            change = ((trial - z0.trial) / problem.stress_scale).reshape(g, p * ns)
+            z0 = z0.z + np.einsum("gij,gj->gi", z0.dz, change).reshape(z0.z.shape)
+        sigma, T, z, its, *dz = return_map(
+            trial,
+            *args,
             S=problem.stress_scale,
             z0=z0,
             tol=s.local_tol,
             max_iter=s.local_max_iter,
             tangent=tangent,
-            apex_flow=not (problem.law.associated if associated is None else associated),
+            apex_flow=apex_flow,
+            prepared=prepared,
+            sensitivity=tangent,
         )
         if T is None:
-            return sigma.reshape(-1, ns), None, z, its
+            return sigma.reshape(-1, ns), None, z, its, None
         T = T.reshape(m, 3 // p, p * ns, p * ns)
         if p == 1:  # node blocks -> element block diagonal
             Te = np.zeros((m, 3, ns, 3, ns))
@@ -204,7 +225,7 @@ class NewtonBackend(SolverBackend):
             T = Te.reshape(m, 3 * ns, 3 * ns)
         else:
             T = T[:, 0]
-        return sigma.reshape(-1, ns), T, z, its
+        return sigma.reshape(-1, ns), T, z, its, _Anchor(trial, z, dz[0])
 
     def _element_tangent(self, st: _Setup, T: np.ndarray) -> np.ndarray:
         """Element blocks (m, 3·ns, 3·ns) of the tangent, dσ/dε (W⁻¹ ⊗ I) with dσ/dε = T (I ⊗ D)."""
@@ -257,7 +278,7 @@ class NewtonBackend(SolverBackend):
         free = st.free
         Gy, h, Gf = problem.law.return_cones(problem.rfc, problem.rff)
         associated = problem.law.associated or flow == 0.0
-        cones = (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy))
+        local_cones = self._local_cones(st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)), associated)
         dynamic = problem.dt is not None
         if dynamic:
             mass_factor = 1.0 / problem.dt**2
@@ -272,15 +293,15 @@ class NewtonBackend(SolverBackend):
 
         def evaluate(du, z0, tangent=False):
             # line-search trials need no tangent: it is formed once, at the accepted point
-            sigma, T, z, its = self._local(st, problem, du, z0, cones, associated, tangent)
+            sigma, T, z, its, anchor = self._local(st, problem, du, z0, local_cones, tangent)
             R = (st.BT @ sigma.ravel())[free] - rhs
             if dynamic:
                 R = R + mass_factor * (st.M_ff @ du[free])
-            return sigma, T, z, R, its
+            return sigma, T, z, R, its, anchor
 
         energy_ls = s.line_search == "energy" or (s.line_search == "auto" and associated)
         du = np.zeros(problem.load.size) if du0 is None else du0.copy()
-        sigma, T, z, R, local_its = evaluate(du, None, tangent=True)
+        sigma, T, z, R, local_its, anchor = evaluate(du, None, tangent=True)
         res = np.linalg.norm(R) / ref
         history = [res]
         alphas = []
@@ -292,7 +313,7 @@ class NewtonBackend(SolverBackend):
         max_iter = s.max_iter if max_iter is None else max_iter
         for it in range(1, max_iter + 1):
             if T is None:
-                T = self._local(st, problem, du, z, cones, associated)[1]
+                _, T, _, _, anchor = self._local(st, problem, du, z, local_cones)
             try:
                 d = self._factor_tangent(st, T, mass_factor).solve(-R)
             except RuntimeError as exc:  # singular tangent: a mechanism
@@ -303,14 +324,14 @@ class NewtonBackend(SolverBackend):
                 reason = f"non-finite Newton correction at iteration {it}"
                 break
             if energy_ls:
-                best = _slope_line_search(evaluate, du, d, free, z, R, s.ls_max, ref)
+                best = _slope_line_search(evaluate, du, d, free, anchor, R, s.ls_max, ref)
             else:
                 alpha0 = min(1.0, LS_GROWTH * alphas[-1]) if alphas else 1.0
-                best = _residual_line_search(evaluate, du, d, free, z, res, s.ls_max, s.ls_c, ref, alpha0)
+                best = _residual_line_search(evaluate, du, d, free, anchor, res, s.ls_max, s.ls_c, ref, alpha0)
             if best is None:
                 reason = f"return mapping failed along the whole line search at iteration {it}"
                 break
-            r_new, alpha, du, (sigma, T, z, R, li) = best
+            r_new, alpha, du, (sigma, T, z, R, li, _) = best
             local_its = max(local_its, li)
             stalls = stalls + 1 if r_new >= res else 0
             res = r_new
@@ -500,7 +521,7 @@ class NewtonBackend(SolverBackend):
         )
 
 
-def _residual_line_search(evaluate, du, d, free, z, res, ls_max, c, ref, alpha0=1.0):
+def _residual_line_search(evaluate, du, d, free, warm, res, ls_max, c, ref, alpha0=1.0):
     """Backtracking from `alpha0` until ‖R‖ decreases by the Armijo fraction; the best
     trial if none does."""
     alpha, best = alpha0, None
@@ -508,7 +529,7 @@ def _residual_line_search(evaluate, du, d, free, z, res, ls_max, c, ref, alpha0=
         trial = du.copy()
         trial[free] += alpha * d
         try:
-            cand = evaluate(trial, z)
+            cand = evaluate(trial, warm)
         except NumericalFailure:
             alpha *= 0.5
             continue
@@ -521,7 +542,7 @@ def _residual_line_search(evaluate, du, d, free, z, res, ls_max, c, ref, alpha0=
     return best
 
 
-def _slope_line_search(evaluate, du, d, free, z, R, ls_max, ref, eta=0.25):
+def _slope_line_search(evaluate, du, d, free, warm, R, ls_max, ref, eta=0.25):
     """Line search on the incremental energy Π, convex for associated flow: its slope along
     the step is g(α) = R(Δu + αδ)·δ, non-decreasing in α. The full step is taken when g(1) ≤ 0
     or already small; otherwise regula falsi (Illinois) on g in [0, 1] until |g| ≤ η|g(0)|."""
@@ -530,7 +551,7 @@ def _slope_line_search(evaluate, du, d, free, z, R, ls_max, ref, eta=0.25):
     def at(alpha):
         trial = du.copy()
         trial[free] += alpha * d
-        cand = evaluate(trial, z)
+        cand = evaluate(trial, warm)
         return float(cand[3] @ d), (np.linalg.norm(cand[3]) / ref, alpha, trial, cand)
 
     try:

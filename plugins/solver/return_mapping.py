@@ -76,7 +76,8 @@ def _block_diag_batch(G: np.ndarray) -> np.ndarray:
     return out.reshape(g, p * a, p * b)
 
 
-def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter=60, tangent=True, apex_flow=False):
+def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter=60, tangent=True, apex_flow=False,
+               prepared=None, sensitivity=False):
     """Coupled return of groups of p stress nodes.
 
     Groups whose trial stresses are all admissible and whose warm start is zero are elastic
@@ -88,9 +89,12 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     y·G_y[0]ᵀ; s[0] = 0 only at the apex, so elsewhere the flow is the plastic potential's.
 
     sigma_trial (g, p, ns) Pa; D (ns, ns) stiffness; L (p, p); Gy, Gf (g, p, k, ns); h (g, p, k) Pa;
-    S a stress scale (Pa); z0 (g, p, k) warm start in scaled units.
+    S a stress scale (Pa); z0 (g, p, k) warm start in scaled units. `prepared`: `prepare(D, L, Gy, h,
+    Gf, S, apex_flow)` of these same arguments, for repeated returns with one set of cones.
     Returns sigma (g, p, ns), dsigma/dsigma_trial (g, p·ns, p·ns) or None, z (g, p, k) (scaled:
-    the plastic strain is D̄⁻¹·S·Σ_k L_jk G_fᵀ z_k with D̄ = max|D|), iterations.
+    the plastic strain is D̄⁻¹·S·Σ_k L_jk G_fᵀ z_k with D̄ = max|D|), iterations, and with
+    `sensitivity` (and `tangent`) dz/dσ̂_trial (g, p·k, p·ns), σ̂ = σ/S: a first-order warm start
+    for the next return, z + dz·Δσ̂_trial.
     """
     g, p, ns = sigma_trial.shape
     k = h.shape[-1] + int(apex_flow)
@@ -99,43 +103,68 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     active = np.any(outside, axis=1)
     if z0 is not None:
         active |= np.any(z0.reshape(g, -1) != 0, axis=1)
+    if prepared is None:
+        prepared = prepare(D, L, Gy, h, Gf, S, apex_flow)
     if np.all(active):
-        return _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, apex_flow)
+        out = _return_groups(sigma_trial / S, prepared, S, z0, tol, max_iter, tangent)
+        return out if sensitivity else out[:4]
     sigma = sigma_trial.copy()
     z = np.zeros((g, p, k))
     T = np.broadcast_to(np.eye(p * ns), (g, p * ns, p * ns)).copy() if tangent else None
     it = 0
     a = np.flatnonzero(active)
     if a.size:
-        sub = _return_groups(sigma_trial[a], D, L, Gy[a], h[a], Gf[a], S, None if z0 is None else z0.reshape(g, p, k)[a],
-                             tol, max_iter, tangent, apex_flow)
+        sub = _return_groups(sigma_trial[a] / S, prepared.subset(a), S, None if z0 is None else z0.reshape(g, p, k)[a],
+                             tol, max_iter, tangent)
         sigma[a], z[a], it = sub[0], sub[2], sub[3]
         if tangent:
             T[a] = sub[1]
-    return sigma, T, z, it
+    if not sensitivity:
+        return sigma, T, z, it
+    dz = np.zeros((g, p * k, p * ns)) if tangent else None
+    if tangent and a.size:
+        dz[a] = sub[4]
+    return sigma, T, z, it, dz
 
 
-def _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, apex_flow):
-    g, p, ns = sigma_trial.shape
-    k_cone = h.shape[-1]
+class Prepared:
+    """What a return needs of its cones and metric, independent of the trial stress: the scaled
+    cones (with the apex-flow row), A (σ̂ = σ̂_tr − A z) and H (s = s_tr + H z) per group."""
+
+    def __init__(self, Gy, hh, A, H, k_cone, p, ns):
+        self.Gy, self.hh, self.A, self.H = Gy, hh, A, H
+        self.k_cone, self.p, self.ns = k_cone, p, ns
+
+    def subset(self, idx) -> "Prepared":
+        return Prepared(self.Gy[idx], self.hh[idx], self.A[idx], self.H[idx], self.k_cone, self.p, self.ns)
+
+
+def prepare(D, L, Gy, h, Gf, S=1.0, apex_flow=False) -> Prepared:
+    g, p, k_cone, ns = Gy.shape
     if apex_flow:
         Gy = np.concatenate([Gy, Gy[:, :, :1]], axis=2)
         Gf = np.concatenate([Gf, Gy[:, :, :1]], axis=2)
         h = np.concatenate([h, h[:, :, :1]], axis=2)
     k = h.shape[-1]
-    d_bar = float(np.max(np.abs(D)))
-    Dh = D / d_bar
-    st = sigma_trial / S
-    hh = h / S
+    Dh = D / float(np.max(np.abs(D)))
     # A maps z (g, p·k) to the stress correction: σ̂ = σ̂_tr − A z; A_(j,k) = L_jk D̂ G_f,kᵀ
     DGf = np.einsum("ab,gpkb->gpak", Dh, Gf)  # (g, p, ns, k): D̂ G_fᵀ per node
     # A[g, j, a, kk, c] = L[j, kk] · DGf[g, kk, a, c]
     A = (L[None, :, None, :, None] * DGf.transpose(0, 2, 1, 3)[:, None]).reshape(g, p * ns, p * k)
-    Gyb = _block_diag_batch(Gy)  # (g, p·k, p·ns)
-    H = Gyb @ A  # s = s_tr + H z
+    # H = blockdiag(G_y) A, node block by node block
+    H = np.einsum("gpkn,gpnm->gpkm", Gy, A.reshape(g, p, ns, p * k)).reshape(g, p * k, p * k)
+    return Prepared(Gy, h / S, A, H, k_cone, p, ns)
+
+
+def _return_groups(st, prep: Prepared, S, z0, tol, max_iter, tangent):
+    g, p, ns = st.shape
+    k_cone = prep.k_cone
+    Gy, hh, A, H = prep.Gy, prep.hh, prep.A, prep.H
+    k = hh.shape[-1]
     s_tr = (hh - np.einsum("gpkn,gpn->gpk", Gy, st)).reshape(g, p * k)
     z = np.zeros((g, p * k)) if z0 is None else z0.reshape(g, p * k).copy()
     eye = np.eye(p * k)
+    eye_minus_H = (eye - H).reshape(g, p, k, p * k)
 
     def residual(z):
         w = (z - s_tr - np.einsum("gij,gj->gi", H, z)).reshape(g, p, k)
@@ -163,8 +192,7 @@ def _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, 
                 it -= 1
                 break
             a = np.flatnonzero(active)
-            dPb = _block_diag_batch(dP[a])
-            J = eye - dPb @ (eye - H[a])
+            J = eye - (dP[a] @ eye_minus_H[a]).reshape(a.size, p * k, p * k)  # dP block diagonal
             mu = np.minimum(norm[a] ** 2, 1e-6)[:, None, None]
             JT = J.transpose(0, 2, 1)
             rhs = np.einsum("gji,gj->gi", J, Phi[a])[..., None]
@@ -210,14 +238,14 @@ def _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, 
             f"(worst scaled residual {worst:.2e}); tried: Levenberg–Marquardt term, backtracking, cold restart"
         )
     sigma = S * (st.reshape(g, p * ns) - np.einsum("gij,gj->gi", A, z)).reshape(g, p, ns)
-    T = None
+    T = dz = None
     if tangent:
         # dΦ = J dz − dP G_y dσ̂_tr = 0  ->  dσ̂ = (I − A J⁺ dP G_y) dσ̂_tr (J⁺: the ψ = 0 apex
         # leaves z[0] free, a null direction of J that A maps to zero)
-        dPb = _block_diag_batch(dP)
-        J = eye - dPb @ (eye - H)
-        plastic = np.flatnonzero(np.any(np.abs(dPb).reshape(g, -1) > 0, axis=1))
+        J = eye - (dP @ eye_minus_H).reshape(g, p * k, p * k)
+        plastic = np.flatnonzero(np.any(np.abs(dP).reshape(g, -1) > 0, axis=1))
         T = np.broadcast_to(np.eye(p * ns), (g, p * ns, p * ns)).copy()
+        dz = np.zeros((g, p * k, p * ns))
         if plastic.size:
             # J⁺Y as the Tikhonov limit (JᵀJ + εI)⁻¹JᵀY, ε = 1e-14·‖J‖²: a batched solve where the
             # SVD of pinv cost 12 ms per call (half the Newton step's local work on Case 2)
@@ -225,9 +253,10 @@ def _return_groups(sigma_trial, D, L, Gy, h, Gf, S, z0, tol, max_iter, tangent, 
             JT = Jq.transpose(0, 2, 1)
             N = JT @ Jq
             eps = 1e-14 * np.einsum("gii->g", N)[:, None, None]
-            X = np.linalg.solve(N + eps * eye, JT @ (dPb[plastic] @ Gyb[plastic]))
+            X = np.linalg.solve(N + eps * eye, JT @ _block_diag_batch(dP[plastic] @ Gy[plastic]))
             T[plastic] -= A[plastic] @ X
-    return sigma, T, z.reshape(g, p, k), it
+            dz[plastic] = X
+    return sigma, T, z.reshape(g, p, k), it, dz
 
 
 def node_return(law, sigma_trial, compliance, rfc, rff):
