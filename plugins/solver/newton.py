@@ -55,7 +55,7 @@ from pfemkit.fields import strain_at_stress_nodes
 from pfemkit.hookspecs import hookimpl
 
 from .return_mapping import prepare, return_map
-from .tangent_assembly import Factorization, TangentAssembler
+from .tangent_assembly import SUPERLU_OPTIONS, Factorization, TangentAssembler
 
 _L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
 _L_NODE = np.ones((1, 1))
@@ -82,7 +82,7 @@ def _factor(K: sp.csc_matrix):
     """Sparse LU of the (structurally symmetric) tangent: minimum degree on Kᵀ + K and threshold
     partial pivoting, faster than SuperLU's default COLAMD here (Case 2, 3,596 dofs: 31 -> 10-18 ms timed
     alone; in the 9 replayed steps about 20 -> 12 ms per factorization, 1.65 -> 1.49 s per step)."""
-    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", **SUPERLU_OPTIONS)
 
 
 class NewtonSettings(PluginSettings):

@@ -6,7 +6,8 @@ Bₑᵀ Gₑ Bₑ is added into the CSC data through one `np.bincount` over a fi
 instead of two sparse matrix products and a free-dof slice per Newton iteration (Case 2,
 898 triangles: about 7 -> 2 ms). The dofs are numbered in a fill-reducing order found
 once (SuperLU's minimum degree on Kᵀ + K of the first tangent), so each factorization takes
-that order as given (`permc_spec="NATURAL"`) and skips the ordering (11 -> 9 ms).
+that order as given (`permc_spec="NATURAL"`) and skips the ordering (11 -> 9 ms), and with
+`SUPERLU_OPTIONS` (5.5 ms).
 """
 
 from __future__ import annotations
@@ -14,6 +15,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+
+# Threshold partial pivoting (the tangent is non-symmetric for ψ < φ but diagonally strong), and
+# small supernodes: SuperLU's default relaxation cost 4x on these 2-D tangents (Case 2 elastic
+# tangent in the fill-reducing order: 8.6 -> 5.5 ms at 3,596 dofs, 72 -> 40 ms at 14,130 and
+# 1,104 -> 274 ms at 56,958, the same fill).
+SUPERLU_OPTIONS = dict(diag_pivot_thresh=0.1, relax=1, panel_size=8)
 
 
 def element_blocks(B: sp.csr_matrix, rows_per_element: int):
@@ -85,9 +93,9 @@ class TangentAssembler:
     def factor(self, G: np.ndarray, mass_factor: float | None = None) -> "Factorization":
         K = self.matrix(G, mass_factor)
         if self._ordered:
-            return Factorization(spla.splu(K, permc_spec="NATURAL", diag_pivot_thresh=0.1), self.position)
+            return Factorization(spla.splu(K, permc_spec="NATURAL", **SUPERLU_OPTIONS), self.position)
         # minimum degree on Kᵀ + K once; later tangents share the pattern and take its order
-        lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1)
+        lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", **SUPERLU_OPTIONS)
         old = self.position
         self._order(_renumber(old, lu.perm_c))
         self._ordered = True
