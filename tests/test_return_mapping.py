@@ -180,3 +180,37 @@ def test_element_tangent_matches_finite_differences(name, psi):
     smooth = np.abs(fd[1e-2] - fd[1e-3]).max(axis=(1, 2)) < 1e-6
     assert smooth.sum() > 0.8 * m
     np.testing.assert_allclose(T[smooth], fd[1e-3][smooth], atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+@pytest.mark.parametrize("psi", [PHI, 0.0])
+def test_multiplier_sensitivity_matches_finite_differences(name, psi):
+    """dz/dσ̂_trial (`sensitivity=True`), the first-order warm start of Newton's line-search returns."""
+    law, trial, args = _element_problem(name, psi, seed=7)
+    m, _, ns = trial.shape
+    apex = psi != PHI
+    _, _, z, _, dz = return_map(trial, *args, S=C, apex_flow=apex, sensitivity=True)
+    k = z.shape[-1]
+    step = 1e-3 * C
+    fd = np.zeros_like(dz)
+    for a in range(3 * ns):
+        d = np.zeros(3 * ns)
+        d[a] = step
+        zp = return_map(trial + d.reshape(3, ns), *args, S=C, apex_flow=apex, tangent=False)[2]
+        zm = return_map(trial - d.reshape(3, ns), *args, S=C, apex_flow=apex, tangent=False)[2]
+        fd[:, :, a] = (zp - zm).reshape(m, 3 * k) / (2 * step / C)  # per unit of σ̂ = σ/C
+    # exact away from the apex-flow state of ψ = 0 (where the multipliers are not unique: z[0] is
+    # free, a null direction of the local Jacobian that the pseudo-inverse leaves out)
+    unique = ~(z[..., -1] > 1e-12).any(axis=1) if apex else np.ones(m, bool)
+    assert unique.sum() > 0.5 * m
+    np.testing.assert_allclose(dz[unique], fd[unique], atol=1e-5)
+
+
+def test_prepared_return_equals_the_plain_one():
+    law, trial, args = _element_problem("mohr-coulomb", 0.0, seed=3)
+    from pfemkit_plugins.solver.return_mapping import prepare
+
+    plain = return_map(trial, *args, S=C, apex_flow=True)
+    prepared = return_map(trial, *args, S=C, apex_flow=True, prepared=prepare(*args, S=C, apex_flow=True))
+    for a, b in zip(plain[:3], prepared[:3]):
+        np.testing.assert_array_equal(a, b)
