@@ -71,11 +71,12 @@ DYNAMIC_ABORT_GROWTH = 10.0
 # return mapping (9 steps: 1.90 -> 1.65 s per step, 174 -> 178 iterations).
 LS_GROWTH = 4.0
 
-# A dynamic direct attempt that has not lowered ‖R‖ by 5 % over its last 10 iterations has stalled
-# (Case 2, Newton's own run, step 4: flat at 5.3e-2 from iteration 8 to its limit of 60, 4.3 s);
-# it gives way to the continuation then. Slow but steady attempts pass (the first weakened step:
-# ×0.84 per 10 iterations on its slowest stretch, converged at 40).
-PROGRESS_WINDOW, PROGRESS_FACTOR = 10, 0.95
+# A dynamic direct attempt that has not lowered ‖R‖ by 5 % over its last 20 iterations has stalled
+# and gives way to the continuation (Case 2, Newton's own run, session 4: step 4 flat at 5.3e-2 from
+# iteration 8 to its limit of 60). A window of 10 also cut attempts that were on a plateau and about
+# to converge (coarse real case, step 5: stopped at 21, converges at 31; the continuation then
+# failed, exit 3); with 20 that run gets one step further, and Case 2's run costs 11.1 s instead of 10.0.
+PROGRESS_WINDOW, PROGRESS_FACTOR = 20, 0.95
 
 
 def _factor(K: sp.csc_matrix):
