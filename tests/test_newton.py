@@ -110,13 +110,13 @@ def first_weakened_step(extra=()):
 
 def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
     """The first weakened step converges directly in more than `direct_max_iter` = 20 iterations
-    (its residual keeps falling); cut at 20 (max_iter = 20) it needs a continuation (the strength
-    path, tried first for a dynamic increment) and costs more iterations for the same answer."""
+    (its residual keeps falling); cut at 20 (dynamic_max_iter = 20) it needs a continuation (the
+    strength path, tried first for a dynamic increment) and costs more iterations for the same answer."""
     m, inc = first_weakened_step()
     direct = m.backend.solve(inc)
     assert direct.status == "solved" and "substeps" not in direct.info["detail"]
-    assert m.backend.settings.direct_max_iter < direct.iterations <= m.backend.settings.max_iter
-    m20, inc20 = first_weakened_step(["solver.max_iter=20"])
+    assert m.backend.settings.direct_max_iter < direct.iterations <= m.backend.settings.dynamic_max_iter
+    m20, inc20 = first_weakened_step(["solver.dynamic_max_iter=20"])
     cut = m20.backend.solve(inc20)
     assert cut.status == "solved" and "strength substeps" in cut.info["detail"]
     assert cut.iterations > direct.iterations
@@ -127,7 +127,8 @@ def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeyp
     """The first weakened step through the flow-rule continuation (after a direct attempt cut at
     20 iterations; `solve` itself tries the strength path first on dynamic increments): substeps
     whose residual grows tenfold stop after 4 iterations, so the homotopy halves sooner: fewer
-    iterations, the same successful path, bit-identical σ and Δu."""
+    iterations and the same σ and Δu (to 1e-9 of their maxima, far inside Newton's tolerance: the
+    last substeps start from iterates that differ by round-off)."""
     import pfemkit_plugins.solver.newton as newton
 
     m, inc = first_weakened_step(["solver.max_iter=20"])
@@ -143,5 +144,5 @@ def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeyp
     full = through_flow_rule()
     assert fast.status == full.status == "solved"
     assert fast.iterations < full.iterations
-    np.testing.assert_array_equal(fast.du, full.du)
-    np.testing.assert_array_equal(fast.sigma, full.sigma)
+    np.testing.assert_allclose(fast.du, full.du, rtol=0, atol=1e-9 * np.abs(full.du).max())
+    np.testing.assert_allclose(fast.sigma, full.sigma, rtol=0, atol=1e-9 * np.abs(full.sigma).max())

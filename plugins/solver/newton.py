@@ -70,13 +70,19 @@ DYNAMIC_ABORT_GROWTH = 10.0
 # on Case 2's dynamic steps most iterations accept 1/16-1/4, and every halving from 1 costs a
 # return mapping (9 steps: 1.90 -> 1.65 s per step, 174 -> 178 iterations).
 LS_GROWTH = 4.0
+# ... but from at least 1/16: after a tiny accepted step (a kink of the return crossed) the next
+# Newton direction is a fresh one, and regrowing ×4 per iteration from 1e-6 took 10 iterations of
+# tiny steps (coarse real case: a step of 68 iterations in 43, another of 518 in 32, and the run
+# got 14 steps further; Case 2's replayed steps 178 -> 172 iterations, the same time).
+LS_FLOOR = 1.0 / 16
 
-# A dynamic direct attempt that has not lowered ‖R‖ by 5 % over its last 20 iterations has stalled
+# A dynamic direct attempt that has not lowered ‖R‖ by 5 % over its last 40 iterations has stalled
 # and gives way to the continuation (Case 2, Newton's own run, session 4: step 4 flat at 5.3e-2 from
-# iteration 8 to its limit of 60). A window of 10 also cut attempts that were on a plateau and about
-# to converge (coarse real case, step 5: stopped at 21, converges at 31; the continuation then
-# failed, exit 3); with 20 that run gets one step further, and Case 2's run costs 11.1 s instead of 10.0.
-PROGRESS_WINDOW, PROGRESS_FACTOR = 20, 0.95
+# iteration 8 to its limit of 60). Shorter windows cut attempts that were on a plateau and about to
+# converge (coarse real case: a window of 10 stopped a step at 21 that converges at 31, one of 20 a
+# step at 20 that converges at 84; the continuation then failed, exit 3). Case 2's run is the same
+# with 20, 40 or none.
+PROGRESS_WINDOW, PROGRESS_FACTOR = 40, 0.95
 
 
 def _factor(K: sp.csc_matrix):
@@ -89,7 +95,11 @@ def _factor(K: sp.csc_matrix):
 class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
     du_tol: float = Field(1e-6, gt=0, lt=1, description="relative displacement correction ‖δ‖/‖Δu‖ to stop")
-    max_iter: int = Field(60, ge=1, description="Newton iteration limit per increment")
+    max_iter: int = Field(60, ge=1, description="Newton iteration limit per static increment (its non-convergence "
+                          "is the FOS failure criterion)")
+    dynamic_max_iter: int = Field(
+        150, ge=1, description="iteration limit of a dynamic increment's direct attempt, which also stops once ‖R‖ "
+        "has not fallen 5 % in 40 iterations (the coarse real case's flowing steps took 23-84)")
     ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
     line_search: Literal["auto", "energy", "residual"] = Field(
         "auto",
@@ -103,8 +113,8 @@ class NewtonSettings(PluginSettings):
         True, description="if Newton fails in `solve`, retry by continuation in the strength factors from 1"
     )
     direct_max_iter: int = Field(
-        20, ge=1, description="iteration limit of the direct attempt of a static increment (a dynamic one runs to "
-        "max_iter) and of each continuation substep")
+        20, ge=1, description="iteration limit of the direct attempt of a static increment (a dynamic one: "
+        "dynamic_max_iter) and of each continuation substep")
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
     )
@@ -327,7 +337,7 @@ class NewtonBackend(SolverBackend):
             if energy_ls:
                 best = _slope_line_search(evaluate, du, d, free, anchor, R, s.ls_max, ref)
             else:
-                alpha0 = min(1.0, LS_GROWTH * alphas[-1]) if alphas else 1.0
+                alpha0 = min(1.0, max(LS_GROWTH * alphas[-1], LS_FLOOR)) if alphas else 1.0
                 best = _residual_line_search(evaluate, du, d, free, anchor, res, s.ls_max, s.ls_c, ref, alpha0)
             if best is None:
                 reason = f"return mapping failed along the whole line search at iteration {it}"
@@ -379,9 +389,14 @@ class NewtonBackend(SolverBackend):
     def solve(self, problem: Increment) -> IncrementResult:
         s = self.settings
         # with continuation as the fallback, a slow static direct attempt is cut short; a dynamic one
-        # runs to max_iter (it still stops on a stall or a blow-up): on Case 2 its residual kept
-        # falling and it converged in 40 and 24 iterations where the continuation took 161 and 94
-        direct = s.max_iter if problem.dt is not None or not s.continuation else min(s.max_iter, s.direct_max_iter)
+        # runs to dynamic_max_iter (it still stops on no progress, a stall or a blow-up): on Case 2 its
+        # residual kept falling and it converged in 40 and 24 iterations where the continuation took
+        # 161 and 94, and the strength continuation of a flowing step from rf = 1 rarely advances
+        # (coarse real case: "stalled at t = 0.000")
+        if problem.dt is not None:
+            direct = s.dynamic_max_iter
+        else:
+            direct = s.max_iter if not s.continuation else min(s.max_iter, s.direct_max_iter)
         result = self._newton(problem, max_iter=direct, progress=problem.dt is not None and s.continuation)
         fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
         if problem.dt is not None:
@@ -395,7 +410,7 @@ class NewtonBackend(SolverBackend):
         if result.status != "solved" and problem.dt is not None:
             raise NumericalFailure(
                 f"Newton did not converge on a dynamic increment: {result.info['detail']}; "
-                f"tried: line search (≤ {self.settings.ls_max} halvings), {self.settings.max_iter} iterations"
+                f"tried: line search (≤ {self.settings.ls_max} halvings), {self.settings.dynamic_max_iter} iterations"
                 + (", continuation in the strength factors from 1" if self.settings.continuation else "")
                 + (" and in the flow rule" if self.settings.continuation and not problem.law.associated else "")
             )
