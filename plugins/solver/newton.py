@@ -76,13 +76,6 @@ LS_GROWTH = 4.0
 # got 14 steps further; Case 2's replayed steps 178 -> 172 iterations, the same time).
 LS_FLOOR = 1.0 / 16
 
-# A dynamic direct attempt that has not lowered ‖R‖ by 5 % over its last 40 iterations has stalled
-# and gives way to the continuation (Case 2, Newton's own run, session 4: step 4 flat at 5.3e-2 from
-# iteration 8 to its limit of 60). Shorter windows cut attempts that were on a plateau and about to
-# converge (coarse real case: a window of 10 stopped a step at 21 that converges at 31, one of 20 a
-# step at 20 that converges at 84; the continuation then failed, exit 3). Case 2's run is the same
-# with 20, 40 or none.
-PROGRESS_WINDOW, PROGRESS_FACTOR = 40, 0.95
 
 
 def _factor(K: sp.csc_matrix):
@@ -98,8 +91,9 @@ class NewtonSettings(PluginSettings):
     max_iter: int = Field(60, ge=1, description="Newton iteration limit per static increment (its non-convergence "
                           "is the FOS failure criterion)")
     dynamic_max_iter: int = Field(
-        150, ge=1, description="iteration limit of a dynamic increment's direct attempt, which also stops once ‖R‖ "
-        "has not fallen 5 % in 40 iterations (the coarse real case's flowing steps took 23-84)")
+        150, ge=1, description="iteration limit of a dynamic increment's direct attempt (the coarse real case's "
+        "flowing steps took 23-85; a stop after 10, 20 or 40 iterations without progress cut steps that converged "
+        "at 31, 84 and 85)")
     ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
     line_search: Literal["auto", "energy", "residual"] = Field(
         "auto",
@@ -276,12 +270,10 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False,
-                progress=False) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
         associated) to the law's plastic potential (1); only 1 is the increment's problem.
-        `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
-        `progress`: stop once ‖R‖ has not fallen by PROGRESS_FACTOR in PROGRESS_WINDOW iterations."""
+        `substep`: a continuation substep, which a dynamic increment abandons once it diverges."""
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
@@ -359,13 +351,6 @@ class NewtonBackend(SolverBackend):
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
                 break
-            # (not with the energy line search, which lowers the energy, not ‖R‖: the associated first
-            # weakened step of Case 2 converged in 19 iterations where this cut it at 10)
-            if (progress and not energy_ls and it >= PROGRESS_WINDOW
-                    and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]):
-                reason = f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} " \
-                         f"{PROGRESS_WINDOW} iterations before"
-                break
             if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
                 reason = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}"
@@ -389,7 +374,7 @@ class NewtonBackend(SolverBackend):
     def solve(self, problem: Increment) -> IncrementResult:
         s = self.settings
         # with continuation as the fallback, a slow static direct attempt is cut short; a dynamic one
-        # runs to dynamic_max_iter (it still stops on no progress, a stall or a blow-up): on Case 2 its
+        # runs to dynamic_max_iter (it still stops on a stall or a blow-up): on Case 2 its
         # residual kept falling and it converged in 40 and 24 iterations where the continuation took
         # 161 and 94, and the strength continuation of a flowing step from rf = 1 rarely advances
         # (coarse real case: "stalled at t = 0.000")
@@ -397,7 +382,7 @@ class NewtonBackend(SolverBackend):
             direct = s.dynamic_max_iter
         else:
             direct = s.max_iter if not s.continuation else min(s.max_iter, s.direct_max_iter)
-        result = self._newton(problem, max_iter=direct, progress=problem.dt is not None and s.continuation)
+        result = self._newton(problem, max_iter=direct)
         fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
         if problem.dt is not None:
             # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
