@@ -77,7 +77,6 @@ LS_GROWTH = 4.0
 LS_FLOOR = 1.0 / 16
 
 
-
 def _factor(K: sp.csc_matrix):
     """Sparse LU of the (structurally symmetric) tangent: minimum degree on Kᵀ + K and threshold
     partial pivoting, faster than SuperLU's default COLAMD here (Case 2, 3,596 dofs: 31 -> 10-18 ms timed
