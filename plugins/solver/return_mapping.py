@@ -103,10 +103,9 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     active = np.any(outside, axis=1)
     if z0 is not None:
         active |= np.any(z0.reshape(g, -1) != 0, axis=1)
-    if prepared is None:
-        prepared = prepare(D, L, Gy, h, Gf, S, apex_flow)
     if np.all(active):
-        out = _return_groups(sigma_trial / S, prepared, S, z0, tol, max_iter, tangent)
+        prep = prepared if prepared is not None else prepare(D, L, Gy, h, Gf, S, apex_flow)
+        out = _return_groups(sigma_trial / S, prep, S, z0, tol, max_iter, tangent)
         return out if sensitivity else out[:4]
     sigma = sigma_trial.copy()
     z = np.zeros((g, p, k))
@@ -114,7 +113,8 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     it = 0
     a = np.flatnonzero(active)
     if a.size:
-        sub = _return_groups(sigma_trial[a] / S, prepared.subset(a), S, None if z0 is None else z0.reshape(g, p, k)[a],
+        prep = prepared.subset(a) if prepared is not None else prepare(D, L, Gy[a], h[a], Gf[a], S, apex_flow)
+        sub = _return_groups(sigma_trial[a] / S, prep, S, None if z0 is None else z0.reshape(g, p, k)[a],
                              tol, max_iter, tangent)
         sigma[a], z[a], it = sub[0], sub[2], sub[3]
         if tangent:
@@ -131,12 +131,11 @@ class Prepared:
     """What a return needs of its cones and metric, independent of the trial stress: the scaled
     cones (with the apex-flow row), A (σ̂ = σ̂_tr − A z) and H (s = s_tr + H z) per group."""
 
-    def __init__(self, Gy, hh, A, H, k_cone, p, ns):
-        self.Gy, self.hh, self.A, self.H = Gy, hh, A, H
-        self.k_cone, self.p, self.ns = k_cone, p, ns
+    def __init__(self, Gy, hh, A, H, k_cone):
+        self.Gy, self.hh, self.A, self.H, self.k_cone = Gy, hh, A, H, k_cone
 
     def subset(self, idx) -> "Prepared":
-        return Prepared(self.Gy[idx], self.hh[idx], self.A[idx], self.H[idx], self.k_cone, self.p, self.ns)
+        return Prepared(self.Gy[idx], self.hh[idx], self.A[idx], self.H[idx], self.k_cone)
 
 
 def prepare(D, L, Gy, h, Gf, S=1.0, apex_flow=False) -> Prepared:
@@ -153,7 +152,7 @@ def prepare(D, L, Gy, h, Gf, S=1.0, apex_flow=False) -> Prepared:
     A = (L[None, :, None, :, None] * DGf.transpose(0, 2, 1, 3)[:, None]).reshape(g, p * ns, p * k)
     # H = blockdiag(G_y) A, node block by node block
     H = np.einsum("gpkn,gpnm->gpkm", Gy, A.reshape(g, p, ns, p * k)).reshape(g, p * k, p * k)
-    return Prepared(Gy, h / S, A, H, k_cone, p, ns)
+    return Prepared(Gy, h / S, A, H, k_cone)
 
 
 def _return_groups(st, prep: Prepared, S, z0, tol, max_iter, tangent):
