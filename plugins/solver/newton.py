@@ -45,7 +45,6 @@ from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from pydantic import Field
 
 from pfemkit.assembly import LINEAR_MASS, Operators
@@ -55,7 +54,7 @@ from pfemkit.fields import strain_at_stress_nodes
 from pfemkit.hookspecs import hookimpl
 
 from .return_mapping import prepare, return_map
-from .tangent_assembly import SUPERLU_OPTIONS, Factorization, TangentAssembler
+from .tangent_assembly import Factorization, TangentAssembler, minimum_degree_lu
 
 _L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
 _L_NODE = np.ones((1, 1))
@@ -75,13 +74,6 @@ LS_GROWTH = 4.0
 # tiny steps (coarse real case: a step of 68 iterations in 43, another of 518 in 32, and the run
 # got 14 steps further; Case 2's replayed steps 178 -> 172 iterations, the same time).
 LS_FLOOR = 1.0 / 16
-
-
-def _factor(K: sp.csc_matrix):
-    """Sparse LU of the (structurally symmetric) tangent: minimum degree on Kᵀ + K and threshold
-    partial pivoting, faster than SuperLU's default COLAMD here (Case 2, 3,596 dofs: 31 -> 10-18 ms timed
-    alone; in the 9 replayed steps about 20 -> 12 ms per factorization, 1.65 -> 1.49 s per step)."""
-    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", **SUPERLU_OPTIONS)
 
 
 class NewtonSettings(PluginSettings):
@@ -256,7 +248,7 @@ class NewtonBackend(SolverBackend):
         K = (st.BT @ (Gs @ st.B)).tocsr()[st.free][:, st.free]
         if mass_factor is not None:
             K = K + mass_factor * st.M_ff
-        return Factorization(_factor(K.tocsc()), np.arange(st.free.size))
+        return Factorization(minimum_degree_lu(K.tocsc()), np.arange(st.free.size))
 
     def _elastic_displacement(self, st: _Setup) -> np.ndarray:
         if st._u_el is None:

@@ -24,6 +24,12 @@ import scipy.sparse.linalg as spla
 SUPERLU_OPTIONS = dict(diag_pivot_thresh=0.1, relax=1, panel_size=8)
 
 
+def minimum_degree_lu(K: sp.csc_matrix):
+    """Sparse LU of a structurally symmetric tangent: minimum degree on Kᵀ + K (faster than SuperLU's
+    default COLAMD here: Case 2, 3,596 dofs, 31 -> 10-18 ms timed alone) with `SUPERLU_OPTIONS`."""
+    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", **SUPERLU_OPTIONS)
+
+
 def element_blocks(B: sp.csr_matrix, rows_per_element: int):
     """(B_e (m, r, 12), dofs (m, 12)) from the element-major rows of B, or None if B does not
     have exactly one 12-dof clique per element (then the caller assembles with sparse products)."""
@@ -95,7 +101,7 @@ class TangentAssembler:
         if self._ordered:
             return Factorization(spla.splu(K, permc_spec="NATURAL", **SUPERLU_OPTIONS), self.position)
         # minimum degree on Kᵀ + K once; later tangents share the pattern and take its order
-        lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", **SUPERLU_OPTIONS)
+        lu = minimum_degree_lu(K)
         old = self.position
         self._order(_renumber(old, lu.perm_c))
         self._ordered = True
