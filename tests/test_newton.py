@@ -110,17 +110,20 @@ def first_weakened_step(extra=()):
 
 def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
     """The first weakened step converges directly in more than `direct_max_iter` = 20 iterations
-    (its residual keeps falling); cut at 20 (dynamic_max_iter = 20) it needs a continuation (the
-    strength path, tried first for a dynamic increment) and costs more iterations for the same answer."""
+    (its residual keeps falling); cut at 20 (dynamic_max_iter = 20) it needs a fallback (the
+    substitute path by default; with the direct path only, a continuation, the strength path
+    first for a dynamic increment) and costs more iterations for the same answer."""
     m, inc = first_weakened_step()
     direct = m.backend.solve(inc)
     assert direct.status == "solved" and "substeps" not in direct.info["detail"]
+    assert "substitute" not in direct.info["detail"]
     assert m.backend.settings.direct_max_iter < direct.iterations <= m.backend.settings.dynamic_max_iter
-    m20, inc20 = first_weakened_step(["solver.dynamic_max_iter=20"])
-    cut = m20.backend.solve(inc20)
-    assert cut.status == "solved" and "strength substeps" in cut.info["detail"]
-    assert cut.iterations > direct.iterations
-    np.testing.assert_allclose(cut.du, direct.du, atol=1e-6 * np.abs(direct.du).max())
+    for mode, fallback in (("auto", "substitute passes"), ("direct", "strength substeps")):
+        m20, inc20 = first_weakened_step(["solver.dynamic_max_iter=20", f"solver.dynamic_nonassociated={mode}"])
+        cut = m20.backend.solve(inc20)
+        assert cut.status == "solved" and fallback in cut.info["detail"]
+        assert cut.iterations > direct.iterations
+        np.testing.assert_allclose(cut.du, direct.du, atol=1e-6 * np.abs(direct.du).max())
 
 
 def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeypatch):
@@ -146,3 +149,44 @@ def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeyp
     assert fast.iterations < full.iterations
     np.testing.assert_allclose(fast.du, full.du, rtol=0, atol=1e-9 * np.abs(full.du).max())
     np.testing.assert_allclose(fast.sigma, full.sigma, rtol=0, atol=1e-9 * np.abs(full.sigma).max())
+
+
+def test_a_substitute_solve_equals_clarabels():
+    """Newton on one associated substitute (`frozen`: Krabbenhoft's cone at σ̃ = σ₀ with the apex
+    plane as a half-space of the return) solves the problem clarabel solves for that σ̃."""
+    m, inc = first_weakened_step()
+    conic = build_model(load_scene(CASE2, ["mesh.max_area=0.32", *TIGHT]), mesh=m.mesh)
+    rc = conic.backend._solve_associated(inc, inc.sigma0)
+    rn = m.backend._newton(inc, frozen=inc.sigma0, max_iter=100)
+    assert rn.info["plastic_nodes"] > 0.1 * m.n_stress_nodes
+    assert_same(rc, rn)
+
+
+def test_the_substitute_path_gives_the_direct_answer():
+    """`dynamic_nonassociated = "substitute"`: passes over associated substitutes, then the direct
+    Newton from their answer: the true non-associated answer to Newton's tolerance, as the direct
+    path gives it (the passes alone stop at nonassociated_tol, a few 1e-3 of max|Δu| away)."""
+    m, inc = first_weakened_step()
+    direct = m.backend.solve(inc)
+    ms, incs = first_weakened_step(["solver.dynamic_nonassociated=substitute"])
+    sub = ms.backend.solve(incs)
+    assert sub.status == "solved" and "substitute passes" in sub.info["detail"]
+    assert sub.info["substitute_passes"] >= 2 and "polished" not in sub.info
+    assert sub.iterations == sum(sub.info["substitute_iterations"]) + sub.info["residual_history"].__len__() - 1
+    np.testing.assert_allclose(sub.du, direct.du, rtol=0, atol=1e-6 * np.abs(direct.du).max())
+    np.testing.assert_allclose(sub.sigma, direct.sigma, rtol=0, atol=1e-6 * np.abs(direct.sigma).max())
+
+
+def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
+    """'auto' (the default): a direct attempt cut short (dynamic_max_iter = 5) is followed by the
+    substitute path, before any continuation, and ends at the direct answer."""
+    m, inc = first_weakened_step()
+    direct = m.backend.solve(inc)
+    m5, inc5 = first_weakened_step(["solver.dynamic_max_iter=5"])
+    r = m5.backend.solve(inc5)
+    assert r.status == "solved" and "substitute passes" in r.info["detail"] and "substeps" not in r.info["detail"]
+    np.testing.assert_allclose(r.du, direct.du, rtol=0, atol=1e-6 * np.abs(direct.du).max())
+    with pytest.raises(Exception, match="substitute path"):
+        off = first_weakened_step(["solver.dynamic_max_iter=5", "solver.polish_max_iter=1",
+                                   "solver.pass_max_iter=3", "solver.continuation=false"])
+        off[0].backend.solve(off[1])

@@ -214,3 +214,69 @@ def test_prepared_return_equals_the_plain_one():
     prepared = return_map(trial, *args, S=C, apex_flow=True, prepared=prepare(*args, S=C, apex_flow=True))
     for a, b in zip(plain[:3], prepared[:3]):
         np.testing.assert_array_equal(a, b)
+
+
+def _substitute_problem(name, seed):
+    """ψ = 0 law, its associated substitute at random frozen stresses (element groups), trials."""
+    from pfemkit_plugins.solver.newton import substitute_cones
+
+    law, trial, args = _element_problem(name, 0.0, seed=seed)
+    m, _, ns = trial.shape
+    ones = np.ones(3 * m)
+    frozen = trial_stresses(ns, n=3 * m, seed=seed + 100)
+    (G, h, _), plane = substitute_cones(*law.return_cones(ones, ones), frozen)
+    k = h.shape[1]
+    sub = (args[0], args[1], G.reshape(m, 3, k, ns), h.reshape(m, 3, k), G.reshape(m, 3, k, ns))
+    half = (plane.G.reshape(m, 3, 1, ns), plane.h.reshape(m, 3, 1))
+    return law, trial, sub, half, frozen, (G, h, plane)
+
+
+def _in_substitute(sigma, G, h, plane, tol):
+    s = h - np.einsum("nkj,nj->nk", G, sigma)
+    cone = np.linalg.norm(s[:, 1:], axis=1) <= s[:, 0] + tol
+    return cone & (plane.h[:, 0] - np.einsum("nj,nj->n", plane.G[:, 0], sigma) >= -tol)
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+def test_substitute_cones_are_the_laws_own(name):
+    """`newton.substitute_cones`, built from the return cones, is the set of `MaterialLaw.cones(...,
+    sigma_frozen)` (Krabbenhoft's substitute with the true apex plane) that the conic backends solve."""
+    law, _, _, _, frozen, (G, h, plane) = _substitute_problem(name, seed=11)
+    n, ns = frozen.shape
+    ones = np.ones(n)
+    cones = law.cones(ones, ones, frozen)
+    assert len(cones) == 2 and cones[1].dim == 1
+    rng = np.random.default_rng(12)
+    for _ in range(4):
+        sigma = rng.normal(size=(n, ns)) * C
+        laws = np.all([(cn.slack(sigma)[:, 0] >= np.linalg.norm(cn.slack(sigma)[:, 1:], axis=1)) for cn in cones], axis=0)
+        np.testing.assert_array_equal(_in_substitute(sigma, G, h, plane, 0.0), laws)
+        assert 0.05 < laws.mean() < 0.95  # both inside and outside are sampled
+
+
+@pytest.mark.parametrize("name", ["mohr-coulomb", "drucker-prager"])
+def test_half_space_return_minimizes_the_element_energy_over_the_substitute(name):
+    """`half_space`: the coupled return onto a cone ∩ half-space (associated flow on both) minimizes
+    ½(σ−σ_tr)ᵀ(LINEAR_MASS ⊗ D⁻¹)(σ−σ_tr) over the set: admissible, and no admissible σ' lowers it to
+    first order. Without the half-space the return lands in tension beyond the apex plane."""
+    law, trial, sub, half, frozen, (G, h, plane) = _substitute_problem(name, seed=13)
+    m, _, ns = trial.shape
+    sigma, _, z, _ = return_map(trial, *sub, S=C, half_space=half)
+    flat = sigma.reshape(-1, ns)
+    assert np.all(_in_substitute(flat, G, h, plane, 1e-9 * C))
+    assert np.count_nonzero(z[..., -1] > 1e-9) > 0.05 * 3 * m  # the plane is active at some nodes
+    D = sub[0]
+    metric = np.kron(LINEAR_MASS, np.linalg.inv(D))
+    grad = np.einsum("ij,mj->mi", metric, (sigma - trial).reshape(m, -1))
+    n = flat.shape[0]
+    node_sets = (D, np.ones((1, 1)), G[:, None], h[:, None], G[:, None])
+    node_half = (plane.G[:, None], plane.h[:, None])
+    rng = np.random.default_rng(15)
+    for _ in range(5):  # admissible σ': node-by-node returns (p = 1) of random stresses, checked admissible
+        other = return_map(rng.normal(size=(n, 1, ns)) * 3 * C, *node_sets, S=C, half_space=node_half,
+                           tangent=False)[0][:, 0]
+        assert np.all(_in_substitute(other, G, h, plane, 1e-9 * C))
+        slope = np.einsum("mi,mi->m", grad, other.reshape(m, -1) - sigma.reshape(m, -1))
+        assert np.all(slope >= -1e-9 * np.abs(grad).max() * C)
+    no_plane = return_map(trial, *sub, S=C)[0].reshape(-1, ns)
+    assert not np.all(_in_substitute(no_plane, G, h, plane, 1e-6 * C))

@@ -48,11 +48,12 @@ import scipy.sparse as sp
 from pydantic import Field
 
 from pfemkit.assembly import LINEAR_MASS, Operators
-from pfemkit.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.contracts import Cone, Increment, IncrementResult, PluginSettings, SolverBackend, Stability
 from pfemkit.errors import NumericalFailure
 from pfemkit.fields import strain_at_stress_nodes
 from pfemkit.hookspecs import hookimpl
 
+from .nonassociated import solve_nonassociated
 from .return_mapping import prepare, return_map
 from .tangent_assembly import Factorization, TangentAssembler, minimum_degree_lu
 
@@ -75,6 +76,15 @@ LS_GROWTH = 4.0
 # got 14 steps further; Case 2's replayed steps 178 -> 172 iterations, the same time).
 LS_FLOOR = 1.0 / 16
 
+# A dynamic direct attempt that has the substitute path behind it ('auto') stops when ‖R‖ has not
+# halved in 30 iterations: the real case's first flowing step at 19,284 triangles sat at
+# ‖R‖/‖f‖ = 3e-2 from iteration 23 to 150 (240 s), with steps of 2^-12, where the substitute path
+# took 84 s. Converging steps fell at least 6x in every 30 iterations (Case 2's first step: 0.59
+# in a window of 20, 0.15 in 30; coarse real case ≤ 0.1); session 4's window of 10, without a
+# cheap fallback, cut steps that converged.
+PROGRESS_WINDOW = 30
+PROGRESS_FACTOR = 0.5
+
 
 class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
@@ -83,8 +93,8 @@ class NewtonSettings(PluginSettings):
                           "is the FOS failure criterion)")
     dynamic_max_iter: int = Field(
         150, ge=1, description="iteration limit of a dynamic increment's direct attempt (the coarse real case's "
-        "flowing steps took 23-85; a stop after 10, 20 or 40 iterations without progress cut steps that converged "
-        "at 31, 84 and 85)")
+        "flowing steps took 14-110); with dynamic_nonassociated = 'auto' it also stops when ‖R‖ has not halved "
+        "in 30 iterations, the substitute path taking over")
     ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
     line_search: Literal["auto", "energy", "residual"] = Field(
         "auto",
@@ -100,6 +110,22 @@ class NewtonSettings(PluginSettings):
     direct_max_iter: int = Field(
         20, ge=1, description="iteration limit of the direct attempt of a static increment (a dynamic one: "
         "dynamic_max_iter) and of each continuation substep")
+    dynamic_nonassociated: Literal["auto", "direct", "substitute"] = Field(
+        "auto", description="dynamic increments of a non-associated law: 'direct': Newton on the true problem "
+        "(non-symmetric tangent), with the continuations below as fallbacks; 'substitute': Krabbenhoft's sequence "
+        "of associated substitutes (each a convex problem, Newton with the energy line search), then the direct "
+        "Newton from its answer to `tol`; 'auto': direct, then the substitute path, then the continuations")
+    nonassociated_tol: float = Field(
+        2e-3, gt=0, description="substitute path: relative stress change between passes to stop (as the conic "
+        "backends' key of that name); the direct Newton that follows takes the answer to `tol`")
+    nonassociated_max_iter: int = Field(30, ge=1, description="substitute path: pass limit")
+    pass_max_iter: int = Field(
+        150, ge=1, description="substitute path: iteration limit of each pass (a convex problem: the real case's "
+        "first flowing step at 19,284 triangles took 38, 18 and 9)")
+    nonassociated_anderson: int = Field(5, ge=0, description="substitute path: Anderson mixing depth of the passes")
+    polish_max_iter: int = Field(
+        40, ge=1, description="substitute path: iteration limit of the direct Newton from the passes' answer (it "
+        "took 2-14 on Case 2 and the real case); beyond it the passes' answer is kept, as a conic backend's")
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
     )
@@ -171,16 +197,22 @@ class NewtonBackend(SolverBackend):
             self._solved = []
         return self._setup
 
-    def _local_cones(self, st: _Setup, problem: Increment, cones, associated=None):
-        """The return mapping's arguments that do not depend on Δu, grouped and prepared once per solve."""
+    def _local_cones(self, st: _Setup, problem: Increment, cones, associated=None, half_space=None):
+        """The return mapping's arguments that do not depend on Δu, grouped and prepared once per solve.
+        `half_space`: a `Cone` of dimension 1 (a substitute's apex plane), or None."""
         ns = st.ops.n_components
         p, L = (3, _L_ELEMENT) if self.settings.local == "element" else (1, _L_NODE)
         g = st.ops.n_stress_nodes // p
         Gy, h, Gf = cones
         k = h.shape[-1]
         args = (st.D, L, Gy.reshape(g, p, k, ns), h.reshape(g, p, k), Gf.reshape(g, p, k, ns))
-        apex_flow = not (problem.law.associated if associated is None else associated)
-        return args, apex_flow, prepare(*args, S=problem.stress_scale, apex_flow=apex_flow)
+        half = None
+        if half_space is not None:
+            Ga = np.broadcast_to(half_space.G_per_node(st.ops.n_stress_nodes), (st.ops.n_stress_nodes, 1, ns))
+            half = (Ga.reshape(g, p, 1, ns), np.asarray(half_space.h).reshape(g, p, 1))
+        apex_flow = half is None and not (problem.law.associated if associated is None else associated)
+        prepared = prepare(*args, S=problem.stress_scale, apex_flow=apex_flow, half_space=half)
+        return args, apex_flow, prepared, half
 
     def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, local_cones, tangent=True):
         """Stresses, element tangent blocks (None unless `tangent`), multipliers and iterations at displacement
@@ -193,7 +225,7 @@ class NewtonBackend(SolverBackend):
         eps = strain_at_stress_nodes(ops, du)
         trial = problem.sigma0 + eps @ st.D.T
         s = self.settings
-        args, apex_flow, prepared = local_cones
+        args, apex_flow, prepared, half = local_cones
         p = args[1].shape[0]
         g = ops.n_stress_nodes // p
         trial = trial.reshape(g, p, ns)
@@ -211,6 +243,7 @@ class NewtonBackend(SolverBackend):
             apex_flow=apex_flow,
             prepared=prepared,
             sensitivity=tangent,
+            half_space=half,
         )
         if T is None:
             return sigma.reshape(-1, ns), None, z, its, None
@@ -261,18 +294,30 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False) -> IncrementResult:
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False, frozen=None,
+                tol=None, watch=False) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
         associated) to the law's plastic potential (1); only 1 is the increment's problem.
-        `substep`: a continuation substep, which a dynamic increment abandons once it diverges."""
+        `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
+        `frozen`: solve instead the associated substitute of a non-associated law at this frozen
+        stress (`MaterialLaw.cones(..., sigma_frozen)`: a cone and its apex plane). `tol`: the
+        residual tolerance, if not the settings' one. `watch`: stop when ‖R‖ has not fallen by
+        PROGRESS_FACTOR in PROGRESS_WINDOW iterations (a direct attempt with the substitute path behind it)."""
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
         ops = st.ops
         free = st.free
         Gy, h, Gf = problem.law.return_cones(problem.rfc, problem.rff)
-        associated = problem.law.associated or flow == 0.0
-        local_cones = self._local_cones(st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)), associated)
+        if frozen is not None:
+            cone, apex_plane = substitute_cones(Gy, h, Gf, frozen)
+            local_cones = self._local_cones(st, problem, cone, True, apex_plane)
+            associated = True
+        else:
+            associated = problem.law.associated or flow == 0.0
+            local_cones = self._local_cones(st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)),
+                                            associated)
+        tol = s.tol if tol is None else tol
         dynamic = problem.dt is not None
         if dynamic:
             mass_factor = 1.0 / problem.dt**2
@@ -327,7 +372,10 @@ class NewtonBackend(SolverBackend):
                 break
             r_new, alpha, du, (sigma, T, z, R, li, _) = best
             local_its = max(local_its, li)
-            stalls = stalls + 1 if r_new >= res else 0
+            # a dynamic problem with the energy line search is strongly convex (inertia): every step
+            # lowers the energy, though ‖R‖ may rise for a while (a flowing substitute of the
+            # real case: 0.1 -> 0.6 for 6 iterations before falling), so no residual stall there
+            stalls = stalls + 1 if r_new >= res and not (dynamic and energy_ls) else 0
             res = r_new
             history.append(res)
             alphas.append(alpha)
@@ -336,11 +384,15 @@ class NewtonBackend(SolverBackend):
             if np.max(np.abs(du)) > s.blowup * u_el:
                 reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
                 break
-            if res <= s.tol and corr <= s.du_tol:
+            if res <= tol and corr <= s.du_tol:
                 status = "solved"
                 break
             if stalls >= s.stall_max:
                 reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
+                break
+            if watch and it > PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
+                reason = (f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} "
+                          f"{PROGRESS_WINDOW} iterations before")
                 break
             if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
@@ -373,23 +425,82 @@ class NewtonBackend(SolverBackend):
             direct = s.dynamic_max_iter
         else:
             direct = s.max_iter if not s.continuation else min(s.max_iter, s.direct_max_iter)
-        result = self._newton(problem, max_iter=direct)
+        dynamic = problem.dt is not None
+        mode = s.dynamic_nonassociated if dynamic and not problem.law.associated else "direct"
+        if mode == "substitute":
+            result = self._substitute_path(problem)
+        else:
+            result = self._newton(problem, max_iter=direct, watch=mode == "auto" and dynamic)
         fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
-        if problem.dt is not None:
+        if dynamic:
             # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
             # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
             fallbacks.reverse()
-        for fallback in fallbacks if s.continuation else []:
+        fallbacks = fallbacks if s.continuation else []
+        if mode == "auto":
+            fallbacks.insert(0, self._substitute_path)
+        tried = [f"line search (≤ {s.ls_max} halvings), {s.dynamic_max_iter} iterations" if mode != "substitute"
+                 else f"{s.nonassociated_max_iter} substitute passes"]
+        for fallback in fallbacks:
             if result.status == "solved":
                 break
+            tried.append({self._substitute_path: "the substitute path", self._continuation:
+                          "continuation in the strength factors from 1",
+                          self._flow_continuation: "continuation in the flow rule"}[fallback])
             result = fallback(problem, result)
-        if result.status != "solved" and problem.dt is not None:
+        if result.status != "solved" and dynamic:
             raise NumericalFailure(
-                f"Newton did not converge on a dynamic increment: {result.info['detail']}; "
-                f"tried: line search (≤ {self.settings.ls_max} halvings), {self.settings.dynamic_max_iter} iterations"
-                + (", continuation in the strength factors from 1" if self.settings.continuation else "")
-                + (" and in the flow rule" if self.settings.continuation and not problem.law.associated else "")
-            )
+                f"Newton did not converge on a dynamic increment: {result.info['detail']}; tried: " + ", ".join(tried))
+        return result
+
+    def _substitute_path(self, problem: Increment, failed: IncrementResult | None = None) -> IncrementResult:
+        """A dynamic non-associated increment through Krabbenhoft's associated substitutes, then directly.
+
+        Each pass (`nonassociated.solve_nonassociated`, σ̃ from σ₀, Anderson mixing) is Newton on an
+        associated problem whose energy, with the inertia term, is strongly convex, so the energy line
+        search always descends; each starts from the last pass's Δu. Where the direct Newton from
+        Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
+        the direct Newton from the passes' answer converged in 2-14 iterations (Case 2, coarse real
+        case) and makes the answer the true non-associated one to `tol`, not only to the passes'
+        `nonassociated_tol` (their answer differed from it by 0.1-4 % of max|Δu|)."""
+        s = self.settings
+        last: list = [None]
+        passes: list[int] = []
+
+        def solve_associated(prob, frozen):
+            r = self._newton(prob, du0=last[0], frozen=frozen, max_iter=s.pass_max_iter)
+            passes.append(r.iterations)
+            if r.status == "solved":
+                last[0] = r.du
+            return r
+
+        spent = 0 if failed is None else failed.iterations
+        sub, history = solve_nonassociated(problem, solve_associated, s.nonassociated_tol, s.nonassociated_max_iter,
+                                           s.nonassociated_anderson)
+        spent += sum(passes)
+        info = {"substitute_passes": len(passes), "substitute_iterations": passes,
+                "nonassociated_history": history}
+        if sub.status != "solved":
+            out = failed if failed is not None else sub
+            out.info = dict(out.info, **info)
+            out.info["detail"] = out.info.get("detail", "") + f"; substitute pass {len(passes)} did not converge"
+            out.iterations = spent
+            return out
+        polish = self._newton(problem, du0=sub.du, max_iter=s.polish_max_iter)
+        spent += polish.iterations
+        if polish.status == "solved":
+            result = polish
+            detail = f" (after {len(passes)} substitute passes, {sum(passes)} iterations)"
+        else:
+            # the passes' answer, to nonassociated_tol: what a conic backend returns
+            result = sub
+            result.info = dict(result.info, newton_iterations=spent, residual_history=polish.info["residual_history"])
+            detail = (f"substitute passes to a change of {history[-1]:.1e} ({len(passes)} passes); the direct Newton "
+                      f"from there did not converge ({polish.info['detail']}): the passes' answer is kept")
+            info["polished"] = False
+        result.info = dict(result.info, **info)
+        result.info["detail"] = (polish.info["detail"] + detail) if polish.status == "solved" else detail
+        result.info["newton_iterations"] = result.iterations = spent
         return result
 
     def _flow_continuation(self, problem: Increment, failed: IncrementResult, sub_iter=None) -> IncrementResult:
@@ -511,6 +622,17 @@ class NewtonBackend(SolverBackend):
             mechanism=result.du,
             info={k: v for k, v in result.info.items() if k != "detail"},
         )
+
+
+def substitute_cones(Gy, h, Gf, frozen):
+    """Krabbenhoft et al.'s associated substitute of a non-associated cone at frozen stresses σ̃ (n, ns),
+    from the return cones: the flow cone G_f with its apex moved so that it meets the yield cone at
+    σ = σ̃, h₀' = max(h₀ − (G_y,0 − G_f,0)·σ̃, 0), and the yield cone's apex plane G_y,0·σ ≤ h₀ as a
+    half-space (as `MaterialLaw.cones(..., sigma_frozen)`, for any law with `return_cones`).
+    Returns ((G, h', G) associated, `Cone` of dimension 1)."""
+    h_sub = h.copy()
+    h_sub[:, 0] = np.maximum(h[:, 0] - np.einsum("nj,nj->n", Gy[:, 0] - Gf[:, 0], frozen), 0.0)
+    return (Gf, h_sub, Gf), Cone(G=Gy[:, :1].copy(), h=h[:, :1].copy())
 
 
 def _residual_line_search(evaluate, du, d, free, warm, res, ls_max, c, ref, alpha0=1.0):

@@ -77,7 +77,7 @@ def _block_diag_batch(G: np.ndarray) -> np.ndarray:
 
 
 def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter=60, tangent=True, apex_flow=False,
-               prepared=None, sensitivity=False):
+               prepared=None, sensitivity=False, half_space=None):
     """Coupled return of groups of p stress nodes.
 
     Groups whose trial stresses are all admissible and whose warm start is zero are elastic
@@ -88,6 +88,10 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     returned at all. An extra multiplier y ≥ 0, complementary to s[0] ≥ 0, adds the flow
     y·G_y[0]ᵀ; s[0] = 0 only at the apex, so elsewhere the flow is the plastic potential's.
 
+    `half_space = (G_a (g, p, 1, ns), h_a (g, p, 1))`: a second, linear, yield condition
+    h_a − G_a σ ≥ 0 with its own (associated) flow G_aᵀ y, y ≥ 0: the apex plane of the true cone
+    that a non-associated substitute cone carries (`MaterialLaw.cones(..., sigma_frozen)`).
+
     sigma_trial (g, p, ns) Pa; D (ns, ns) stiffness; L (p, p); Gy, Gf (g, p, k, ns); h (g, p, k) Pa;
     S a stress scale (Pa); z0 (g, p, k) warm start in scaled units. `prepared`: `prepare(D, L, Gy, h,
     Gf, S, apex_flow)` of these same arguments, for repeated returns with one set of cones.
@@ -97,14 +101,19 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     for the next return, z + dz·Δσ̂_trial.
     """
     g, p, ns = sigma_trial.shape
-    k = h.shape[-1] + int(apex_flow)
+    if apex_flow and half_space is not None:
+        raise ValueError("return_map: apex_flow and half_space are exclusive (both add the last multiplier)")
+    k = h.shape[-1] + int(apex_flow or half_space is not None)
     s_tr = h - np.einsum("gpkn,gpn->gpk", Gy, sigma_trial)
     outside = np.linalg.norm(s_tr[..., 1:], axis=-1) > s_tr[..., 0]
+    if half_space is not None:
+        Ga, ha = half_space
+        outside |= (ha - np.einsum("gpkn,gpn->gpk", Ga, sigma_trial))[..., 0] < 0
     active = np.any(outside, axis=1)
     if z0 is not None:
         active |= np.any(z0.reshape(g, -1) != 0, axis=1)
     if np.all(active):
-        prep = prepared if prepared is not None else prepare(D, L, Gy, h, Gf, S, apex_flow)
+        prep = prepared if prepared is not None else prepare(D, L, Gy, h, Gf, S, apex_flow, half_space)
         out = _return_groups(sigma_trial / S, prep, S, z0, tol, max_iter, tangent)
         return out if sensitivity else out[:4]
     sigma = sigma_trial.copy()
@@ -113,7 +122,8 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     it = 0
     a = np.flatnonzero(active)
     if a.size:
-        prep = prepared.subset(a) if prepared is not None else prepare(D, L, Gy[a], h[a], Gf[a], S, apex_flow)
+        sub_half = None if half_space is None else (half_space[0][a], half_space[1][a])
+        prep = prepared.subset(a) if prepared is not None else prepare(D, L, Gy[a], h[a], Gf[a], S, apex_flow, sub_half)
         sub = _return_groups(sigma_trial[a] / S, prep, S, None if z0 is None else z0.reshape(g, p, k)[a],
                              tol, max_iter, tangent)
         sigma[a], z[a], it = sub[0], sub[2], sub[3]
@@ -138,12 +148,15 @@ class Prepared:
         return Prepared(self.Gy[idx], self.hh[idx], self.A[idx], self.H[idx], self.k_cone)
 
 
-def prepare(D, L, Gy, h, Gf, S=1.0, apex_flow=False) -> Prepared:
+def prepare(D, L, Gy, h, Gf, S=1.0, apex_flow=False, half_space=None) -> Prepared:
     g, p, k_cone, ns = Gy.shape
     if apex_flow:
-        Gy = np.concatenate([Gy, Gy[:, :, :1]], axis=2)
-        Gf = np.concatenate([Gf, Gy[:, :, :1]], axis=2)
-        h = np.concatenate([h, h[:, :, :1]], axis=2)
+        half_space = (Gy[:, :, :1], h[:, :, :1])
+    if half_space is not None:
+        Ga, ha = half_space
+        Gy = np.concatenate([Gy, Ga], axis=2)
+        Gf = np.concatenate([Gf, Ga], axis=2)
+        h = np.concatenate([h, ha], axis=2)
     k = h.shape[-1]
     Dh = D / float(np.max(np.abs(D)))
     # A maps z (g, p·k) to the stress correction: σ̂ = σ̂_tr − A z; A_(j,k) = L_jk D̂ G_f,kᵀ
