@@ -140,7 +140,9 @@ def test_a_loose_pass_is_not_taken_as_converged():
     """A step near rest with a tight tolerance: the first pass (at LOOSE_GAP, stress error about
     √1e-4/10 = 1e-3 of the stress scale) already changes σ̃ by less than tol = 2e-5; its answer is
     not kept, one more pass at the gap its change asks for is (accepted once √gap/10 ≤ tol). At the
-    default tol = 2e-3 the first pass's error estimate is within tol and it is kept."""
+    default tol = 2e-3 the first pass's stress error estimate is within tol, but a dynamic step whose
+    loose first pass meets tol is at rest, where its Δu is the velocity the stop test reads: one more
+    pass at the backend's own tolerance (gap None) is the answer. A static problem keeps the first."""
     from pfemkit_plugins.solver.nonassociated import LOOSE_GAP, pass_gap
 
     gaps = []
@@ -158,6 +160,10 @@ def test_a_loose_pass_is_not_taken_as_converged():
     gaps.clear()
     result, history = solve_nonassociated(Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=2e-3, max_iter=40,
                                           anderson=0, inexact=True)
+    assert result.status == "solved" and len(history) == 2 and gaps == [LOOSE_GAP, None]
+    gaps.clear()
+    result, history = solve_nonassociated(Problem(dt=None, sigma0=C.copy(), sigma_guess=C.copy()), near_rest,
+                                          tol=2e-3, max_iter=40, anderson=0, inexact=True)
     assert result.status == "solved" and len(history) == 1 and gaps == [LOOSE_GAP]
 
 

@@ -103,8 +103,11 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
 
     used = [0.0]  # the duality gap the last pass was solved at (0: the backend's own tolerance)
 
+    full = [False]  # the next pass at the backend's own tolerance (see below)
+
     def solve(frozen):
-        if not inexact:
+        if not inexact or full[0]:
+            used[0] = 0.0
             return solve_associated(problem, frozen)
         used[0] = pass_gap(history[-1] if history else None)
         return solve_associated(problem, frozen, gap=used[0])
@@ -155,8 +158,15 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
         # not the answer yet, even if its change is below tol: one more pass (the first pass of a
         # step near rest, at LOOSE_GAP, with a tolerance tighter than 1e-3)
         if change < tol and used[0] <= 100 * tol**2:
-            converged = True
-            break
+            if problem.dt is not None and used[0] >= LOOSE_GAP:
+                # a dynamic step whose first, loose pass already meets tol is at or near rest, where
+                # the answer's Δu is the velocity the run's stop test reads: one more pass at the
+                # full tolerance (at LOOSE_GAP the coarse real case crept at 1-1.5e-3 m/s from
+                # t = 33 s to t_end = 300 s against a stop speed of 1e-4 m/s)
+                full[0] = True
+            else:
+                converged = True
+                break
         if (problem.dt is None and k >= STALL_MIN_PASSES and change < STALL_CEILING * tol
                 and change > 0.8 * history[-1 - STALL_WINDOW]):
             break  # stalled: more passes would not settle it
