@@ -437,9 +437,10 @@ class NewtonBackend(SolverBackend):
             # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
             fallbacks.reverse()
         fallbacks = fallbacks if s.continuation else []
-        if mode == "auto":
+        if mode == "auto" or (not dynamic and not problem.law.associated and s.continuation):
+            # (a static non-associated solve, e.g. the gravity balance, has it as its first fallback)
             fallbacks.insert(0, self._substitute_path)
-        tried = [f"line search (≤ {s.ls_max} halvings), {s.dynamic_max_iter} iterations" if mode != "substitute"
+        tried = [f"line search (≤ {s.ls_max} halvings), {direct} iterations" if mode != "substitute"
                  else f"{s.nonassociated_max_iter} substitute passes"]
         for fallback in fallbacks:
             if result.status == "solved":
@@ -468,7 +469,9 @@ class NewtonBackend(SolverBackend):
         passes: list[int] = []
 
         def solve_associated(prob, frozen):
-            r = self._newton(prob, du0=last[0], frozen=frozen, max_iter=s.pass_max_iter)
+            # frozen None: the associated problem (yield cone, associated flow) that starts a static iteration
+            kind = dict(frozen=frozen) if frozen is not None else dict(flow=0.0)
+            r = self._newton(prob, du0=last[0], max_iter=s.pass_max_iter, **kind)
             passes.append(r.iterations)
             if r.status == "solved":
                 last[0] = r.du
