@@ -35,6 +35,11 @@ collapse needs ever more iterations). For non-associated laws, where a solve str
 (`direct_max_iter`, started from the Δu of the nearest solved lower factors) is followed by
 continuation in the factors from those lower factors (or from 1); unstable then means that
 the continuation cannot advance (step below 1/64 of the remaining path) or blows up.
+
+Non-associated increments that the direct Newton does not settle (`dynamic_nonassociated`): the
+conic backends' sequence of associated substitutes (`nonassociated.py`), each pass a Newton
+solve with the energy line search (`substitute_cones`: the substitute's apex plane is a
+half-space of the return), then the direct Newton from the passes' answer (`_substitute_path`).
 """
 
 from __future__ import annotations
@@ -455,9 +460,10 @@ class NewtonBackend(SolverBackend):
         return result
 
     def _substitute_path(self, problem: Increment, failed: IncrementResult | None = None) -> IncrementResult:
-        """A dynamic non-associated increment through Krabbenhoft's associated substitutes, then directly.
+        """A non-associated increment through Krabbenhoft's associated substitutes, then directly.
 
-        Each pass (`nonassociated.solve_nonassociated`, σ̃ from σ₀, Anderson mixing) is Newton on an
+        Each pass (`nonassociated.solve_nonassociated`: dynamic, σ̃ from σ₀ with Anderson mixing;
+        static, e.g. the gravity balance, from the associated answer, damped) is Newton on an
         associated problem whose energy, with the inertia term, is strongly convex, so the energy line
         search always descends; each starts from the last pass's Δu. Where the direct Newton from
         Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
