@@ -99,9 +99,12 @@ def history(run_dir: Path) -> list[dict]:
 
 def dynamic_row(max_area: float, backend: str, steps: int, out: Path) -> dict:
     run_dir = out / f"dyn_{backend}_{max_area:g}"
+    # Newton's best setting on this sudden-weakening slope: the direct attempts of 'auto' cost a third
+    # more at the full size (docs/tutorial-back-analysis.md §5, session 6)
+    extra = ['solver.dynamic_nonassociated="substitute"'] if backend == "newton" else []
     args = ["run", str(EXAMPLE / "dynamic.toml"),
             *sets([f"mesh.max_area={max_area}", f"solver.backend={backend}", f"time.t_end={float(steps)}",
-                   *NO_OUTPUT]), "--out", str(run_dir)]
+                   *extra, *NO_OUTPUT]), "--out", str(run_dir)]
     code, r, wall, rss = pfemkit(args, out / f"dyn_{backend}_{max_area:g}.log")
     row = {"stage": "dynamic", "variant": f"{steps} steps, dt = 1 s", "backend": backend, "max_area": max_area,
            "exit": code, "wall_s": round(wall, 1), "peak_rss_mib": round(rss), "command": "pfemkit " + " ".join(args)}

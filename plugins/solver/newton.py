@@ -300,13 +300,12 @@ class NewtonBackend(SolverBackend):
 
     # ------------------------------------------------------------------ Newton
     def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False, frozen=None,
-                tol=None, watch=False) -> IncrementResult:
+                watch=False) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
         associated) to the law's plastic potential (1); only 1 is the increment's problem.
         `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
         `frozen`: solve instead the associated substitute of a non-associated law at this frozen
-        stress (`MaterialLaw.cones(..., sigma_frozen)`: a cone and its apex plane). `tol`: the
-        residual tolerance, if not the settings' one. `watch`: stop when ‖R‖ has not fallen by
+        stress (the set of `MaterialLaw.cones(..., sigma_frozen)`: a cone and its apex plane). `watch`: stop when ‖R‖ has not fallen by
         PROGRESS_FACTOR in PROGRESS_WINDOW iterations (a direct attempt with the substitute path behind it)."""
         t0 = time.perf_counter()
         s = self.settings
@@ -322,7 +321,6 @@ class NewtonBackend(SolverBackend):
             associated = problem.law.associated or flow == 0.0
             local_cones = self._local_cones(st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)),
                                             associated)
-        tol = s.tol if tol is None else tol
         dynamic = problem.dt is not None
         if dynamic:
             mass_factor = 1.0 / problem.dt**2
@@ -389,7 +387,7 @@ class NewtonBackend(SolverBackend):
             if np.max(np.abs(du)) > s.blowup * u_el:
                 reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
                 break
-            if res <= tol and corr <= s.du_tol:
+            if res <= s.tol and corr <= s.du_tol:
                 status = "solved"
                 break
             if stalls >= s.stall_max:
@@ -464,8 +462,8 @@ class NewtonBackend(SolverBackend):
 
         Each pass (`nonassociated.solve_nonassociated`: dynamic, σ̃ from σ₀ with Anderson mixing;
         static, e.g. the gravity balance, from the associated answer, damped) is Newton on an
-        associated problem whose energy, with the inertia term, is strongly convex, so the energy line
-        search always descends; each starts from the last pass's Δu. Where the direct Newton from
+        associated problem, whose energy is convex (strongly, with the inertia term of a dynamic step),
+        so the energy line search always descends; each starts from the last pass's Δu. Where the direct Newton from
         Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
         the direct Newton from the passes' answer converged in 2-14 iterations (Case 2, coarse real
         case) and makes the answer the true non-associated one to `tol`, not only to the passes'
