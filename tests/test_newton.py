@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import model_from
+from pfemkit.errors import NumericalFailure
 from pfemkit.model import build_model
 from pfemkit.scene import load_scene
 from pfemkit.strength_reduction import factor_of_safety
@@ -172,7 +173,7 @@ def test_the_substitute_path_gives_the_direct_answer():
     sub = ms.backend.solve(incs)
     assert sub.status == "solved" and "substitute passes" in sub.info["detail"]
     assert sub.info["substitute_passes"] >= 2 and "polished" not in sub.info
-    assert sub.iterations == sum(sub.info["substitute_iterations"]) + sub.info["residual_history"].__len__() - 1
+    assert sub.iterations == sum(sub.info["substitute_iterations"]) + len(sub.info["residual_history"]) - 1
     np.testing.assert_allclose(sub.du, direct.du, rtol=0, atol=1e-6 * np.abs(direct.du).max())
     np.testing.assert_allclose(sub.sigma, direct.sigma, rtol=0, atol=1e-6 * np.abs(direct.sigma).max())
 
@@ -186,7 +187,7 @@ def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
     r = m5.backend.solve(inc5)
     assert r.status == "solved" and "substitute passes" in r.info["detail"] and "substeps" not in r.info["detail"]
     np.testing.assert_allclose(r.du, direct.du, rtol=0, atol=1e-6 * np.abs(direct.du).max())
-    with pytest.raises(Exception, match="substitute path"):
+    with pytest.raises(NumericalFailure, match="substitute path"):
         off = first_weakened_step(["solver.dynamic_max_iter=5", "solver.polish_max_iter=1",
                                    "solver.pass_max_iter=3", "solver.continuation=false"])
         off[0].backend.solve(off[1])

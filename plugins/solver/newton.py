@@ -501,7 +501,7 @@ class NewtonBackend(SolverBackend):
         else:
             # the passes' answer, to nonassociated_tol: what a conic backend returns
             result = sub
-            result.info = dict(result.info, newton_iterations=spent, residual_history=polish.info["residual_history"])
+            result.info = dict(result.info, polish_residual_history=polish.info["residual_history"])
             detail = (f"substitute passes to a change of {history[-1]:.1e} ({len(passes)} passes); the direct Newton "
                       f"from there did not converge ({polish.info['detail']}): the passes' answer is kept")
             info["polished"] = False
