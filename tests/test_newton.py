@@ -191,3 +191,20 @@ def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
         off = first_weakened_step(["solver.dynamic_max_iter=5", "solver.polish_max_iter=1",
                                    "solver.pass_max_iter=3", "solver.continuation=false"])
         off[0].backend.solve(off[1])
+
+
+def test_auto_starts_on_the_substitute_path_after_needing_it(monkeypatch):
+    """'auto' remembers that the last increment needed the substitute path and starts the next
+    there (same answer), until one settles in EASY_PASSES passes; then direct first again."""
+    import pfemkit_plugins.solver.newton as newton
+
+    m, inc = first_weakened_step(["solver.dynamic_max_iter=5"])
+    first = m.backend.solve(inc)
+    assert first.info["first_path"] == "auto" and "substitute passes" in first.info["detail"]
+    second = m.backend.solve(inc)
+    assert second.info["first_path"] == "substitute"
+    assert second.iterations < first.iterations  # no direct attempt before the passes
+    np.testing.assert_allclose(second.du, first.du, rtol=0, atol=1e-6 * np.abs(first.du).max())
+    monkeypatch.setattr(newton, "EASY_PASSES", 100)  # every increment counts as settled
+    m.backend.solve(inc)
+    assert m.backend.solve(inc).info["first_path"] == "auto"

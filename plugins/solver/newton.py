@@ -89,6 +89,9 @@ LS_FLOOR = 1.0 / 16
 # cheap fallback, cut steps that converged.
 PROGRESS_WINDOW = 30
 PROGRESS_FACTOR = 0.5
+# ... and once an increment has needed the substitute path, 'auto' starts the next ones there
+# until one settles in this many passes (coarse real case: 1-2 near rest, 3-4 while flowing)
+EASY_PASSES = 2
 
 
 class NewtonSettings(PluginSettings):
@@ -119,7 +122,8 @@ class NewtonSettings(PluginSettings):
         "auto", description="dynamic increments of a non-associated law: 'direct': Newton on the true problem "
         "(non-symmetric tangent), with the continuations below as fallbacks; 'substitute': Krabbenhoft's sequence "
         "of associated substitutes (each a convex problem, Newton with the energy line search), then the direct "
-        "Newton from its answer to `tol`; 'auto': direct, then the substitute path, then the continuations")
+        "Newton from its answer to `tol`; 'auto': direct, then the substitute path, then the continuations, and "
+        "once an increment needed the substitute path the next ones start there until one settles in 2 passes")
     nonassociated_tol: float = Field(
         2e-3, gt=0, description="substitute path: relative stress change between passes to stop (as the conic "
         "backends' key of that name); the direct Newton that follows takes the answer to `tol`")
@@ -187,6 +191,7 @@ class NewtonBackend(SolverBackend):
         self._setup: _Setup | None = None
         self._gravity: dict = {}
         self._solved: list = []  # (σ₀, rfc, rff, Δu) of solved non-associated static problems
+        self._substitute_first = False  # 'auto': the last dynamic increment needed the substitute path
 
     def check_material(self, law):
         reason = super().check_material(law)
@@ -430,31 +435,51 @@ class NewtonBackend(SolverBackend):
             direct = s.max_iter if not s.continuation else min(s.max_iter, s.direct_max_iter)
         dynamic = problem.dt is not None
         mode = s.dynamic_nonassociated if dynamic and not problem.law.associated else "direct"
+        auto = mode == "auto"
+        if auto and self._substitute_first:
+            # the previous increment's direct attempt failed and the substitute path solved it: the
+            # flow goes on, start there (real case, 19,284 triangles: auto's direct attempts cost a
+            # third of each step); back to direct once an increment takes ≤ EASY_PASSES passes
+            mode = "substitute"
         if mode == "substitute":
             result = self._substitute_path(problem)
         else:
-            result = self._newton(problem, max_iter=direct, watch=mode == "auto" and dynamic)
+            result = self._newton(problem, max_iter=direct, watch=auto and dynamic)
         fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
         if dynamic:
             # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
             # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
             fallbacks.reverse()
         fallbacks = fallbacks if s.continuation else []
-        if mode == "auto" or (not dynamic and not problem.law.associated and s.continuation):
+        if (auto and mode == "auto") or (not dynamic and not problem.law.associated and s.continuation):
             # (a static non-associated solve, e.g. the gravity balance, has it as its first fallback)
             fallbacks.insert(0, self._substitute_path)
+        elif auto:  # started on the substitute path: the direct attempt is its fallback
+            fallbacks.insert(0, self._direct_attempt)
         tried = [f"line search (≤ {s.ls_max} halvings), {direct} iterations" if mode != "substitute"
                  else f"{s.nonassociated_max_iter} substitute passes"]
         for fallback in fallbacks:
             if result.status == "solved":
                 break
-            tried.append({self._substitute_path: "the substitute path", self._continuation:
+            tried.append({self._substitute_path: "the substitute path", self._direct_attempt: "the direct attempt",
+                          self._continuation:
                           "continuation in the strength factors from 1",
                           self._flow_continuation: "continuation in the flow rule"}[fallback])
             result = fallback(problem, result)
+        if auto and result.status == "solved":
+            passes = result.info.get("substitute_passes")
+            self._substitute_first = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
+            result.info["first_path"] = mode
         if result.status != "solved" and dynamic:
             raise NumericalFailure(
                 f"Newton did not converge on a dynamic increment: {result.info['detail']}; tried: " + ", ".join(tried))
+        return result
+
+    def _direct_attempt(self, problem: Increment, failed: IncrementResult) -> IncrementResult:
+        """A dynamic increment's direct attempt ('auto', watched for progress), as a fallback."""
+        result = self._newton(problem, max_iter=self.settings.dynamic_max_iter, watch=True)
+        result.iterations += failed.iterations
+        result.info["newton_iterations"] = result.iterations
         return result
 
     def _substitute_path(self, problem: Increment, failed: IncrementResult | None = None) -> IncrementResult:
@@ -475,7 +500,9 @@ class NewtonBackend(SolverBackend):
         def solve_associated(prob, frozen):
             # frozen None: the associated problem (yield cone, associated flow) that starts a static iteration
             kind = dict(frozen=frozen) if frozen is not None else dict(flow=0.0)
-            r = self._newton(prob, du0=last[0], max_iter=s.pass_max_iter, **kind)
+            # watched as a direct attempt: a coarse real-case pass sat at ‖R‖/‖f‖ = 7e-3 from
+            # iteration 22 to 150 (a sliver element throttling the line search)
+            r = self._newton(prob, du0=last[0], max_iter=s.pass_max_iter, watch=prob.dt is not None, **kind)
             passes.append(r.iterations)
             if r.status == "solved":
                 last[0] = r.du
