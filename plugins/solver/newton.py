@@ -218,7 +218,7 @@ class NewtonBackend(SolverBackend):
         args = (st.D, L, Gy.reshape(g, p, k, ns), h.reshape(g, p, k), Gf.reshape(g, p, k, ns))
         half = None
         if half_space is not None:
-            Ga = np.broadcast_to(half_space.G_per_node(st.ops.n_stress_nodes), (st.ops.n_stress_nodes, 1, ns))
+            Ga = half_space.G_per_node(st.ops.n_stress_nodes)  # (n, 1, ns)
             half = (Ga.reshape(g, p, 1, ns), np.asarray(half_space.h).reshape(g, p, 1))
         apex_flow = half is None and not (problem.law.associated if associated is None else associated)
         prepared = prepare(*args, S=problem.stress_scale, apex_flow=apex_flow, half_space=half)
@@ -310,8 +310,9 @@ class NewtonBackend(SolverBackend):
         associated) to the law's plastic potential (1); only 1 is the increment's problem.
         `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
         `frozen`: solve instead the associated substitute of a non-associated law at this frozen
-        stress (the set of `MaterialLaw.cones(..., sigma_frozen)`: a cone and its apex plane). `watch`: stop when ‖R‖ has not fallen by
-        PROGRESS_FACTOR in PROGRESS_WINDOW iterations (a direct attempt with the substitute path behind it)."""
+        stress (the set of `MaterialLaw.cones(..., sigma_frozen)`: a cone and its apex plane).
+        `watch`: stop when ‖R‖ has not fallen by PROGRESS_FACTOR in PROGRESS_WINDOW iterations (an
+        attempt with a cheaper path behind it)."""
         t0 = time.perf_counter()
         s = self.settings
         st = self._get_setup(problem)
@@ -487,9 +488,9 @@ class NewtonBackend(SolverBackend):
 
         Each pass (`nonassociated.solve_nonassociated`: dynamic, σ̃ from σ₀ with Anderson mixing;
         static, e.g. the gravity balance, from the associated answer, damped) is Newton on an
-        associated problem, whose energy is convex (strongly, with the inertia term of a dynamic step),
-        so the energy line search always descends; each starts from the last pass's Δu. Where the direct Newton from
-        Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
+        associated problem, whose energy is convex (strongly, with the inertia term of a dynamic
+        step), so the energy line search always descends; each starts from the last pass's Δu.
+        Where the direct Newton from Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
         the direct Newton from the passes' answer converged in 2-14 iterations (Case 2, coarse real
         case) and makes the answer the true non-associated one to `tol`, not only to the passes'
         `nonassociated_tol` (their answer differed from it by 0.1-4 % of max|Δu|)."""
