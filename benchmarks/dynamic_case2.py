@@ -15,8 +15,8 @@ import json
 import statistics
 from pathlib import Path
 
-from pfemkit.cli import main as pfemkit
-from pfemkit.history import read as read_history
+from pfemkit.app.cli import main as pfemkit
+from pfemkit.app.history import read as read_history
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CASES = {"2": ("case2.toml", 1.953), "1": ("case1.toml", 1.40)}

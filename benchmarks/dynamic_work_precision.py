@@ -57,8 +57,8 @@ class Recorder:
 
 
 def record(area: float, psi: float, t_end: float):
-    from pfemkit import dynamics
-    from pfemkit.scene import load_scene
+    from pfemkit.engine import dynamics
+    from pfemkit.app.scene import load_scene
 
     overrides = [f"mesh.max_area={area:g}", f"material.psi={psi:g}", f"time.t_end={t_end:g}"]
     loop = dynamics.setup(load_scene(str(REPO / "examples" / "case2.toml"), overrides))
@@ -71,7 +71,7 @@ def record(area: float, psi: float, t_end: float):
 
 
 def backend(name: str, **settings):
-    from pfemkit.registry import load
+    from pfemkit.plugin.registry import load
 
     cls = load("solver", name)
     return cls(cls.Settings(**settings))

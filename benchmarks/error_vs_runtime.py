@@ -43,10 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pfemkit.commands.compare import loaded_for_backend
+from pfemkit.app.commands.compare import loaded_for_backend
 from pfemkit.errors import NumericalFailure, SceneError
-from pfemkit.model import build_model
-from pfemkit.strength_reduction import factor_of_safety
+from pfemkit.engine.model import build_model
+from pfemkit.engine.strength_reduction import factor_of_safety
 
 REPO = Path(__file__).resolve().parents[1]
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]
@@ -119,7 +119,7 @@ def column_point(backend: str, max_area: float, tol: float | None) -> dict:
 def case2_model(backend: str, over: list[str]):
     import tomllib
 
-    from pfemkit.scene import apply_overrides
+    from pfemkit.app.scene import apply_overrides
 
     data = tomllib.loads((REPO / "examples" / "case2.toml").read_text())
     data = apply_overrides(data, ["material.psi=30.0", f"mesh.max_area={CASE2_AREA:g}"])
@@ -154,7 +154,7 @@ def fos_point(backend: str, max_area: float, n_sides: int | None, fos_tol: float
     over = [f"mesh.max_area={max_area:g}", f"strength_reduction.tolerance={fos_tol:g}"]
     if n_sides is not None:
         over.append(f"solver.n_sides={n_sides}")
-    from pfemkit.scene import apply_overrides
+    from pfemkit.app.scene import apply_overrides
 
     m = build_model(loaded_for_backend(apply_overrides(data, over[:2]), "case1", backend, over[2:]))
     r = factor_of_safety(m)

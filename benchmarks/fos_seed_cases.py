@@ -16,9 +16,9 @@ import csv
 import time
 from pathlib import Path
 
-from pfemkit.model import build_model
-from pfemkit.scene import load_scene
-from pfemkit.strength_reduction import factor_of_safety
+from pfemkit.engine.model import build_model
+from pfemkit.app.scene import load_scene
+from pfemkit.engine.strength_reduction import factor_of_safety
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {

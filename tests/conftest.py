@@ -39,8 +39,8 @@ def write_scene(path: Path, data: dict) -> Path:
 
 def model_from(data: dict):
     """The `Model` of a scene given as a dict (validated and resolved as a file would be)."""
-    from pfemkit.model import build_model
-    from pfemkit.scene import LoadedScene, resolve, validate_data
+    from pfemkit.engine.model import build_model
+    from pfemkit.app.scene import LoadedScene, resolve, validate_data
 
     scene = validate_data(data, "<test>")
     return build_model(resolve(LoadedScene(scene, "<test>", Path.cwd(), data), ["material", "solver"]))
@@ -77,7 +77,7 @@ def require_backend(backend: str) -> None:
     if backend in BACKEND_LIBRARIES:
         lib = BACKEND_LIBRARIES[backend]
         pytest.importorskip(lib, reason=f"backend {backend!r} needs the {lib} package")
-    from pfemkit import registry
+    from pfemkit.plugin import registry
     from pfemkit.errors import SceneError
 
     try:

@@ -5,9 +5,9 @@ import pytest
 import triangle
 from pydantic import ValidationError
 
-from pfemkit.boundary import default_fixed_dofs
-from pfemkit.geometry import seed_slope
-from pfemkit.mesh import quadratic_mesh, triangulate_polygon
+from pfemkit.fem.boundary import default_fixed_dofs
+from pfemkit.fem.geometry import seed_slope
+from pfemkit.fem.mesh import quadratic_mesh, triangulate_polygon
 from pfemkit_plugins.mapper.element_mapper import ElementMapper, locate
 from pfemkit_plugins.remesher.alpha_shape import (
     AlphaShapeRemesher,

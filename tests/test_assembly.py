@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from pfemkit.assembly import assemble
-from pfemkit.elasticity import compliance
-from pfemkit.fields import strain_at_stress_nodes
-from pfemkit.mesh import triangulate_polygon
+from pfemkit.fem.assembly import assemble
+from pfemkit.fem.elasticity import compliance
+from pfemkit.fem.fields import strain_at_stress_nodes
+from pfemkit.fem.mesh import triangulate_polygon
 
 POLYGON = np.array([[0, 0], [6, 0], [6, 2], [4, 2], [1.5, 4], [0, 4]], dtype=float)
 RHO, G = 1800.0, 9.81
@@ -117,7 +117,7 @@ def test_mass_and_gravity_totals(mesh):
 
 def test_consistent_mass_of_one_element():
     """The P2 consistent mass of a triangle: (A/180) [[6, -1, -1, 0, -4, 0], ...] (standard table)."""
-    from pfemkit.mesh import quadratic_mesh
+    from pfemkit.fem.mesh import quadratic_mesh
 
     m = quadratic_mesh(np.array([[0.0, 0.0], [2.0, 0.0], [0.5, 1.5]]), np.array([[0, 1, 2]]))
     ops = assemble(m, compliance(1e7, 0.3, 3), 1.0, 0.0)

@@ -5,11 +5,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfemkit import checkpoint, dynamics
-from pfemkit.cli import main
+from pfemkit.engine import checkpoint, dynamics
+from pfemkit.app.cli import main
 from pfemkit.errors import SceneError
-from pfemkit.history import read as read_history
-from pfemkit.scene import load_scene
+from pfemkit.app.history import read as read_history
+from pfemkit.app.scene import load_scene
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 # weakened so that the body moves, remeshing every step: the checkpoint must carry the mesh

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import REPO
 
-from pfemkit.cli import main
+from pfemkit.app.cli import main
 
 CASE2 = str(REPO / "examples" / "case2.toml")
 COARSE = ["--set", "mesh.max_area=1.0", "--set", "material.psi=30.0"]

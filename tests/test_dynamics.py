@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from pfemkit import dynamics
+from pfemkit.engine import dynamics
 from pfemkit.errors import SceneError
-from pfemkit.scene import load_scene
-from pfemkit.state import mean_displacement, mean_velocity
+from pfemkit.app.scene import load_scene
+from pfemkit.engine.state import mean_displacement, mean_velocity
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]
@@ -68,8 +68,8 @@ def test_weakened_slope_accelerates_kinematics_consistent():
 
 def test_second_order_area_change_is_the_exact_area_change_beyond_the_trace():
     """A(x + Δu) − A(x) = Σ A_e tr ∇Δu_e + Σ A_e det ∇Δu_e for straight-sided triangles, exactly."""
-    from pfemkit.element import geometry
-    from pfemkit.mesh import triangulate_polygon
+    from pfemkit.fem.element import geometry
+    from pfemkit.fem.mesh import triangulate_polygon
 
     mesh = triangulate_polygon(np.array([[0, 0], [4, 0], [4, 1], [0, 3]], float), max_area=0.5)
     rng = np.random.default_rng(3)
@@ -140,7 +140,7 @@ def test_missing_time_section_is_a_scene_error():
 
 
 def test_compact_drops_unused_nodes_keeping_corners_first():
-    from pfemkit.mesh import quadratic_mesh
+    from pfemkit.fem.mesh import quadratic_mesh
 
     pts = np.array([[0, 0], [1, 0], [0, 1], [5, 5], [1, 1]], float)  # point 3 is in no triangle
     mesh = quadratic_mesh(pts, np.array([[0, 1, 2], [1, 4, 2]]))
@@ -208,7 +208,7 @@ def test_a_body_at_rest_is_not_remeshed_until_it_has_moved():
 
 
 def test_a_checkpoint_without_a_newer_field_reads_with_its_default(tmp_path):
-    from pfemkit import checkpoint
+    from pfemkit.engine import checkpoint
 
     loop, s0, _, steps = run_all(["reduction.rfc=1", "reduction.rff=1", "time.t_end=0.5"])
     checkpoint.write(tmp_path, steps[-1][0], {"name": "t"}, [])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pfemkit.element import (
+from pfemkit.fem.element import (
     QUAD2_POINTS,
     QUAD2_WEIGHTS,
     QUAD4_POINTS,

@@ -21,9 +21,9 @@ def _run(args, cwd):
 
 def test_every_module_imports_from_the_installed_package(tmp_path):
     names = [m.name for m in pkgutil.walk_packages([str(REPO / "pfemkit")], prefix="pfemkit.")]
-    names += [m.name for m in pkgutil.walk_packages([str(REPO / "plugins")], prefix="pfemkit_plugins.")]
+    names += [m.name for m in pkgutil.walk_packages([str(REPO / "pfemkit_plugins")], prefix="pfemkit_plugins.")]
     names = [n for n in names if not n.endswith("__main__")]  # importing it runs the command line
-    assert "pfemkit.commands.run" in names and "pfemkit_plugins.solver.clarabel_backend" in names
+    assert "pfemkit.app.commands.run" in names and "pfemkit_plugins.conic.clarabel_backend" in names
     code = "import importlib, sys\nfor n in sys.argv[1:]:\n    importlib.import_module(n)\nprint('ok')"
     res = _run(["-c", code, *names], tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]

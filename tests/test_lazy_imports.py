@@ -18,8 +18,8 @@ UNUSED_PLUGINS = ["pfemkit_plugins.remesher.alpha_shape", "pfemkit_plugins.mappe
 
 SCRIPT = """
 import json, sys
-from pfemkit.scene import load_scene
-from pfemkit.model import build_model
+from pfemkit.app.scene import load_scene
+from pfemkit.engine.model import build_model
 model = build_model(load_scene("examples/case2.toml", ["mesh.max_area=2.0", 'solver.backend="{backend}"']))
 result = model.backend.solve(model.increment(1.0, 1.0))
 print(json.dumps({{"status": result.status, "loaded": [m for m in {modules!r} if m in sys.modules]}}))
@@ -36,15 +36,15 @@ def loaded_after_solve(backend: str, modules: list[str]) -> list[str]:
 
 
 def test_clarabel_loads_no_other_solver_or_plugin():
-    modules = ["cvxpy", "osqp", "pfemkit_plugins.solver.cvxpy_backend", "pfemkit_plugins.solver.osqp_backend",
+    modules = ["cvxpy", "osqp", "pfemkit_plugins.conic.cvxpy_backend", "pfemkit_plugins.conic.osqp_backend",
                *UNUSED_PLUGINS]
     assert loaded_after_solve("clarabel", modules) == []
 
 
 def test_newton_loads_no_conic_solver():
-    if importlib.util.find_spec("pfemkit_plugins.solver.newton") is None:
-        pytest.skip("plugins/solver/newton.py does not exist yet")
-    modules = ["clarabel", "cvxpy", "osqp", "pfemkit_plugins.solver.clarabel_backend", *UNUSED_PLUGINS]
+    if importlib.util.find_spec("pfemkit_plugins.newton.backend") is None:
+        pytest.skip("pfemkit_plugins/newton/backend.py does not exist yet")
+    modules = ["clarabel", "cvxpy", "osqp", "pfemkit_plugins.conic.clarabel_backend", *UNUSED_PLUGINS]
     assert loaded_after_solve("newton", modules) == []
 
 
@@ -52,7 +52,7 @@ def test_cvxpy_loads_no_other_backend():
     pytest.importorskip("cvxpy")
     # not "osqp" itself: `import cvxpy` imports every installed solver package (cvxpy's
     # defines.INSTALLED_SOLVERS is computed at import), osqp and scs included
-    modules = ["pfemkit_plugins.solver.osqp_backend", "pfemkit_plugins.solver.clarabel_backend", *UNUSED_PLUGINS]
+    modules = ["pfemkit_plugins.conic.osqp_backend", "pfemkit_plugins.conic.clarabel_backend", *UNUSED_PLUGINS]
     assert loaded_after_solve("cvxpy", modules) == []
 
 
@@ -60,7 +60,7 @@ def test_kernel_imports_no_solver_library():
     """Every kernel module (commands included) imports without clarabel, cvxpy or osqp."""
     code = """
 import importlib, json, pkgutil, sys
-import pfemkit, pfemkit.commands
+import pfemkit, pfemkit.app.commands
 names = [m.name for m in pkgutil.walk_packages(pfemkit.__path__, "pfemkit.") if not m.name.endswith("__main__")]
 for name in names:
     importlib.import_module(name)

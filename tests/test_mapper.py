@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from pfemkit.boundary import default_fixed_dofs
-from pfemkit.geometry import seed_slope
-from pfemkit.mesh import Mesh, quadratic_mesh, triangulate_polygon
+from pfemkit.fem.boundary import default_fixed_dofs
+from pfemkit.fem.geometry import seed_slope
+from pfemkit.fem.mesh import Mesh, quadratic_mesh, triangulate_polygon
 from pfemkit_plugins.mapper import element_mapper
 from pfemkit_plugins.mapper.element_mapper import ElementMapper, barycentric, locate
 from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from pfemkit.cli import main
-from pfemkit.misfit import misfit_index
+from pfemkit.app.cli import main
+from pfemkit.app.misfit import misfit_index
 
 FLAT = np.array([[0.0, 10.0], [10.0, 10.0]])
 # a triangular bump on the flat ground: base 4 m (x 2..6), height 2 m -> area 4 m²

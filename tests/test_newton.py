@@ -9,9 +9,9 @@ import pytest
 
 from conftest import model_from
 from pfemkit.errors import NumericalFailure
-from pfemkit.model import build_model
-from pfemkit.scene import load_scene
-from pfemkit.strength_reduction import factor_of_safety
+from pfemkit.engine.model import build_model
+from pfemkit.app.scene import load_scene
+from pfemkit.engine.strength_reduction import factor_of_safety
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]
@@ -133,7 +133,7 @@ def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeyp
     whose residual grows tenfold stop after 4 iterations, so the homotopy halves sooner: fewer
     iterations and the same σ and Δu (to 1e-9 of their maxima, far inside Newton's tolerance: the
     last substeps start from iterates that differ by round-off)."""
-    import pfemkit_plugins.solver.newton as newton
+    import pfemkit_plugins.newton.backend as newton
 
     m, inc = first_weakened_step(["solver.max_iter=20"])
 
@@ -196,7 +196,7 @@ def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
 def test_auto_starts_on_the_substitute_path_after_needing_it(monkeypatch):
     """'auto' remembers that the last increment needed the substitute path and starts the next
     there (same answer), until one settles in EASY_PASSES passes; then direct first again."""
-    import pfemkit_plugins.solver.newton as newton
+    import pfemkit_plugins.newton.backend as newton
 
     m, inc = first_weakened_step(["solver.dynamic_max_iter=5"])
     first = m.backend.solve(inc)

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pfemkit.contracts import IncrementResult, Stability
-from pfemkit_plugins.solver.nonassociated import PLAIN_RELAXATION, iteration_stability, solve_nonassociated
+from pfemkit.plugin.contracts import IncrementResult, Stability
+from pfemkit.engine.nonassociated import PLAIN_RELAXATION, iteration_stability, solve_nonassociated
 
 C = np.array([[2.0, -1.0, 0.5], [1.0, 3.0, -0.25]])  # the fixed point of the maps below is C / 2
 
@@ -115,7 +115,7 @@ def test_stable_checks_report_the_substitute_load_multiplier_as_margin():
 def test_inexact_passes_ask_for_the_accuracy_the_last_change_needs():
     """Each pass gets gap = min(LOOSE_GAP, 0.1·change²) of the pass before (the first: LOOSE_GAP),
     so the loose tolerance of early passes cannot stop an iteration that has not converged."""
-    from pfemkit_plugins.solver.nonassociated import LOOSE_GAP, pass_gap
+    from pfemkit.engine.nonassociated import LOOSE_GAP, pass_gap
 
     gaps = []
 
@@ -143,7 +143,7 @@ def test_a_loose_pass_is_not_taken_as_converged():
     default tol = 2e-3 the first pass's stress error estimate is within tol, but a dynamic step whose
     loose first pass meets tol is at rest, where its Δu is the velocity the stop test reads: one more
     pass at the backend's own tolerance (gap None) is the answer. A static problem keeps the first."""
-    from pfemkit_plugins.solver.nonassociated import LOOSE_GAP, pass_gap
+    from pfemkit.engine.nonassociated import LOOSE_GAP, pass_gap
 
     gaps = []
 
@@ -181,7 +181,7 @@ def floor_map(amplitude):
 
 
 def test_a_stalled_static_iteration_is_judged_by_the_substitute_load_multiplier():
-    from pfemkit_plugins.solver.nonassociated import STALL_CEILING, STALL_MIN_PASSES
+    from pfemkit.engine.nonassociated import STALL_CEILING, STALL_MIN_PASSES
 
     tol = 1e-3
     solve, calls = floor_map(amplitude=2e-3)  # a floor between tol and STALL_CEILING·tol

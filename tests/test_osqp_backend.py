@@ -9,12 +9,12 @@ import pytest
 
 pytest.importorskip("osqp")
 
-from pfemkit.contracts import Cone  # noqa: E402
+from pfemkit.plugin.contracts import Cone  # noqa: E402
 from pfemkit.errors import SceneError  # noqa: E402
-from pfemkit.model import build_model  # noqa: E402
-from pfemkit.scene import load_scene  # noqa: E402
-from pfemkit.strength_reduction import factor_of_safety  # noqa: E402
-from pfemkit_plugins.solver.polygonal_cone import polygon_rows  # noqa: E402
+from pfemkit.engine.model import build_model  # noqa: E402
+from pfemkit.app.scene import load_scene  # noqa: E402
+from pfemkit.engine.strength_reduction import factor_of_safety  # noqa: E402
+from pfemkit_plugins.conic.polygonal_cone import polygon_rows  # noqa: E402
 
 ASSOCIATED = ["material.psi=30"]  # case 2 has phi = 30
 
@@ -102,8 +102,8 @@ def test_statuses(pair):
 
 def test_limit_lp_matches_polygon_optimum():
     cp = pytest.importorskip("cvxpy")
-    from pfemkit_plugins.solver import conic_program
-    from pfemkit_plugins.solver.osqp_backend import QP
+    from pfemkit_plugins.conic import conic_program
+    from pfemkit_plugins.conic.osqp_backend import QP
 
     ref, qp = model("clarabel", ASSOCIATED), model("osqp", ASSOCIATED)
     rf = 1.9

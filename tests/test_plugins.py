@@ -8,11 +8,11 @@ import types
 import pytest
 
 from conftest import REPO, last_json, run_pfemkit
-from pfemkit import registry
-from pfemkit.contracts import MaterialLaw, PluginSettings, SolverBackend
+from pfemkit.plugin import registry
+from pfemkit.plugin.contracts import MaterialLaw, PluginSettings, SolverBackend
 from pfemkit.errors import SceneError
-from pfemkit.hookspecs import hookimpl
-from pfemkit.scene import LoadedScene, resolve, validate_data
+from pfemkit.plugin.hookspecs import hookimpl
+from pfemkit.app.scene import LoadedScene, resolve, validate_data
 
 BUILT_IN = {
     "material": {"mohr-coulomb", "drucker-prager"},
@@ -43,26 +43,26 @@ def python_modules_after(code: str) -> set[str]:
 
 
 def test_loading_one_material_imports_only_its_module():
-    mods = python_modules_after("from pfemkit import registry\nregistry.load('material', 'mohr-coulomb')")
+    mods = python_modules_after("from pfemkit.plugin import registry\nregistry.load('material', 'mohr-coulomb')")
     assert "pfemkit_plugins.material.mohr_coulomb" in mods
     assert "pfemkit_plugins.material.drucker_prager" not in mods
-    assert not any(m.startswith("pfemkit_plugins.solver") for m in mods)
+    assert not any(m.startswith(("pfemkit_plugins.conic", "pfemkit_plugins.newton")) for m in mods)
 
 
 def test_static_fos_imports_no_remesher_mapper_or_other_backend():
     code = (
-        "from pfemkit import cli\n"
+        "from pfemkit.app import cli\n"
         "assert cli.main(['fos', 'examples/case2.toml', '--no-files', '--json',"
         " '--set', 'mesh.max_area=4.0', '--set', 'strength_reduction.tolerance=0.05']) == 0\n"
     )
     mods = python_modules_after(code)
     assert "pfemkit_plugins.material.mohr_coulomb" in mods
-    assert "pfemkit_plugins.solver.clarabel_backend" in mods
+    assert "pfemkit_plugins.conic.clarabel_backend" in mods
     for kind in ("remesher", "mapper", "weakening"):
         assert not any(m.startswith(f"pfemkit_plugins.{kind}.") for m in mods), (kind, mods)
     assert "pfemkit_plugins.material.drucker_prager" not in mods
-    assert not {"pfemkit_plugins.solver.cvxpy_backend", "pfemkit_plugins.solver.osqp_backend",
-                "pfemkit_plugins.solver.newton"} & mods
+    assert not {"pfemkit_plugins.conic.cvxpy_backend", "pfemkit_plugins.conic.osqp_backend",
+                "pfemkit_plugins.newton.backend"} & mods
 
 
 def test_unknown_name_lists_what_is_installed():
@@ -156,7 +156,7 @@ def _chunk(doc: str, heading: str, level: str) -> str:
 
 
 def _check_rows(chunk: str, model, where: str):
-    from pfemkit.scene import _constraint_text
+    from pfemkit.app.scene import _constraint_text
 
     for key in model.model_fields:
         row = next((line for line in chunk.splitlines() if line.startswith(f"| `{key}` |")), None)
@@ -169,7 +169,7 @@ def _check_rows(chunk: str, model, where: str):
 def test_scene_guide_documents_every_key_with_its_range():
     from pydantic import BaseModel
 
-    from pfemkit.scene import PLUGIN_SECTIONS, Scene
+    from pfemkit.app.scene import PLUGIN_SECTIONS, Scene
 
     doc = (REPO / "docs" / "scenes.md").read_text()
     for section, info in Scene.model_fields.items():

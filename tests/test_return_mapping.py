@@ -4,11 +4,11 @@ and the element-coupled return of the T6/3 element."""
 import numpy as np
 import pytest
 
-from pfemkit.assembly import LINEAR_MASS
-from pfemkit.elasticity import compliance
+from pfemkit.fem.assembly import LINEAR_MASS
+from pfemkit.fem.elasticity import compliance
 from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
 from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
-from pfemkit_plugins.solver.return_mapping import return_map
+from pfemkit_plugins.newton.return_mapping import return_map
 
 C, PHI, E, NU = 1.0e4, 30.0, 3.0e7, 0.3
 
@@ -208,7 +208,7 @@ def test_multiplier_sensitivity_matches_finite_differences(name, psi):
 
 def test_prepared_return_equals_the_plain_one():
     law, trial, args = _element_problem("mohr-coulomb", 0.0, seed=3)
-    from pfemkit_plugins.solver.return_mapping import prepare
+    from pfemkit_plugins.newton.return_mapping import prepare
 
     plain = return_map(trial, *args, S=C, apex_flow=True)
     prepared = return_map(trial, *args, S=C, apex_flow=True, prepared=prepare(*args, S=C, apex_flow=True))
@@ -218,7 +218,7 @@ def test_prepared_return_equals_the_plain_one():
 
 def _substitute_problem(name, seed):
     """ψ = 0 law, its associated substitute at random frozen stresses (element groups), trials."""
-    from pfemkit_plugins.solver.newton import substitute_cones
+    from pfemkit_plugins.newton.backend import substitute_cones
 
     law, trial, args = _element_problem(name, 0.0, seed=seed)
     m, _, ns = trial.shape

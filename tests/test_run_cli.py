@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from pfemkit.cli import main
-from pfemkit.history import COLUMNS
-from pfemkit.history import read as read_history
+from pfemkit.app.cli import main
+from pfemkit.app.history import COLUMNS
+from pfemkit.app.history import read as read_history
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 CONTRACT_KEYS = {"steps", "t", "stopped", "max_displacement", "mean_displacement", "n_triangles", "wall_s",

@@ -5,7 +5,7 @@ import tomllib
 import pytest
 
 from conftest import REPO, run_pfemkit, write_scene
-from pfemkit import cli
+from pfemkit.app import cli
 
 CASE2 = tomllib.loads((REPO / "examples" / "case2.toml").read_text())
 

@@ -32,12 +32,12 @@ import pytest
 from conftest import REPO, model_from, ngon_bound
 from conftest import require_backend as require
 
-from pfemkit.commands.compare import loaded_for_backend, scene_data
+from pfemkit.app.commands.compare import loaded_for_backend, scene_data
 from pfemkit.errors import NumericalFailure
-from pfemkit.mesh import quadratic_mesh
-from pfemkit.model import build_model
-from pfemkit.scene import LoadedScene, resolve, validate_data
-from pfemkit.strength_reduction import factor_of_safety
+from pfemkit.fem.mesh import quadratic_mesh
+from pfemkit.engine.model import build_model
+from pfemkit.app.scene import LoadedScene, resolve, validate_data
+from pfemkit.engine.strength_reduction import factor_of_safety
 
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]
 RHO, G, H = 2000.0, 9.81, 10.0

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfemkit.cli import main
+from pfemkit.app.cli import main
 from pfemkit.errors import SceneError
-from pfemkit.sweep import parse_grid, sweep
+from pfemkit.app.sweep import parse_grid, sweep
 
 CASE2 = str(Path(__file__).resolve().parents[1] / "examples" / "case2.toml")
 # a very coarse Case 2 and a wide FOS bracket: a point is a few coarse solves
@@ -47,9 +47,9 @@ def serial(tmp_path_factory):
 
 
 def test_serial_points_are_the_fos_of_each_scene(serial):
-    from pfemkit.model import build_model
-    from pfemkit.scene import load_scene
-    from pfemkit.strength_reduction import factor_of_safety
+    from pfemkit.engine.model import build_model
+    from pfemkit.app.scene import load_scene
+    from pfemkit.engine.strength_reduction import factor_of_safety
 
     model = build_model(load_scene(CASE2, COARSE + ["material.c=4e3", "material.phi=30"]))
     assert float(serial[(4e3, 30.0)]["fos"]) == factor_of_safety(model).fos
@@ -142,9 +142,9 @@ def test_run_sweep_rows_carry_the_misfit_index(tmp_path):
     # at full strength the slope stands: tiny motion, the numerical change misses the observed strip
     assert float(rows["1.0"]["mi"]) > 0.95
     # the row's MI is that of the point's final profile against the scene's profiles
-    from pfemkit.geometry import seed_slope
-    from pfemkit.misfit import misfit_index
-    from pfemkit.profiles import polygon_top, read_profile
+    from pfemkit.fem.geometry import seed_slope
+    from pfemkit.app.misfit import misfit_index
+    from pfemkit.app.profiles import polygon_top, read_profile
 
     r = rows["2.5"]
     final = read_profile(tmp_path / "sw" / "points" / r["point"] / "final_profile.csv")

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from pfemkit.model import build_model
-from pfemkit.scene import load_scene
-from pfemkit_plugins.solver.tangent_assembly import TangentAssembler, element_blocks
+from pfemkit.engine.model import build_model
+from pfemkit.app.scene import load_scene
+from pfemkit_plugins.newton.tangent_assembly import TangentAssembler, element_blocks
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pfemkit.errors import SceneError
-from pfemkit.scene import load_scene
+from pfemkit.app.scene import load_scene
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CASE2 = EXAMPLES / "case2.toml"

@@ -19,8 +19,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from pfemkit.profiles import plot_profiles, read_profile, scene_profiles  # noqa: E402
-from pfemkit.scene import load_scene  # noqa: E402
+from pfemkit.app.profiles import plot_profiles, read_profile, scene_profiles  # noqa: E402
+from pfemkit.app.scene import load_scene  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 

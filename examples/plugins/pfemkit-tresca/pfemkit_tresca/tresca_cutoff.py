@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from pfemkit.contracts import Cone, MaterialLaw, PluginSettings
-from pfemkit.hookspecs import hookimpl
+from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings
+from pfemkit.plugin.hookspecs import hookimpl
 
 # s = h − G σ with σ = (σx, σy, τxy): rows 1 and 2 give (σx − σy, 2τxy) in both cones.
 _G_TRESCA = np.array([[0.0, 0.0, 0.0], [-1.0, 1.0, 0.0], [0.0, 0.0, -2.0]])

@@ -1,0 +1,395 @@
+"""The PFEM time loop: gravity balance, then implicit dynamic steps until the slide stops.
+
+One step (seed Fig. 1, formulation notes §1 and §5), from a complete `RunState`:
+
+1. assemble the operators on the current mesh, boundary conditions from the bounds of
+   the *initial* mesh (the lateral walls and the base stay where they were);
+2. reduction factors from the weakening law at the end of the step, t + Δt (backward
+   Euler evaluates the material there), and the PEEQ reached so far;
+3. solve the dynamic increment (backward Euler with inertia) for σ and Δu, v = Δu/Δt;
+4. PEEQ += equivalent plastic strain of ε(Δu) − D⁻¹Δσ at the stress nodes;
+5. move the particles (corner nodes) by Δu (updated Lagrangian), stopping those that would
+   cross a side wall or the base on it (`contained`), and put the mid-side nodes
+   halfway between them: the element is straight-sided (assembly and mapping use only the
+   corners), so a mid-side node moved by its own Δu would only misplace it; the P2
+   displacement and velocity at every node, mid-side ones included, are kept and mapped;
+6. every `remesh.every` steps: remesh the particles, map velocity and displacement (P2
+   nodal fields) and stress and PEEQ (stress-node fields), drop nodes left without an
+   element (detached particles), and return mapped stresses that left the yield set
+   onto it with the material's `project` at the factors of the new state.
+
+The run stops when the mean speed of the moving particles falls below
+`time.stop_velocity` (after at least one step, and not before the weakening law's
+`changes_until()`, e.g. the end of a ramp) or when t reaches `time.t_end`.
+Nothing here is random and nothing outside the `RunState` carries over between steps,
+so a run resumed from a checkpoint repeats the uninterrupted one exactly. Outputs
+observe the loop through the (state, record) pairs that `run` yields.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Callable, Iterator
+
+import numpy as np
+
+from pfemkit.fem.assembly import assemble
+from pfemkit.fem.boundary import default_fixed_dofs
+from pfemkit.plugin.contracts import IncrementResult, Mapper, Remesher
+from pfemkit.fem.element import EDGES, geometry
+from pfemkit.errors import NumericalFailure, SceneError
+from pfemkit.fem.fields import equivalent_strain, plastic_strain
+from pfemkit.fem.mesh import Mesh
+from pfemkit.engine.model import Model, build_model
+from pfemkit.app.scene import LoadedScene
+from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+
+# A mapped stress counts as outside the yield set when its violation exceeds both this
+# (relative to the stress scale) and the largest violation of the solver's own answer in
+# that step: the conic solver's stresses sit on the surface to about 1e-8, but a
+# non-associated answer (Krabbenhoft's frozen-stress cone) misses the true yield surface
+# by up to its iteration tolerance and more near the apex. Interpolating inside an old
+# element cannot exceed the old nodes' largest violation (the yield function is convex),
+# so what is corrected is what mapping created: extrapolation and changed factors.
+PROJECT_TOL = 1e-6
+
+
+@dataclass
+class Loop:
+    """What the steps of one run share: the scene's plugins and settings (no state)."""
+
+    loaded: LoadedScene
+    model: Model  # law, backend and compliance; its mesh is replaced at every step
+    factors: Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    remesher: Remesher | None
+    mapper: Mapper | None
+    weakening_name: str
+    hold_until: float = 0.0  # s: the weakening law still changes the factors before this time
+
+    @property
+    def scene(self):
+        return self.loaded.scene
+
+    @property
+    def time(self):
+        return self.scene.time
+
+    @property
+    def element_size(self) -> float:
+        """The remesher's element size: the scene's maximum triangle area (m²), kept at every remesh."""
+        return self.scene.mesh.max_area
+
+
+def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
+    """factors(t, peeq) -> (rfc, rff) per stress node from the `[weakening]` plugin, its name,
+    and the time until which its factors change (no velocity stop before it)."""
+    red = loaded.scene.reduction
+    name = loaded.scene.weakening.law
+    plugin = loaded.plugin("weakening").instance()  # invalid keys are scene errors, "sudden" included
+    if hasattr(plugin, "bind"):
+        plugin.bind(law)
+
+    def factors(t: float, peeq: np.ndarray):
+        n = peeq.shape[0]
+        rfc, rff = plugin.factors(t, peeq, red.rfc, red.rff)
+        return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
+                np.broadcast_to(np.asarray(rff, float), (n,)).copy())
+
+    hold = float(plugin.changes_until()) if hasattr(plugin, "changes_until") else 0.0
+    return factors, name, hold
+
+
+def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
+    if loaded.scene.time is None:
+        raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time",
+                         file=loaded.file)
+    model = build_model(loaded, mesh)
+    factors, wname, hold = weakening(loaded, model.law)
+    remesher = mapper = None
+    if loaded.scene.remesh.enabled:
+        try:
+            remesher = loaded.plugin("remesher").instance()
+            mapper = loaded.plugin("mapper").instance()
+        except SceneError as exc:
+            exc.message += " (set remesh.enabled=false to run without remeshing)"
+            raise
+    return Loop(loaded, model, factors, remesher, mapper, wname, hold)
+
+
+def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
+    return default_fixed_dofs(mesh, x_bounds=(float(bounds[0]), float(bounds[1])), y_min=float(bounds[2]))
+
+
+def operators(loop: Loop, mesh: Mesh, step: int):
+    m = loop.scene.material
+    try:
+        return assemble(mesh, loop.model.compliance, m.rho, loop.scene.gravity.g)
+    except ValueError as exc:
+        hint = "" if loop.remesher is not None else " (remeshing is off: enable it or use a smaller time.dt)"
+        raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
+
+
+def _checked(res: IncrementResult, what: str) -> IncrementResult:
+    if res.sigma is None or res.du is None or not (np.all(np.isfinite(res.sigma)) and np.all(np.isfinite(res.du))):
+        detail = res.info.get("detail", res.status)
+        raise NumericalFailure(f"{what}: the solver returned no usable answer ({detail})")
+    return res
+
+
+def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
+    """Step 0: the static stresses under gravity at the unreduced strength, from zero stress."""
+    model = loop.model
+    t0 = time.perf_counter()
+    res = model.backend.solve(model.increment(1.0, 1.0))
+    solve_s = time.perf_counter() - t0
+    if res.status != "solved" and res.sigma is None:
+        raise NumericalFailure("gravity balance: the static problem at the unreduced strength (rfc = rff = 1) "
+                               f"has no solution ({res.info.get('detail', res.status)}): the slope does not stand "
+                               "under its own weight, so there is no initial state to weaken")
+    res = _checked(res, "gravity balance")
+    mesh = model.mesh
+    n = mesh.n_nodes
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    state = RunState(
+        mesh=mesh,
+        sigma=res.sigma,
+        velocity=np.zeros((n, 2)),
+        displacement=np.zeros((n, 2)),
+        peeq=np.zeros(model.n_stress_nodes),
+        t=0.0,
+        step=0,
+        initial_polygon=np.asarray(loop.scene.geometry.vertices(), dtype=float),
+        bounds=np.array([x.min(), x.max(), y.min()]),
+        area_initial=mesh.area(),
+        stress_scale=float(model.stress_scale),
+        unconverged=int(res.status != "solved"),
+        remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
+    )
+    record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
+    f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
+    record["yield_violation"] = max(float(np.max(f)), 0.0) / state.stress_scale
+    record["substeps"] = 0  # not a step
+    record["wall_s"] = time.perf_counter() - t0
+    return state, record
+
+
+def _record(state: RunState, res: IncrementResult, times: dict, detached: int, projected: int) -> dict:
+    return {
+        "t": state.t,
+        "step": state.step,
+        "mean_velocity": mean_velocity(state),
+        "D": mean_displacement(state),
+        "max_displacement": max_displacement(state),
+        "area": state.mesh.area(),
+        "solver_iterations": int(res.iterations),
+        "nonassociated_iterations": int(res.info.get("nonassociated_iterations", 0)),
+        "converged": res.status == "solved",
+        "assembly_s": times.get("assembly_s", 0.0),
+        "solve_s": times.get("solve_s", 0.0),
+        "remesh_s": times.get("remesh_s", 0.0),
+        "map_s": times.get("map_s", 0.0),
+        "n_triangles": state.mesh.n_triangles,
+        "detached": detached,
+        "projected": projected,
+        # particles below the fixed base: only possible when a remesh removed the elements on it
+        "below_base": int(np.count_nonzero(state.particles[:, 1] < state.bounds[2] - 1e-9 * max(
+            float(np.ptp(state.initial_polygon[:, 0])), 1.0))),
+    }
+
+
+def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:
+    """The mesh with its corners at `corners` (n_corners, 2) and mid-side nodes halfway between them."""
+    nodes = mesh.nodes.copy()
+    nodes[: mesh.n_corners] = corners
+    t = mesh.triangles
+    for k, (i, j) in enumerate(EDGES):
+        nodes[t[:, 3 + k]] = 0.5 * (corners[t[:, i]] + corners[t[:, j]])
+    return Mesh(nodes=nodes, triangles=t, n_corners=mesh.n_corners)
+
+
+def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Particles kept inside the walls and above the base of the initial mesh, (xmin, xmax, ymin):
+    the sides carry no horizontal displacement at any height, so a slide that reaches one piles
+    up against it instead of flowing past the end of the section and falling below the base
+    (Case 2 at RFC = RFF = 3: particles at x = 20.4 m fell to y = −0.4 m and the run blew up).
+    Returns the points and the (n, 2) mask of the components a wall or the base stopped."""
+    lo = np.array([bounds[0], bounds[2]])
+    hi = np.array([bounds[1], np.inf])
+    kept = np.clip(points, lo, hi)
+    return kept, kept != points
+
+
+def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
+    """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
+    used = np.zeros(mesh.n_nodes, dtype=bool)
+    used[mesh.triangles.ravel()] = True
+    if used.all():
+        return mesh, np.arange(mesh.n_nodes)
+    keep = np.flatnonzero(used)  # ascending: corners stay first
+    new_index = np.full(mesh.n_nodes, -1, dtype=np.int64)
+    new_index[keep] = np.arange(keep.size)
+    n_corners = int(np.count_nonzero(used[: mesh.n_corners]))
+    return Mesh(nodes=mesh.nodes[keep], triangles=new_index[mesh.triangles], n_corners=n_corners), keep
+
+
+def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, tolerance: float):
+    """New mesh of the particles with the fields mapped onto it; returns (mesh, fields, detached, projected, times)."""
+    t0 = time.perf_counter()
+    result = loop.remesher.remesh(mesh.nodes[: mesh.n_corners], mesh, loop.element_size, fixed)
+    new = result.mesh
+    t1 = time.perf_counter()
+    mp = loop.mapper
+    velocity = mp.map_nodal(mesh, new, fields["velocity"])
+    displacement = mp.map_nodal(mesh, new, fields["displacement"])
+    k = mesh.n_corners
+    if new.n_corners >= k and np.array_equal(new.nodes[:k], mesh.nodes[:k]):
+        # the particles are the old corners: they carry their own values, not interpolated ones
+        velocity[:k] = fields["velocity"][:k]
+        displacement[:k] = fields["displacement"][:k]
+    sigma = mp.map_stress_nodes(mesh, new, fields["sigma"])
+    # linear extrapolation can undershoot; an accumulated plastic strain is never negative
+    peeq = np.maximum(mp.map_stress_nodes(mesh, new, fields["peeq"]), 0.0)
+    new, keep = compact(new)
+    velocity, displacement = velocity[keep], displacement[keep]
+    law = loop.model.law
+    rfc, rff = loop.factors(t, peeq)
+    outside = law.yield_function(sigma, rfc, rff) > tolerance
+    if np.any(outside):
+        sigma = sigma.copy()
+        sigma[outside] = law.project(sigma[outside], rfc[outside], rff[outside])
+    t2 = time.perf_counter()
+    out = {"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq}
+    return new, out, int(len(result.detached)), int(np.count_nonzero(outside)), {"remesh_s": t1 - t0, "map_s": t2 - t1}
+
+
+def second_order_area_change(mesh: Mesh, du_corners: np.ndarray) -> float:
+    """Σ_e A_e det ∇Δu_e of the straight-sided update (Δu linear between the corners, m²).
+
+    A triangle moved by x + Δu has the area A·det(I + ∇Δu) = A (1 + tr ∇Δu + det ∇Δu): the
+    trace is the volumetric strain the solution carries, the determinant is what the finite
+    update adds beyond it. It vanishes as Δt², so it measures the time-discretization error of
+    the move; it was four fifths of the area lost by Case 2 at RFC = 8 (docs/benchmarks-dynamic.md).
+    """
+    t = mesh.corner_triangles
+    area, grad = geometry(mesh.nodes[t])  # grad[e, k, j] = dL_k/dx_j
+    G = np.einsum("mki,mkj->mij", du_corners[t], grad)  # (∇Δu)_ij
+    return float(np.sum(area * (G[:, 0, 0] * G[:, 1, 1] - G[:, 0, 1] * G[:, 1, 0])))
+
+
+def remesh_due(loop: Loop, s: RunState, corners: np.ndarray) -> bool:
+    """Whether a scheduled remesh is needed: some particle moved more than `remesh.min_motion` of the
+    element size since the last remesh (always, when that position is unknown or the mesh changed)."""
+    frac = loop.scene.remesh.min_motion
+    if frac <= 0 or s.remeshed_at.shape != corners.shape:
+        return True
+    moved = float(np.max(np.linalg.norm(corners - s.remeshed_at, axis=1))) if corners.size else 0.0
+    return moved > frac * np.sqrt(loop.element_size)
+
+
+_SUMMED = ("solver_iterations", "nonassociated_iterations", "assembly_s", "solve_s", "remesh_s", "map_s",
+           "detached", "projected", "substeps")
+
+
+def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
+    """One dynamic step of `time.dt` from a complete state to the next one (the input is not modified).
+
+    A step whose second-order area change (`second_order_area_change`) exceeds
+    `time.split_area_change` of the domain is redone as two half steps (recursively, at most
+    `time.max_splits` halvings); the record then sums the work of every attempt, the rejected
+    ones included, and `substeps` says how many steps made it.
+    """
+    tw = time.perf_counter()
+    new, record = _advance(loop, s, loop.time.dt, 0)
+    record["wall_s"] = time.perf_counter() - tw
+    return new, record
+
+
+def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, dict]:
+    tw = time.perf_counter()
+    step = s.step + 1
+    ops = operators(loop, s.mesh, step)
+    fixed = fixed_dofs(s.mesh, s.bounds)
+    times = {"assembly_s": time.perf_counter() - tw}
+    t_new = s.t + dt
+    rfc, rff = loop.factors(t_new, s.peeq)
+    model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale)
+    t0 = time.perf_counter()
+    res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel()))
+    times["solve_s"] = time.perf_counter() - t0
+    res = _checked(res, f"step {step} (t = {t_new:g} s)")
+    du = res.du.reshape(-1, 2)
+    peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
+    k = s.mesh.n_corners
+    corners, stopped = contained(s.mesh.nodes[:k] + du[:k], s.bounds)
+    tm = loop.time
+    if tm.split_area_change > 0 and depth < tm.max_splits:
+        added = abs(second_order_area_change(s.mesh, corners - s.mesh.nodes[:k])) / s.mesh.area()
+        if added > tm.split_area_change:
+            half, first = _advance(loop, s, 0.5 * dt, depth + 1)
+            new, second = _advance(loop, replace(half, step=s.step), 0.5 * dt, depth + 1)
+            record = dict(second)
+            for key in _SUMMED:
+                record[key] = first[key] + second[key]
+            record["assembly_s"] += times["assembly_s"]  # the rejected attempt
+            record["solve_s"] += times["solve_s"]
+            record["solver_iterations"] += int(res.iterations)
+            record["nonassociated_iterations"] += int(res.info.get("nonassociated_iterations", 0))
+            record["converged"] = bool(first["converged"] and second["converged"])
+            record["yield_violation"] = max(first["yield_violation"], second["yield_violation"])
+            record["wall_s"] = time.perf_counter() - tw
+            return new, record
+    mesh = straight_sided(s.mesh, corners)
+    moved, velocity = du.copy(), du / dt
+    moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
+    velocity[:k][stopped] = 0.0
+    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq}
+    violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
+    detached = projected = 0
+    remeshed_at = s.remeshed_at
+    if loop.remesher is not None and step % loop.scene.remesh.every == 0 and remesh_due(loop, s, corners):
+        tolerance = max(PROJECT_TOL * s.stress_scale, violation)
+        mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
+        times.update(rt)
+        remeshed_at = mesh.nodes[: mesh.n_corners].copy()
+    new = replace(
+        s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
+        peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
+        unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
+    )
+    mv = mean_velocity(new)
+    if mv > new.peak_mean_velocity:
+        new = replace(new, peak_mean_velocity=mv, t_peak=t_new)
+    record = _record(new, res, times, detached, projected)
+    record["yield_violation"] = violation / s.stress_scale
+    record["substeps"] = 1
+    record["wall_s"] = time.perf_counter() - tw
+    return new, record
+
+
+def stop_reason(loop: Loop, state: RunState, steps_taken: int) -> str:
+    if steps_taken >= 1 and state.t >= loop.hold_until and mean_velocity(state) < loop.time.stop_velocity:
+        return "velocity"
+    if state.t >= loop.time.t_end - 1e-9 * loop.time.dt:
+        return "t_end"
+    return ""
+
+
+def run(loop: Loop, state: RunState) -> Iterator[tuple[RunState, dict]]:
+    """Steps from `state` until a stop criterion; yields every new (state, record).
+
+    The velocity criterion is checked only after a step of this call, so a run resumed
+    from a state at rest (say, with new reduction factors) moves on.
+    """
+    if stop_reason(loop, state, 0):
+        return
+    taken = 0
+    while True:
+        state, record = advance(loop, state)
+        taken += 1
+        reason = stop_reason(loop, state, taken)
+        if reason:
+            state = replace(state, stop_reason=reason)
+        yield state, record
+        if reason:
+            return

@@ -1,0 +1,105 @@
+"""The state of a dynamic run as plain arrays: everything the next step depends on.
+
+A `RunState` is complete by construction: the time loop reads nothing else from the
+previous step, so a checkpoint of it (plus the scene) resumes a run exactly. Operators,
+boundary conditions and reduction factors are *derived* from it (assembly on the current
+mesh, the fixed bounds, the weakening law at t and PEEQ) and are not stored.
+
+Statistics follow the seed on the particles (the corner nodes, `nodes[:n_corners]`):
+mid-side nodes are rebuilt at every remesh and are not material points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, dataclass, field, fields
+
+import numpy as np
+
+from pfemkit.fem.mesh import Mesh
+
+MOVING_SPEED = 1e-4  # m/s: a node "moves" above this speed (seed §3.2, Fig. 5)
+MOVED_DISTANCE = 0.1  # m: D averages the nodes that moved more than this (seed §3.2)
+
+
+@dataclass(frozen=True)
+class RunState:
+    mesh: Mesh
+    sigma: np.ndarray  # (n_stress_nodes, ns) Pa
+    velocity: np.ndarray  # (n_nodes, 2) m/s, velocity of the last step Δu/Δt
+    displacement: np.ndarray  # (n_nodes, 2) m, from the position after the gravity balance
+    peeq: np.ndarray  # (n_stress_nodes,) accumulated equivalent plastic strain
+    t: float  # s after the gravity balance
+    step: int
+    # constants of the run
+    initial_polygon: np.ndarray  # (k, 2) m, the ground profile at t = 0
+    bounds: np.ndarray  # (3,) x_min, x_max, y_min of the initial mesh: where the default BCs act
+    area_initial: float  # m²
+    stress_scale: float  # Pa, the solver scaling of the first mesh, kept so a resumed run solves the same programs
+    # running figures for the summary (carried so a resumed run reports the same)
+    peak_mean_velocity: float = 0.0
+    t_peak: float = 0.0
+    detached: int = 0  # particles dropped by the remesher so far
+    projected: int = 0  # mapped stresses returned onto the yield set so far
+    unconverged: int = 0  # steps whose non-associated iteration stopped at its limit
+    stop_reason: str = ""  # "" while running, else "velocity" or "t_end"
+    # particle positions at the last remesh (or the start), to skip remeshing a body at rest;
+    # empty: the next due remesh happens
+    remeshed_at: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def particles(self) -> np.ndarray:
+        return self.mesh.nodes[: self.mesh.n_corners]
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        out = {"nodes": self.mesh.nodes, "triangles": self.mesh.triangles,
+               "n_corners": np.asarray(self.mesh.n_corners)}
+        for f in fields(self):
+            if f.name != "mesh":
+                out[f.name] = np.asarray(getattr(self, f.name))
+        return out
+
+    @classmethod
+    def from_arrays(cls, data) -> "RunState":
+        mesh = Mesh(nodes=np.array(data["nodes"], dtype=float), triangles=np.array(data["triangles"], dtype=np.int64),
+                    n_corners=int(data["n_corners"]))
+        kw = {}
+        for f in fields(cls):
+            has_default = f.default is not MISSING or f.default_factory is not MISSING
+            if f.name == "mesh" or (f.name not in data and has_default):
+                continue  # a checkpoint older than a field with a default: the default
+            v = np.array(data[f.name])
+            if f.type in ("float",):
+                v = float(v)
+            elif f.type in ("int",):
+                v = int(v)
+            elif f.type in ("str",):
+                v = str(v)
+            kw[f.name] = v
+        return cls(mesh=mesh, **kw)
+
+
+def speeds(state: RunState) -> np.ndarray:
+    return np.linalg.norm(state.velocity[: state.mesh.n_corners], axis=1)
+
+
+def distances(state: RunState) -> np.ndarray:
+    return np.linalg.norm(state.displacement[: state.mesh.n_corners], axis=1)
+
+
+def mean_velocity(state: RunState, threshold: float = MOVING_SPEED) -> float:
+    """Mean speed of the particles faster than `threshold`; 0 when none moves (seed Fig. 5)."""
+    s = speeds(state)
+    moving = s > threshold
+    return float(s[moving].mean()) if np.any(moving) else 0.0
+
+
+def mean_displacement(state: RunState, threshold: float = MOVED_DISTANCE) -> float:
+    """The seed's D: mean displacement of the particles that moved more than `threshold`; 0 if none."""
+    d = distances(state)
+    moved = d > threshold
+    return float(d[moved].mean()) if np.any(moved) else 0.0
+
+
+def max_displacement(state: RunState) -> float:
+    d = distances(state)
+    return float(d.max()) if d.size else 0.0

@@ -1,0 +1,177 @@
+"""Factor of safety by strength reduction: the largest RF at which the static problem is feasible.
+
+The search brackets the critical RF and narrows the bracket to `tolerance`. Where the
+backend reports a margin (the conic backends' load multiplier λ = 1 + margin, associated
+flow) the next trial is the root of log λ interpolated linearly in log RF (λ falls
+roughly as a power of RF), flanked at ±0.4·tolerance so that an accurate estimate
+closes the bracket in two solves; otherwise it bisects. Every
+trial is a full stability check by the backend, so the bracket is always verified.
+
+For a non-associated law the search first finds the FOS of its associated counterpart
+(cheap: one limit analysis a trial). The conic backends judge a non-associated slope
+unstable wherever the associated problem is infeasible, so the associated bracket's upper
+end is a verified upper end for the non-associated search too, which then starts just
+below it (`strength_reduction.associated_bound`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pfemkit.plugin.contracts import Stability
+from pfemkit.engine.model import Model
+
+
+@dataclass
+class FosResult:
+    fos: float
+    bracket: tuple[float, float]
+    solves: int
+    wall_s: float
+    trials: list[dict] = field(default_factory=list)
+    critical: Stability | None = None  # the stability check at the last stable RF
+    critical_rf: float | None = None
+    found: bool = True
+    detail: str = ""
+    associated: "FosResult | None" = None  # the associated counterpart's search, when run
+    sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
+
+
+def _secant_root(checks: dict[float, Stability]):
+    """Root of log λ interpolated linearly in log RF through the two trials nearest it (λ falls
+    roughly as a power of RF); None where margins do not allow it."""
+    known = [(r, c.margin) for r, c in checks.items()
+             if c.margin is not None and np.isfinite(c.margin) and c.margin > -1]
+    if len(known) < 2:
+        return None
+    (r1, m1), (r2, m2) = sorted(known, key=lambda rm: abs(math.log1p(rm[1])))[:2]
+    l1, l2 = math.log1p(m1), math.log1p(m2)
+    if l1 == l2 or r1 == r2:
+        return None
+    return math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
+
+
+def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
+    if mode == "both":
+        return rf, rf
+    if mode == "c":
+        return rf, rff0
+    return rfc0, rf
+
+
+def factor_of_safety(model: Model, progress=None) -> FosResult:
+    cfg = model.scene.strength_reduction
+    assoc = None
+    if not model.law.associated and cfg.associated_bound:
+        counterpart = model.law.associated_counterpart()
+        if counterpart is not None:
+            say = (lambda m: progress(f"  associated: {m}")) if progress else None
+            assoc = factor_of_safety(replace(model, law=counterpart), progress=say)
+    result = _search(model, progress, assoc)
+    result.associated = assoc
+    if assoc is not None:
+        result.solves += assoc.solves
+        result.wall_s += assoc.wall_s
+    return result
+
+
+def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
+    cfg = model.scene.strength_reduction
+    red = model.scene.reduction
+    tol = cfg.tolerance
+    t0 = time.perf_counter()
+    trials: list[dict] = []
+    checks: dict[float, Stability] = {}
+    solves = 0
+    sigma0 = None
+    if not model.law.associated:
+        # non-associated: reduce from the gravity-balanced state with the unreduced strength
+        grav = model.backend.solve(model.increment(1.0, 1.0))
+        solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
+        sigma0 = grav.sigma if grav.status == "solved" else None
+
+    def check(rf: float) -> Stability:
+        # every trial starts from the associated answer at its RF, not from a neighbour's stresses:
+        # near the limit a warm start failed after ~19 passes where the cold start converged in 19
+        nonlocal solves
+        rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0))
+        solves += st.solves
+        checks[rf] = st
+        trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})
+        if progress:
+            progress(f"RF {rf:.4f}: {'stable' if st.stable else 'unstable'} ({st.detail})")
+        return st
+
+    lo = hi = None
+    rf = cfg.rf_start
+    if assoc is not None and assoc.found:
+        hi = assoc.bracket[1]
+        rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
+        trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
+    st = check(rf)
+    while lo is None or hi is None:
+        if st.stable:
+            lo = rf
+            # an unbounded load multiplier (λ = ∞: e.g. φ above the slope angle) says only "stable here"
+            informative = st.margin is not None and 0 < st.margin < math.inf
+            if hi is not None:
+                break
+            grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
+            rf = rf * min(max(grow, 1.0 + 2 * tol), 2.0)
+            if rf > cfg.rf_max:
+                break
+        else:
+            hi = rf
+            if lo is not None:
+                break
+            default = 0.97 if assoc is not None else 0.8
+            shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
+            rf = rf * min(max(shrink, 0.5), 1.0 - 2 * tol)
+            if rf < 1e-3:
+                break
+        if lo is not None and hi is not None:
+            break
+        st = check(rf)
+
+    if lo is None or hi is None:
+        wall = time.perf_counter() - t0
+        if lo is None:
+            detail = f"unstable down to RF = {hi:.4g}"
+            return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail, sigma0=sigma0)
+        detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"
+        return FosResult(math.inf, (lo, math.inf), solves, wall, trials, checks[lo], lo, False, detail,
+                         sigma0=sigma0)
+
+    last_end, repeats = None, 0
+
+    def narrow(rf: float) -> str:
+        nonlocal lo, hi
+        if check(rf).stable:
+            lo = rf
+            return "lo"
+        hi = rf
+        return "hi"
+
+    while hi - lo > tol:
+        root = _secant_root(checks)
+        if root is not None and not lo + 0.1 * tol < root < hi - 0.1 * tol:
+            root = None  # at or beyond an end already tried: says nothing new, bisect
+        if root is not None and repeats < 2:
+            clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
+            if hi - lo < 20 * tol:
+                end_moved = narrow(clamp(root - 0.4 * tol))
+                if end_moved == "lo" and hi - lo > tol:
+                    end_moved = narrow(clamp(root + 0.4 * tol))
+            else:
+                end_moved = narrow(root)
+        else:
+            end_moved = narrow(0.5 * (lo + hi))
+        repeats = repeats + 1 if end_moved == last_end else 0
+        last_end = end_moved
+    wall = time.perf_counter() - t0
+    return FosResult(0.5 * (lo + hi), (lo, hi), solves, wall, trials, checks[lo], lo, True, "", sigma0=sigma0)

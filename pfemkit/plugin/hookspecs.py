@@ -1,0 +1,42 @@
+"""The whole plugin contract of pfemkit.
+
+A plugin is a module registered under one of the entry-point groups
+``pfemkit.material``, ``pfemkit.solver``, ``pfemkit.remesher``, ``pfemkit.mapper`` and
+``pfemkit.weakening``; the entry-point name is the name a scene uses. pfemkit imports
+a plugin module only when a scene names it, registers it with pluggy and calls the
+hook of its kind with that name. The hook returns the plugin class (a subclass of the
+matching base in `pfemkit.plugin.contracts`, which documents what each kind must do), or
+None for a name the module does not provide.
+"""
+
+from __future__ import annotations
+
+import pluggy
+
+hookspec = pluggy.HookspecMarker("pfemkit")
+hookimpl = pluggy.HookimplMarker("pfemkit")
+
+
+@hookspec(firstresult=True)
+def pfemkit_material(name: str):
+    """Return the `contracts.MaterialLaw` subclass called `name`, or None."""
+
+
+@hookspec(firstresult=True)
+def pfemkit_solver(name: str):
+    """Return the `contracts.SolverBackend` subclass called `name`, or None."""
+
+
+@hookspec(firstresult=True)
+def pfemkit_remesher(name: str):
+    """Return the `contracts.Remesher` subclass called `name`, or None."""
+
+
+@hookspec(firstresult=True)
+def pfemkit_mapper(name: str):
+    """Return the `contracts.Mapper` subclass called `name`, or None."""
+
+
+@hookspec(firstresult=True)
+def pfemkit_weakening(name: str):
+    """Return the `contracts.WeakeningLaw` subclass called `name`, or None."""

@@ -1,0 +1,240 @@
+"""Conic backend through cvxpy: the same SOCP as `clarabel`, with a selectable solver.
+
+The program comes from `conic_program.build` (scaled units, the clarabel backend's rows)
+and is written as a cvxpy problem with constant data, one per solve. cvxpy Parameters for
+the parts that change between solves (load, cone offsets h of the non-associated
+iteration) were measured and not used: cvxpy's parametrized tensor grows with
+(variables × parameter entries) (its CSC index array alone has one entry per pair),
+1.3 GB for one h vector at 4,275 stress nodes against 0.18 GB with constants, and the
+full set at 8,472 nodes exhausted 24 GB; canonicalization with constants is cheaper than
+that saves. Each run of equal-size cones is one vectorized `cp.SOC(t, X, axis=0)`
+(column i of X is node i), not one constraint per node. Canonicalization and solve
+times are reported apart (`canon_s`, `solve_s`).
+
+cvxpy is imported only when this backend is used.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from pydantic import Field, field_validator
+
+from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.hookspecs import hookimpl
+
+from pfemkit_plugins.conic import conic_program
+from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
+
+# options the backend sets unless the scene gives its own (`solver_options`)
+DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    # qdldl explicitly: cvxpy's automatic choice switched to faer at larger sizes, which was
+    # slower on 2 cores and ended optimal_inaccurate
+    # and the clarabel backend's refinement tolerance, so that the two compare like for like
+    "CLARABEL": {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
+                 "max_iter": 200, "iterative_refinement_reltol": 1e-8, "iterative_refinement_abstol": 1e-8},
+    "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000},
+    "ECOS": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8, "max_iters": 200},
+}
+
+
+def soc_solvers() -> list[str]:
+    """Installed cvxpy solvers that accept second-order cones."""
+    import cvxpy as cp
+    from cvxpy.constraints import SOC
+    from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
+
+    return [s for s in cp.installed_solvers() if s in SOLVER_MAP_CONIC and SOC in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS]
+
+
+class CvxpySettings(PluginSettings):
+    solver: str = Field("CLARABEL", description="cvxpy solver name (CLARABEL, SCS, ECOS, MOSEK, ... where installed)")
+    solver_options: dict[str, Any] = Field(
+        default_factory=dict, description="keyword options for the solver, over the backend's defaults"
+    )
+    verbose: bool = False
+    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
+    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
+    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+    limit_tol: float = Field(
+        1e-6, gt=0, description="with solver CLARABEL: duality-gap and feasibility tolerance of limit analyses, "
+        "as in the clarabel backend; other solvers use their own tolerance"
+    )
+    inexact_passes: bool = Field(
+        True, description="with solver CLARABEL: non-associated passes stop at a duality gap of 0.1·(last change)² "
+        "(at most 1e-4), as in the clarabel backend; other solvers solve every pass at their own tolerance"
+    )
+
+    @field_validator("solver")
+    @classmethod
+    def _installed(cls, v: str) -> str:
+        name = v.upper()
+        ok = soc_solvers()
+        if name not in ok:
+            raise ValueError(f"{v!r} is not an installed cvxpy solver for second-order cones (installed: {', '.join(ok)})")
+        return name
+
+
+def cvxpy_problem(prog: conic_program.ConicProgram):
+    """The conic program as a cvxpy problem: (problem, x, equilibrium constraint).
+
+    Each run of equal-size cones is one `cp.SOC(t, X, axis=0)` (a run of half-spaces one
+    inequality): rows are node-major
+    (node i, component j at row i·k + j), so row slices with step k give t and X.
+    """
+    import cvxpy as cp
+
+    A = prog.A.tocsr()
+    x = cp.Variable(A.shape[1])
+    eq = A[: prog.n_eq] @ x == prog.b[: prog.n_eq]
+    constraints = [eq]
+    r = prog.n_eq
+    for k, n in conic_program.cone_runs(prog.cone_dims):
+        rows, b = A[r : r + n * k], prog.b[r : r + n * k]
+        parts = [b[c::k] - rows[c::k] @ x for c in range(k)]
+        constraints.append(parts[0] >= 0 if k == 1 else cp.SOC(parts[0], cp.vstack(parts[1:]), axis=0))
+        r += n * k
+    cost = prog.q @ x
+    if prog.P.nnz:
+        P = prog.P + prog.P.T - sp.diags(prog.P.diagonal())  # conic_program stores the upper triangle
+        cost = 0.5 * cp.quad_form(x, cp.psd_wrap(P.tocsc())) + cost
+    return cp.Problem(cp.Minimize(cost), constraints), x, eq
+
+
+class CvxpyBackend(SolverBackend):
+    name = "cvxpy"
+    Settings = CvxpySettings
+    requires = "cone"
+
+    def __init__(self, settings):
+        super().__init__(settings)
+        self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
+
+    def _options(self, gap: float | None = None) -> dict[str, Any]:
+        s = self.settings
+        out = {**DEFAULT_OPTIONS.get(s.solver, {}), **s.solver_options}
+        if gap is not None and s.solver == "CLARABEL" and gap > out.get("tol_gap_rel", 1e-8):
+            # an inexact non-associated pass, as the clarabel backend solves it
+            for key in ("tol_gap_abs", "tol_gap_rel", "tol_feas"):
+                out[key] = max(out.get(key, 1e-8), gap)
+            out["iterative_refinement_enable"] = False
+        return out
+
+    def _run(self, prog: conic_program.ConicProgram, kind: str, gap: float | None = None):
+        """Solve; returns (status, x, eq dual, info)."""
+        import cvxpy as cp
+
+        s = self.settings
+        t0 = time.perf_counter()
+        problem, x, eq = cvxpy_problem(prog)
+        build_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():  # "may be inaccurate": the status goes to info instead
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=s.solver, verbose=s.verbose, **self._options(gap))
+        except cp.error.SolverError as exc:
+            raise NumericalFailure(
+                f"cvxpy solver {s.solver} failed on a {kind} increment ({prog.A.shape[1]} variables, "
+                f"options {self._options()}): {exc}; tried: scaled stresses (conic_program)"
+            ) from exc
+        wall = time.perf_counter() - t1
+        canon = float(problem.compilation_time or 0.0)
+        stats = problem.solver_stats
+        iterations = int(stats.num_iters or 0) if stats is not None else 0
+        info = {
+            "cvxpy_status": problem.status,
+            "solver": s.solver,
+            "canon_s": build_s + canon,  # building the expressions + cvxpy's compilation
+            "solve_s": wall - canon,  # the solver with its interface
+        }
+        self._clock["canon_s"] += info["canon_s"]
+        self._clock["solve_s"] += info["solve_s"]
+        self._clock["solves"] += 1
+        return problem.status, x.value, eq.dual_value, iterations, info
+
+    def _failure(self, status, kind, prog):
+        return NumericalFailure(
+            f"cvxpy solver {self.settings.solver} ended {status!r} on a {kind} problem ({prog.A.shape[1]} variables, "
+            f"options {self._options()}); tried: scaled stresses (conic_program)"
+        )
+
+    # ------------------------------------------------------------------ increments
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, gap: float | None = None) -> IncrementResult:
+        import cvxpy as cp
+
+        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
+        kind = "static" if problem.dt is None else "dynamic"
+        prog = conic_program.build(problem, cones, kind)
+        status, x, y, iterations, info = self._run(prog, kind, gap)
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return IncrementResult(status="unstable", iterations=iterations, info=info)
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
+            raise self._failure(status, kind, prog)
+        n_dofs = problem.load.size
+        sigma = prog.sigma(x, problem.ops.n_components)
+        # cvxpy's dual of `A x == b` enters the Lagrangian as +yᵀ(A x − b), Clarabel's z
+        # as −zᵀ(b − A x): the same sign, so z = y
+        du = prog.displacement_from_dual(np.asarray(y), n_dofs)
+        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
+
+    def solve(self, problem: Increment) -> IncrementResult:
+        self._reset_clock()
+        result = solve_increment(problem, self._solve_associated, self.settings)
+        result.info.update(self._totals())
+        return result
+
+    def _reset_clock(self):
+        self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
+
+    def _totals(self) -> dict:
+        c = self._clock
+        return {"canon_s": c["canon_s"], "solve_s": c["solve_s"], "cvxpy_solves": c["solves"]}
+
+    # ------------------------------------------------------------------ stability
+    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
+        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
+        import cvxpy as cp
+
+        self._reset_clock()
+        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
+        prog = conic_program.build(problem, cones, "limit")
+        status, x, y, iterations, info = self._run(prog, "limit", self.settings.limit_tol)
+        info["iterations"] = iterations
+        if status in (cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE):
+            return conic_program.limit_stability(np.inf, info)
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return conic_program.limit_stability(None, info)
+        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
+            raise self._failure(status, "limit", prog)
+        return conic_program.limit_stability(
+            float(x[-1]),
+            info,
+            sigma=prog.sigma(x, problem.ops.n_components),
+            mechanism=prog.displacement_from_dual(np.asarray(y), problem.load.size),
+        )
+
+    def stability(self, problem: Increment) -> Stability:
+        if problem.law.associated:
+            return self.load_multiplier(problem)
+        self._reset_clock()
+        s = self.settings
+        result, history = solve_nonassociated(
+            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson,
+            inexact=s.inexact_passes,
+        )
+        return iteration_stability(
+            result, history, f"non-associated iteration converged in {len(history)} iterations", self._totals(),
+            substitute_limit=lambda frozen: self.load_multiplier(problem, frozen),
+        )
+
+
+@hookimpl
+def pfemkit_solver(name):
+    if name == CvxpyBackend.name:
+        return CvxpyBackend

@@ -1,0 +1,255 @@
+"""QP backend: Mohr–Coulomb discs replaced by inscribed n-gons, solved by OSQP (ADMM).
+
+The yield set becomes linear (`polygonal_cone`), so the static and dynamic increments
+are QPs and limit analysis an LP; the answer is on the safe side (smaller yield set,
+lower FOS: FOS_n ≥ r·FOS, see `polygonal_cone`). Only materials whose cones are all Q³ qualify.
+
+Scaling is part of the method, not a detail: ADMM's stopping rules and step size ρ are
+absolute. Measured on a problem of this shape, unscaled OSQP stalled at its iteration
+limit from about 5,000 stress points up; in conic_program's scaled units (stresses in
+units of the problem's stress scale, B/h̄, C/c̄) with every constraint row normalized
+to unit 2-norm it converged in tens of iterations. Equilibrium rows are equalities
+(l = u); Δu is recovered from their multipliers (undoing the row scaling).
+
+The OSQP workspace is kept between solves of the same matrices (the substitutes of the
+non-associated iteration differ only in the bounds): then only l, u, q are updated and
+the solve is warm-started from the previous answer.
+
+osqp is imported only when this backend is used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from typing import Literal
+
+from pydantic import Field
+
+from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, PluginSettings, SolverBackend, Stability
+from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.hookspecs import hookimpl
+
+from pfemkit_plugins.conic import conic_program
+from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
+from pfemkit_plugins.conic.polygonal_cone import polygon_rows
+
+
+class OsqpSettings(PluginSettings):
+    n_sides: int = Field(24, ge=3, description="sides of the polygon inscribed in each Mohr–Coulomb disc; "
+                         "FOS low by at most 1 − r, r = min(cos(π/n), tanφ'/tanφ) with sinφ' = cos(π/n) sinφ "
+                         "(1.1 % for 24 sides at φ = 30°)")
+    eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance (scaled units)")
+    eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
+    eps_prim_inf: float = Field(1e-4, gt=0, description="OSQP primal-infeasibility tolerance")
+    eps_dual_inf: float = Field(1e-4, gt=0, description="OSQP dual-infeasibility (unbounded) tolerance")
+    max_iter: int = Field(20000, ge=1, description="OSQP iteration limit")
+    polish: bool = Field(True, description="OSQP solution polishing (active-set refinement)")
+    rho: float = Field(0.1, gt=0, description="initial ADMM step size")
+    adaptive_rho: bool = Field(True, description="let OSQP adapt rho")
+    sigma: float = Field(1e-6, gt=0, description="ADMM primal regularization")
+    alpha: float = Field(1.6, gt=0, lt=2, description="ADMM relaxation")
+    scaling: int = Field(10, ge=0, description="OSQP Ruiz equilibration passes")
+    time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
+    stability: Literal["static", "limit"] = Field(
+        "static", description="how stability is judged for associated flow: 'static' = the static QP is feasible, "
+        "'limit' = the limit-analysis LP gives λ ≥ 1 (ADMM converges poorly on it: see docs/backends.md)")
+    stability_max_iter: int = Field(
+        4000, ge=1, description="iteration limit of a stability check; a static QP that has not converged by then "
+        "is taken as unstable (safe side)")
+    warm_start: bool = Field(True, description="reuse the workspace and last answer when only bounds change")
+    verbose: bool = False
+    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
+    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
+    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+
+
+_SOLVED = ("solved", "solved inaccurate")
+_PRIMAL_INFEASIBLE = ("primal infeasible", "primal infeasible inaccurate")
+_DUAL_INFEASIBLE = ("dual infeasible", "dual infeasible inaccurate")
+
+
+def _digest(*arrays) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+class QP:
+    """min ½xᵀPx + qᵀx, l ≤ Ax ≤ u with the first n_eq rows equalities; rows unit-norm."""
+
+    def __init__(self, prog: conic_program.ConicProgram, problem: Increment, cones, n_sides: int):
+        ns = problem.ops.n_components
+        n_cols = prog.A.shape[1]
+        A_eq = prog.A[: prog.n_eq]
+        b_eq = prog.b[: prog.n_eq]
+        d = 1.0 / np.sqrt(np.asarray(A_eq.multiply(A_eq).sum(axis=1)).ravel())
+        A_poly, u_poly = polygon_rows(cones, problem.ops.n_stress_nodes, ns, prog.S, n_sides, n_cols)
+        self.A = sp.vstack([sp.diags(d) @ A_eq, A_poly], format="csc")
+        self.l = np.concatenate([d * b_eq, np.full(u_poly.size, -np.inf)])
+        self.u = np.concatenate([d * b_eq, u_poly])
+        self.P = prog.P if prog.P.nnz else sp.csc_matrix((n_cols, n_cols))
+        self.q = prog.q
+        self.row_scale = d
+        self.prog = prog
+
+    def key(self) -> str:
+        return _digest(self.P.indptr, self.P.indices, self.P.data, self.A.indptr, self.A.indices, self.A.data)
+
+    def eq_dual(self, y: np.ndarray) -> np.ndarray:
+        """Multipliers of the unscaled equilibrium rows (Clarabel's z sign convention)."""
+        return self.row_scale * y[: self.row_scale.size]
+
+
+class OsqpBackend(SolverBackend):
+    name = "osqp"
+    Settings = OsqpSettings
+    requires = "cone"
+
+    def __init__(self, settings):
+        super().__init__(settings)
+        self._workspace: tuple[str, object] | None = None
+        self._clock = {"solve_s": 0.0, "setup_s": 0.0, "osqp_iterations": 0, "osqp_solves": 0}
+
+    def check_material(self, law: MaterialLaw) -> str | None:
+        reason = super().check_material(law)
+        if reason:
+            return reason
+        dims = sorted({c.dim for c in law.cones(np.ones(1), np.ones(1))})
+        if law.n_components != 3 or dims != [3]:
+            cones = " and ".join(f"Q^{k}" for k in dims)
+            return (f"backend 'osqp' replaces Q³ (Mohr–Coulomb) cones by polygons; material {law.name!r} "
+                    f"has {law.n_components} stress components and {cones} cones (use backend 'clarabel' or 'cvxpy')")
+        return None
+
+    def _osqp_settings(self) -> dict:
+        s = self.settings
+        out = dict(eps_abs=s.eps_abs, eps_rel=s.eps_rel, eps_prim_inf=s.eps_prim_inf, eps_dual_inf=s.eps_dual_inf,
+                   max_iter=s.max_iter, polishing=s.polish, rho=s.rho, adaptive_rho=s.adaptive_rho, sigma=s.sigma,
+                   alpha=s.alpha, scaling=s.scaling, warm_starting=s.warm_start, verbose=s.verbose)
+        if s.time_limit > 0:
+            out["time_limit"] = s.time_limit
+        return out
+
+    def _run(self, qp: QP, kind: str, max_iter: int | None = None):
+        import osqp
+
+        max_iter = max_iter or self.settings.max_iter
+        t0 = time.perf_counter()
+        key = qp.key() if self.settings.warm_start else None
+        if self._workspace is not None and key is not None and self._workspace[0] == key:
+            solver = self._workspace[1]
+            solver.update(q=qp.q, l=qp.l, u=qp.u)
+            solver.update_settings(max_iter=max_iter)
+        else:
+            solver = osqp.OSQP()
+            settings = dict(self._osqp_settings(), max_iter=max_iter)
+            solver.setup(P=sp.triu(qp.P, format="csc"), q=qp.q, A=qp.A, l=qp.l, u=qp.u, **settings)
+            self._workspace = (key, solver) if key is not None else None
+        setup = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        res = solver.solve(raise_error=False)
+        wall = time.perf_counter() - t1
+        status = res.info.status
+        info = {"osqp_status": status, "osqp_iterations": int(res.info.iter), "setup_s": setup, "solve_s": wall,
+                "n_sides": self.settings.n_sides, "polish": int(res.info.status_polish)}
+        self._clock["setup_s"] += setup
+        self._clock["solve_s"] += wall
+        self._clock["osqp_iterations"] += int(res.info.iter)
+        self._clock["osqp_solves"] += 1
+        return res, status, info
+
+    def _failure(self, status, info, kind, qp) -> NumericalFailure:
+        s = self.settings
+        return NumericalFailure(
+            f"osqp ended {status!r} after {info['osqp_iterations']} iterations on a {kind} problem "
+            f"({qp.A.shape[1]} variables, {qp.A.shape[0]} rows, n_sides {s.n_sides}, eps {s.eps_abs:g}/{s.eps_rel:g}); tried: scaled stresses, unit-norm rows, OSQP equilibration"
+            + (", adaptive rho" if s.adaptive_rho else "")
+        )
+
+    def _qp(self, problem: Increment, kind: str, sigma_frozen=None) -> QP:
+        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
+        prog = conic_program.build(problem, cones, kind)
+        return QP(prog, problem, cones, self.settings.n_sides)
+
+    # ------------------------------------------------------------------ increments
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, checking=False) -> IncrementResult:
+        """One QP; `checking` (a stability check): non-convergence counts as unstable."""
+        kind = "static" if problem.dt is None else "dynamic"
+        qp = self._qp(problem, kind, sigma_frozen)
+        res, status, info = self._run(qp, kind, self.settings.stability_max_iter if checking else None)
+        iterations = info["osqp_iterations"]
+        if status in _PRIMAL_INFEASIBLE:
+            return IncrementResult(status="unstable", iterations=iterations, info=info)
+        if checking and status == "maximum iterations reached":
+            # near collapse the admissible set is thin and ADMM stalls, as a displacement code
+            # stops converging: taken as failure, which errs on the safe side
+            info["detail"] = f"osqp did not converge in {iterations} iterations: taken as unstable"
+            return IncrementResult(status="unstable", iterations=iterations, info=info)
+        if status not in _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+            raise self._failure(status, info, kind, qp)
+        prog, n_dofs = qp.prog, problem.load.size
+        sigma = prog.sigma(res.x, problem.ops.n_components)
+        du = prog.displacement_from_dual(qp.eq_dual(res.y), n_dofs)
+        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
+
+    def _reset_clock(self):
+        self._clock = {k: 0 * v for k, v in self._clock.items()}
+
+    def solve(self, problem: Increment) -> IncrementResult:
+        self._reset_clock()
+        result = solve_increment(problem, self._solve_associated, self.settings)
+        result.info.update(self._clock)
+        return result
+
+    # ------------------------------------------------------------------ stability
+    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
+        """Limit analysis on the polygonal yield set: an LP (P = 0), max λ with Bᵀσ = λ f."""
+        self._reset_clock()
+        qp = self._qp(problem, "limit", sigma_frozen)
+        res, status, info = self._run(qp, "limit")
+        if status in _DUAL_INFEASIBLE:
+            return conic_program.limit_stability(np.inf, info)
+        if status in _PRIMAL_INFEASIBLE:
+            return conic_program.limit_stability(None, info)
+        if status not in _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
+            raise self._failure(status, info, "limit", qp)
+        return conic_program.limit_stability(
+            float(res.x[-1]),
+            info,
+            sigma=qp.prog.sigma(res.x, problem.ops.n_components),
+            mechanism=qp.prog.displacement_from_dual(qp.eq_dual(res.y), problem.load.size),
+            label=f" ({self.settings.n_sides}-gon)",
+        )
+
+    def stability(self, problem: Increment) -> Stability:
+        s = self.settings
+        if problem.law.associated and s.stability == "limit":
+            return self.load_multiplier(problem)
+        self._reset_clock()
+
+        def check(p, frozen):
+            return self._solve_associated(p, frozen, checking=True)
+
+        if problem.law.associated:
+            result, history = check(problem, None), []
+            default = "static problem feasible" if result.status == "solved" else "static problem infeasible"
+        else:
+            result, history = solve_nonassociated(
+                problem, check, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+            )
+            default = f"non-associated iteration converged in {len(history)} iterations"
+        limit = None if problem.law.associated else (lambda frozen: self.load_multiplier(problem, frozen))
+        return iteration_stability(result, history, default, self._clock, substitute_limit=limit)
+
+
+@hookimpl
+def pfemkit_solver(name):
+    if name == OsqpBackend.name:
+        return OsqpBackend

@@ -1,0 +1,740 @@
+"""Newton backend: the incremental Hellinger–Reissner problem from the displacement side.
+
+The same discrete problem as the conic backends (T6/3 element, stress nodes, C, B, M, f).
+Stationarity of the functional with respect to σ, element by element, with
+W_e = A_e·LINEAR_MASS and ε = (W⁻¹ ⊗ I) B Δu the exact strain at the stress nodes:
+
+    (W ⊗ D⁻¹)(σ − σ₀) − (W ⊗ I) ε + n = 0,    n_j ∈ N_K(σ_j)  (flow set of node j)
+
+so σ = σ_trial − (W⁻¹ ⊗ D) n with σ_trial = σ₀ + D ε. Because W⁻¹ is not diagonal the
+three stress nodes of an element are returned together (`return_mapping.return_map`
+with L = LINEAR_MASS⁻¹); a node-by-node return (`local = "node"`) solves the
+stress-node-lumped problem instead, which is not the conic backends' problem once
+plastic. Then, on the free dofs,
+
+    R(Δu) = Bᵀσ(Δu) + (M/Δt²)Δu − f − M v₀/Δt       (static: no mass terms)
+    J     = Bᵀ blockdiag(∂σ/∂σ_trial (I ⊗ D)(W⁻¹ ⊗ I)) B + M/Δt²
+
+with the consistent tangent of the coupled return (non-symmetric for ψ < φ; sparse LU).
+
+Convergence: ‖R‖ ≤ tol·‖f‖ (f the load on the free dofs, or the dynamic right side if
+larger) and the last correction ‖δ‖ ≤ du_tol·max(‖Δu‖, ‖u_el‖) (u_el the elastic
+displacement under gravity, a scale for increments that are ~0). Line search: backtracking on ‖R‖
+(Armijo on the residual norm), halving the step up to `ls_max` times.
+
+Stability (strength reduction): the static problem at the given factors, solved from the
+gravity-balanced state σ₀ (`problem.sigma0`; for an associated law with σ₀ = 0 the
+backend computes the gravity state at rfc = rff = 1 itself and caches it), is taken as
+unstable when Newton does not reach the tolerance within `max_iter` iterations, when the
+line search stalls (no step reduces ‖R‖) for `stall_max` consecutive iterations, or
+when ‖Δu‖∞ exceeds `blowup` times the elastic gravity displacement ‖u_el‖∞. This
+detects collapse by non-convergence, as displacement-based SSR codes do, so the FOS it
+brackets sits at or slightly below the conic backends' (the static problem just below
+collapse needs ever more iterations). For non-associated laws, where a solve straight from
+σ₀ to the reduced strength often fails well below collapse, a failed direct attempt
+(`direct_max_iter`, started from the Δu of the nearest solved lower factors) is followed by
+continuation in the factors from those lower factors (or from 1); unstable then means that
+the continuation cannot advance (step below 1/64 of the remaining path) or blows up.
+
+Non-associated increments that the direct Newton does not settle (`dynamic_nonassociated`): the
+conic backends' sequence of associated substitutes (`nonassociated.py`), each pass a Newton
+solve with the energy line search (`substitute_cones`: the substitute's apex plane is a
+half-space of the return), then the direct Newton from the passes' answer (`_substitute_path`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numpy as np
+import scipy.sparse as sp
+from pydantic import Field
+
+from pfemkit.fem.assembly import LINEAR_MASS, Operators
+from pfemkit.plugin.contracts import Cone, Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.errors import NumericalFailure
+from pfemkit.fem.fields import strain_at_stress_nodes
+from pfemkit.plugin.hookspecs import hookimpl
+
+from pfemkit.engine.nonassociated import solve_nonassociated
+from pfemkit_plugins.newton.return_mapping import prepare, return_map
+from pfemkit_plugins.newton.tangent_assembly import Factorization, TangentAssembler, minimum_degree_lu
+
+_L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
+_L_NODE = np.ones((1, 1))
+
+# Continuation substeps of a dynamic increment stop once ‖R‖ has grown this much over its start
+# (after 4 iterations): on Case 2's first step the failing substeps climbed from ~1e-1 to 1e2 and
+# ran their whole 20 iterations (4-6 s each) before the homotopy halved the step. Static
+# stability checks keep the full attempts (non-convergence is their failure criterion).
+DYNAMIC_ABORT_GROWTH = 10.0
+
+# The residual line search starts from min(1, LS_GROWTH × the last accepted step) rather than 1:
+# on Case 2's dynamic steps most iterations accept 1/16-1/4, and every halving from 1 costs a
+# return mapping (9 steps: 1.90 -> 1.65 s per step, 174 -> 178 iterations).
+LS_GROWTH = 4.0
+# ... but from at least 1/16: after a tiny accepted step (a kink of the return crossed) the next
+# Newton direction is a fresh one, and regrowing ×4 per iteration from 1e-6 took 10 iterations of
+# tiny steps (coarse real case: a step of 68 iterations in 43, another of 518 in 32, and the run
+# got 14 steps further; Case 2's replayed steps 178 -> 172 iterations, the same time).
+LS_FLOOR = 1.0 / 16
+
+# A dynamic direct attempt that has the substitute path behind it ('auto') stops when ‖R‖ has not
+# halved in 30 iterations: the real case's first flowing step at 19,284 triangles sat at
+# ‖R‖/‖f‖ = 3e-2 from iteration 23 to 150 (240 s), with steps of 2^-12, where the substitute path
+# took 84 s. Converging steps fell at least 6x in every 30 iterations (Case 2's first step: 0.59
+# in a window of 20, 0.15 in 30; coarse real case ≤ 0.1); session 4's window of 10, without a
+# cheap fallback, cut steps that converged.
+PROGRESS_WINDOW = 30
+PROGRESS_FACTOR = 0.5
+# ... and once an increment has needed the substitute path, 'auto' starts the next ones there
+# until one settles in this many passes (coarse real case: 1-2 near rest, 3-4 while flowing)
+EASY_PASSES = 2
+
+
+class NewtonSettings(PluginSettings):
+    tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
+    du_tol: float = Field(1e-6, gt=0, lt=1, description="relative displacement correction ‖δ‖/‖Δu‖ to stop")
+    max_iter: int = Field(60, ge=1, description="Newton iteration limit per static increment (its non-convergence "
+                          "is the FOS failure criterion)")
+    dynamic_max_iter: int = Field(
+        150, ge=1, description="iteration limit of a dynamic increment's direct attempt (the coarse real case's "
+        "flowing steps took 14-110); with dynamic_nonassociated = 'auto' it also stops when ‖R‖ has not halved "
+        "in 30 iterations, the substitute path taking over")
+    ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
+    line_search: Literal["auto", "energy", "residual"] = Field(
+        "auto",
+        description="'energy': stationarity of the (convex) incremental energy along the step, associated "
+        "laws only; 'residual': Armijo backtracking on ‖R‖; 'auto': energy if associated",
+    )
+    ls_c: float = Field(1e-4, ge=0, lt=1, description="line search: Armijo constant on ‖R‖")
+    stall_max: int = Field(8, ge=1, description="consecutive iterations without residual decrease that mean failure")
+    blowup: float = Field(1e3, gt=1, description="collapse when ‖Δu‖∞ exceeds this multiple of the elastic gravity displacement")
+    continuation: bool = Field(
+        True, description="if Newton fails in `solve`, retry by continuation in the strength factors from 1"
+    )
+    direct_max_iter: int = Field(
+        20, ge=1, description="iteration limit of the direct attempt of a static increment (a dynamic one: "
+        "dynamic_max_iter) and of each continuation substep")
+    dynamic_nonassociated: Literal["auto", "direct", "substitute"] = Field(
+        "auto", description="dynamic increments of a non-associated law: 'direct': Newton on the true problem "
+        "(non-symmetric tangent), with the continuations below as fallbacks; 'substitute': Krabbenhoft's sequence "
+        "of associated substitutes (each a convex problem, Newton with the energy line search), then the direct "
+        "Newton from its answer to `tol`; 'auto': direct, then the substitute path, then the continuations, and "
+        "once an increment needed the substitute path the next ones start there until one settles in 2 passes")
+    nonassociated_tol: float = Field(
+        2e-3, gt=0, description="substitute path: relative stress change between passes to stop (as the conic "
+        "backends' key of that name); the direct Newton that follows takes the answer to `tol`")
+    nonassociated_max_iter: int = Field(30, ge=1, description="substitute path: pass limit")
+    pass_max_iter: int = Field(
+        150, ge=1, description="substitute path: iteration limit of each pass (a convex problem: the real case's "
+        "first flowing step at 19,284 triangles took 38, 18 and 9)")
+    nonassociated_anderson: int = Field(5, ge=0, description="substitute path: Anderson mixing depth of the passes")
+    polish_max_iter: int = Field(
+        40, ge=1, description="substitute path: iteration limit of the direct Newton from the passes' answer (it "
+        "took 2-14 on Case 2 and the real case); beyond it the passes' answer is kept, as a conic backend's")
+    local: Literal["element", "node"] = Field(
+        "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
+    )
+    tangent_floor: float = Field(
+        1e-6, ge=0, lt=1, description="Jacobian rows whose consistent tangent vanishes (stress nodes returned to "
+        "the cone apex, e.g. c = 0 at the free surface) get this fraction of the elastic tangent; the residual, "
+        "hence the answer, is unchanged (quasi-Newton there); 0: the exact, singular tangent"
+    )
+    local_tol: float = Field(1e-12, gt=0, description="return mapping: scaled residual to stop")
+    local_max_iter: int = Field(60, ge=1, description="return mapping: semismooth-Newton iteration limit")
+
+
+@dataclass
+class _Anchor:
+    """A return and its sensitivity: trial stresses (g, p, ns), multipliers z (g, p, k), dz/dσ̂_trial."""
+
+    trial: np.ndarray
+    z: np.ndarray
+    dz: np.ndarray
+
+
+class _Setup:
+    """What one set of operators gives, computed once: free-dof slices, D, elastic data."""
+
+    def __init__(self, ops: Operators, free: np.ndarray):
+        self.ops = ops
+        self.free_mask = free.copy()
+        self.free = np.flatnonzero(free)
+        ns = ops.n_components
+        block = ops.C[:ns, :ns].toarray()
+        self.compliance = block / (ops.areas[0] * LINEAR_MASS[0, 0])
+        self.D = np.linalg.inv(self.compliance)
+        self.B = ops.B.tocsr()
+        self.BT = self.B.T.tocsr()
+        self.M_ff = ops.M.tocsr()[self.free][:, self.free]
+        self.right = np.kron(_L_ELEMENT, self.D)  # (I ⊗ D)(W⁻¹ ⊗ I)·A
+        try:
+            self.assembler = TangentAssembler(self.B, 3 * ns, self.free, ops.B.shape[1], self.M_ff)
+        except ValueError:  # operators without uniform element cliques: sparse products
+            self.assembler = None
+        self._u_el = None
+
+    def same(self, ops, free) -> bool:
+        return ops is self.ops and np.array_equal(free, self.free_mask)
+
+
+class NewtonBackend(SolverBackend):
+    name = "newton"
+    Settings = NewtonSettings
+    requires = "return_mapping"
+
+    def __init__(self, settings):
+        super().__init__(settings)
+        self._setup: _Setup | None = None
+        self._gravity: dict = {}
+        self._solved: list = []  # (σ₀, rfc, rff, Δu) of solved non-associated static problems
+        self._substitute_first = False  # 'auto': the last dynamic increment needed the substitute path
+
+    def check_material(self, law):
+        reason = super().check_material(law)
+        if reason is None and not hasattr(law, "return_cones"):
+            return f"backend {self.name!r} needs `return_cones` of material {law.name!r}"
+        return reason
+
+    # ------------------------------------------------------------------ pieces
+    def _get_setup(self, problem: Increment) -> _Setup:
+        if self._setup is None or not self._setup.same(problem.ops, problem.free):
+            self._setup = _Setup(problem.ops, problem.free)
+            self._gravity = {}
+            self._solved = []
+        return self._setup
+
+    def _local_cones(self, st: _Setup, problem: Increment, cones, associated=None, half_space=None):
+        """The return mapping's arguments that do not depend on Δu, grouped and prepared once per solve.
+        `half_space`: a `Cone` of dimension 1 (a substitute's apex plane), or None."""
+        ns = st.ops.n_components
+        p, L = (3, _L_ELEMENT) if self.settings.local == "element" else (1, _L_NODE)
+        g = st.ops.n_stress_nodes // p
+        Gy, h, Gf = cones
+        k = h.shape[-1]
+        args = (st.D, L, Gy.reshape(g, p, k, ns), h.reshape(g, p, k), Gf.reshape(g, p, k, ns))
+        half = None
+        if half_space is not None:
+            Ga = half_space.G_per_node(st.ops.n_stress_nodes)  # (n, 1, ns)
+            half = (Ga.reshape(g, p, 1, ns), np.asarray(half_space.h).reshape(g, p, 1))
+        apex_flow = half is None and not (problem.law.associated if associated is None else associated)
+        prepared = prepare(*args, S=problem.stress_scale, apex_flow=apex_flow, half_space=half)
+        return args, apex_flow, prepared, half
+
+    def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, local_cones, tangent=True):
+        """Stresses, element tangent blocks (None unless `tangent`), multipliers and iterations at displacement
+        increment du, and with `tangent` the `_Anchor` of this return. `z0`: a warm start, or an anchor,
+        from which the warm start is extrapolated to first order (z + dz/dσ_trial·Δσ_trial: on Case 2's
+        dynamic steps 2-3 local iterations per line-search trial instead of 4-6)."""
+        ops = st.ops
+        ns = ops.n_components
+        m = ops.areas.size
+        eps = strain_at_stress_nodes(ops, du)
+        trial = problem.sigma0 + eps @ st.D.T
+        s = self.settings
+        args, apex_flow, prepared, half = local_cones
+        p = args[1].shape[0]
+        g = ops.n_stress_nodes // p
+        trial = trial.reshape(g, p, ns)
+        if isinstance(z0, _Anchor):
+            change = ((trial - z0.trial) / problem.stress_scale).reshape(g, p * ns)
+            z0 = z0.z + np.einsum("gij,gj->gi", z0.dz, change).reshape(z0.z.shape)
+        sigma, T, z, its, *dz = return_map(
+            trial,
+            *args,
+            S=problem.stress_scale,
+            z0=z0,
+            tol=s.local_tol,
+            max_iter=s.local_max_iter,
+            tangent=tangent,
+            apex_flow=apex_flow,
+            prepared=prepared,
+            sensitivity=tangent,
+            half_space=half,
+        )
+        if T is None:
+            return sigma.reshape(-1, ns), None, z, its, None
+        T = T.reshape(m, 3 // p, p * ns, p * ns)
+        if p == 1:  # node blocks -> element block diagonal
+            Te = np.zeros((m, 3, ns, 3, ns))
+            Te[:, np.arange(3), :, np.arange(3), :] = T.transpose(1, 0, 2, 3)
+            T = Te.reshape(m, 3 * ns, 3 * ns)
+        else:
+            T = T[:, 0]
+        return sigma.reshape(-1, ns), T, z, its, _Anchor(trial, z, dz[0])
+
+    def _element_tangent(self, st: _Setup, T: np.ndarray) -> np.ndarray:
+        """Element blocks (m, 3·ns, 3·ns) of the tangent, dσ/dε (W⁻¹ ⊗ I) with dσ/dε = T (I ⊗ D)."""
+        floor = self.settings.tangent_floor
+        if floor > 0:
+            # quasi-Newton where the consistent tangent vanishes (a stress node returned to the cone
+            # apex: c = 0 at the stress-free surface): those rows get `floor` of the elastic one
+            dead = np.linalg.norm(T, axis=-1) < 1e-9
+            if np.any(dead):
+                T = T.copy()
+                e, i = np.nonzero(dead)
+                T[e, i, i] += floor
+        return (T @ st.right) / st.ops.areas[:, None, None]
+
+    def _factor_tangent(self, st: _Setup, T: np.ndarray, mass_factor: float | None):
+        """LU of the Jacobian on the free dofs, with a `solve(rhs)` in free-dof order."""
+        G = self._element_tangent(st, T)
+        if st.assembler is not None:
+            return st.assembler.factor(G, mass_factor)
+        m, k = G.shape[0], G.shape[1]
+        base = (np.arange(m) * k)[:, None, None]
+        r, c = np.broadcast_arrays(base + np.arange(k)[None, :, None], base + np.arange(k)[None, None, :])
+        Gs = sp.csr_matrix((G.ravel(), (r.ravel(), c.ravel())), shape=(m * k, m * k))
+        K = (st.BT @ (Gs @ st.B)).tocsr()[st.free][:, st.free]
+        if mass_factor is not None:
+            K = K + mass_factor * st.M_ff
+        return Factorization(minimum_degree_lu(K.tocsc()), np.arange(st.free.size))
+
+    def _elastic_displacement(self, st: _Setup) -> np.ndarray:
+        if st._u_el is None:
+            ns = st.ops.n_components
+            m = st.ops.areas.size
+            T = np.broadcast_to(np.eye(3 * ns), (m, 3 * ns, 3 * ns))
+            u = np.zeros(st.ops.f.size)
+            u[st.free] = self._factor_tangent(st, T, None).solve(st.ops.f[st.free])
+            st._u_el = u
+        return st._u_el
+
+    # ------------------------------------------------------------------ Newton
+    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False, frozen=None,
+                watch=False) -> IncrementResult:
+        """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
+        associated) to the law's plastic potential (1); only 1 is the increment's problem.
+        `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
+        `frozen`: solve instead the associated substitute of a non-associated law at this frozen
+        stress (the set of `MaterialLaw.cones(..., sigma_frozen)`: a cone and its apex plane).
+        `watch`: stop when ‖R‖ has not fallen by PROGRESS_FACTOR in PROGRESS_WINDOW iterations (an
+        attempt with a cheaper path behind it)."""
+        t0 = time.perf_counter()
+        s = self.settings
+        st = self._get_setup(problem)
+        ops = st.ops
+        free = st.free
+        Gy, h, Gf = problem.law.return_cones(problem.rfc, problem.rff)
+        if frozen is not None:
+            cone, apex_plane = substitute_cones(Gy, h, Gf, frozen)
+            local_cones = self._local_cones(st, problem, cone, True, apex_plane)
+            associated = True
+        else:
+            associated = problem.law.associated or flow == 0.0
+            local_cones = self._local_cones(st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)),
+                                            associated)
+        dynamic = problem.dt is not None
+        if dynamic:
+            mass_factor = 1.0 / problem.dt**2
+            v0 = np.zeros_like(problem.load) if problem.v0 is None else problem.v0
+            rhs = problem.load[free] + (ops.M @ v0)[free] / problem.dt
+        else:
+            mass_factor = None
+            rhs = problem.load[free]
+        ref = max(np.linalg.norm(problem.load[free]), np.linalg.norm(rhs), 1e-300)
+        u_el = np.max(np.abs(self._elastic_displacement(st)))
+        u_el_norm = np.linalg.norm(self._elastic_displacement(st))
+
+        def evaluate(du, z0, tangent=False):
+            # line-search trials need no tangent: it is formed once, at the accepted point
+            sigma, T, z, its, anchor = self._local(st, problem, du, z0, local_cones, tangent)
+            R = (st.BT @ sigma.ravel())[free] - rhs
+            if dynamic:
+                R = R + mass_factor * (st.M_ff @ du[free])
+            return sigma, T, z, R, its, anchor
+
+        energy_ls = s.line_search == "energy" or (s.line_search == "auto" and associated)
+        du = np.zeros(problem.load.size) if du0 is None else du0.copy()
+        sigma, T, z, R, local_its, anchor = evaluate(du, None, tangent=True)
+        res = np.linalg.norm(R) / ref
+        history = [res]
+        alphas = []
+        corr = np.inf
+        stalls = 0
+        status, reason = "unstable", ""
+        it = 0
+        factorizations = 0
+        max_iter = s.max_iter if max_iter is None else max_iter
+        for it in range(1, max_iter + 1):
+            if T is None:
+                _, T, _, _, anchor = self._local(st, problem, du, z, local_cones)
+            try:
+                d = self._factor_tangent(st, T, mass_factor).solve(-R)
+            except RuntimeError as exc:  # singular tangent: a mechanism
+                reason = f"singular tangent at iteration {it} ({exc})"
+                break
+            factorizations += 1
+            if not np.all(np.isfinite(d)):
+                reason = f"non-finite Newton correction at iteration {it}"
+                break
+            if energy_ls:
+                best = _slope_line_search(evaluate, du, d, free, anchor, R, s.ls_max, ref)
+            else:
+                alpha0 = min(1.0, max(LS_GROWTH * alphas[-1], LS_FLOOR)) if alphas else 1.0
+                best = _residual_line_search(evaluate, du, d, free, anchor, res, s.ls_max, s.ls_c, ref, alpha0)
+            if best is None:
+                reason = f"return mapping failed along the whole line search at iteration {it}"
+                break
+            r_new, alpha, du, (sigma, T, z, R, li, _) = best
+            local_its = max(local_its, li)
+            # a dynamic problem with the energy line search is strongly convex (inertia): every step
+            # lowers the energy, though ‖R‖ may rise for a while (a flowing substitute of the
+            # real case: 0.1 -> 0.6 for 6 iterations before falling), so no residual stall there
+            stalls = stalls + 1 if r_new >= res and not (dynamic and energy_ls) else 0
+            res = r_new
+            history.append(res)
+            alphas.append(alpha)
+            # relative to Δu, or to the elastic gravity displacement when Δu is ~0 (RF ≤ 1)
+            corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), u_el_norm)
+            if np.max(np.abs(du)) > s.blowup * u_el:
+                reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
+                break
+            if res <= s.tol and corr <= s.du_tol:
+                status = "solved"
+                break
+            if stalls >= s.stall_max:
+                reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
+                break
+            if watch and it > PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
+                reason = (f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} "
+                          f"{PROGRESS_WINDOW} iterations before")
+                break
+            if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
+                # a continuation substep that diverges: the homotopy halves its step sooner
+                reason = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}"
+                break
+        else:
+            reason = f"no convergence in {max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+        if status == "solved":
+            reason = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+        info = {
+            "newton_iterations": it,
+            "factorizations": factorizations,
+            "residual_history": history,
+            "step_lengths": alphas,
+            "local_max_iterations": local_its,
+            "plastic_nodes": int(np.count_nonzero(np.abs(z.reshape(ops.n_stress_nodes, -1)).max(axis=1) > 1e-12)),
+            "solve_s": time.perf_counter() - t0,
+            "detail": reason,
+        }
+        return IncrementResult(status=status, sigma=sigma, du=du, iterations=it, info=info)
+
+    def solve(self, problem: Increment) -> IncrementResult:
+        s = self.settings
+        # with continuation as the fallback, a slow static direct attempt is cut short; a dynamic one
+        # runs to dynamic_max_iter (it still stops on a stall or a blow-up): on Case 2 its
+        # residual kept falling and it converged in 40 and 24 iterations where the continuation took
+        # 161 and 94, and the strength continuation of a flowing step from rf = 1 rarely advances
+        # (coarse real case: "stalled at t = 0.000")
+        if problem.dt is not None:
+            direct = s.dynamic_max_iter
+        else:
+            direct = s.max_iter if not s.continuation else min(s.max_iter, s.direct_max_iter)
+        dynamic = problem.dt is not None
+        mode = s.dynamic_nonassociated if dynamic and not problem.law.associated else "direct"
+        auto = mode == "auto"
+        if auto and self._substitute_first:
+            # the previous increment's direct attempt failed and the substitute path solved it: the
+            # flow goes on, start there (real case, 19,284 triangles: auto's direct attempts cost a
+            # third of each step); back to direct once an increment takes ≤ EASY_PASSES passes
+            mode = "substitute"
+        if mode == "substitute":
+            result = self._substitute_path(problem)
+        else:
+            result = self._newton(problem, max_iter=direct, watch=auto and dynamic)
+        fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
+        if dynamic:
+            # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
+            # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
+            fallbacks.reverse()
+        fallbacks = fallbacks if s.continuation else []
+        if (auto and mode == "auto") or (not dynamic and not problem.law.associated and s.continuation):
+            # (a static non-associated solve, e.g. the gravity balance, has it as its first fallback)
+            fallbacks.insert(0, self._substitute_path)
+        elif auto:  # started on the substitute path: the direct attempt is its fallback
+            fallbacks.insert(0, self._direct_attempt)
+        tried = [f"line search (≤ {s.ls_max} halvings), {direct} iterations" if mode != "substitute"
+                 else f"{s.nonassociated_max_iter} substitute passes"]
+        for fallback in fallbacks:
+            if result.status == "solved":
+                break
+            tried.append({self._substitute_path: "the substitute path", self._direct_attempt: "the direct attempt",
+                          self._continuation:
+                          "continuation in the strength factors from 1",
+                          self._flow_continuation: "continuation in the flow rule"}[fallback])
+            result = fallback(problem, result)
+        if auto and result.status == "solved":
+            passes = result.info.get("substitute_passes")
+            self._substitute_first = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
+            result.info["first_path"] = mode
+        if result.status != "solved" and dynamic:
+            raise NumericalFailure(
+                f"Newton did not converge on a dynamic increment: {result.info['detail']}; tried: " + ", ".join(tried))
+        return result
+
+    def _direct_attempt(self, problem: Increment, failed: IncrementResult) -> IncrementResult:
+        """A dynamic increment's direct attempt ('auto', watched for progress), as a fallback."""
+        result = self._newton(problem, max_iter=self.settings.dynamic_max_iter, watch=True)
+        result.iterations += failed.iterations
+        result.info["newton_iterations"] = result.iterations
+        return result
+
+    def _substitute_path(self, problem: Increment, failed: IncrementResult | None = None) -> IncrementResult:
+        """A non-associated increment through Krabbenhoft's associated substitutes, then directly.
+
+        Each pass (`nonassociated.solve_nonassociated`: dynamic, σ̃ from σ₀ with Anderson mixing;
+        static, e.g. the gravity balance, from the associated answer, damped) is Newton on an
+        associated problem, whose energy is convex (strongly, with the inertia term of a dynamic
+        step), so the energy line search always descends; each starts from the last pass's Δu.
+        Where the direct Newton from Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
+        the direct Newton from the passes' answer converged in 2-14 iterations (Case 2, coarse real
+        case) and makes the answer the true non-associated one to `tol`, not only to the passes'
+        `nonassociated_tol` (their answer differed from it by 0.1-4 % of max|Δu|)."""
+        s = self.settings
+        last: list = [None]
+        passes: list[int] = []
+
+        def solve_associated(prob, frozen):
+            # frozen None: the associated problem (yield cone, associated flow) that starts a static iteration
+            kind = dict(frozen=frozen) if frozen is not None else dict(flow=0.0)
+            # watched as a direct attempt: a coarse real-case pass sat at ‖R‖/‖f‖ = 7e-3 from
+            # iteration 22 to 150 (a sliver element throttling the line search)
+            r = self._newton(prob, du0=last[0], max_iter=s.pass_max_iter, watch=prob.dt is not None, **kind)
+            passes.append(r.iterations)
+            if r.status == "solved":
+                last[0] = r.du
+            return r
+
+        spent = 0 if failed is None else failed.iterations
+        sub, history = solve_nonassociated(problem, solve_associated, s.nonassociated_tol, s.nonassociated_max_iter,
+                                           s.nonassociated_anderson)
+        spent += sum(passes)
+        info = {"substitute_passes": len(passes), "substitute_iterations": passes,
+                "nonassociated_history": history}
+        if sub.status != "solved":
+            out = failed if failed is not None else sub
+            out.info = dict(out.info, **info)
+            out.info["detail"] = out.info.get("detail", "") + f"; substitute pass {len(passes)} did not converge"
+            out.iterations = spent
+            return out
+        polish = self._newton(problem, du0=sub.du, max_iter=s.polish_max_iter)
+        spent += polish.iterations
+        if polish.status == "solved":
+            result = polish
+            detail = f" (after {len(passes)} substitute passes, {sum(passes)} iterations)"
+        else:
+            # the passes' answer, to nonassociated_tol: what a conic backend returns
+            result = sub
+            result.info = dict(result.info, polish_residual_history=polish.info["residual_history"])
+            detail = (f"substitute passes to a change of {history[-1]:.1e} ({len(passes)} passes); the direct Newton "
+                      f"from there did not converge ({polish.info['detail']}): the passes' answer is kept")
+            info["polished"] = False
+        result.info = dict(result.info, **info)
+        result.info["detail"] = (polish.info["detail"] + detail) if polish.status == "solved" else detail
+        result.info["newton_iterations"] = result.iterations = spent
+        return result
+
+    def _flow_continuation(self, problem: Increment, failed: IncrementResult, sub_iter=None) -> IncrementResult:
+        """Homotopy in the flow rule: solve with associated flow (convex, energy line search),
+        then move the flow cone to the plastic potential, each solve from the previous Δu."""
+        limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
+        r = self._newton(problem, max_iter=self.settings.max_iter, flow=0.0)
+        total, substeps = failed.iterations + r.iterations, 1
+        if r.status != "solved":
+            failed.info["detail"] += "; the associated-flow start did not converge"
+            return failed
+        return self._homotopy(
+            lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t, substep=True),
+            failed, r.du, 0.5, total, substeps, "flow-rule", "; flow-rule continuation stalled at t = {t:.3f}",
+        )
+
+    @staticmethod
+    def _homotopy(solve_at, failed: IncrementResult, du, step: float, total: int, substeps: int, what: str,
+                  stalled: str) -> IncrementResult:
+        """Advance t from 0 to 1 by `solve_at(t, du)`, each solve from the last Δu: the step grows
+        ×1.5 after a success and halves after a failure, giving up below 1/64."""
+        t = 0.0
+        while step >= 1.0 / 64:
+            t_try = min(1.0, t + step)
+            r = solve_at(t_try, du)
+            total += r.iterations
+            substeps += 1
+            if r.status == "solved":
+                t, du = t_try, r.du
+                if t >= 1.0:
+                    r.iterations = total
+                    r.info.update(continuation_substeps=substeps, newton_iterations=total)
+                    r.info["detail"] += f" (after continuation in {substeps} {what} substeps)"
+                    return r
+                step *= 1.5
+            else:
+                step *= 0.5
+        failed.info["detail"] += stalled.format(t=t)
+        failed.iterations = total
+        return failed
+
+    def _continuation(self, problem: Increment, failed: IncrementResult, start=None, sub_iter=None) -> IncrementResult:
+        """Homotopy in the strength factors, from 1 (where a gravity-balanced σ₀ is admissible)
+        or from a solved `start = (rfc, rff, Δu)` to the increment's own, each solve starting
+        from the previous Δu. Only the initial guess of the last solve comes from the path:
+        its answer is the increment's."""
+        if start is None:
+            start_c, start_f, du = np.minimum(problem.rfc, 1.0), np.minimum(problem.rff, 1.0), None
+        else:
+            start_c, start_f, du = start
+        limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
+        if np.array_equal(start_c, problem.rfc) and np.array_equal(start_f, problem.rff):
+            # no path (a problem at factors ≤ 1, e.g. the gravity balance): every substep would be
+            # the failed problem itself (Case 2 ψ = 0 gravity: 5 more failed solves, 100 iterations)
+            failed.info["detail"] += "; no strength continuation: the factors are already at its start"
+            return failed
+
+        def solve_at(t, du):
+            sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
+            return self._newton(sub, du0=du, max_iter=limit, substep=True)
+
+        return self._homotopy(
+            solve_at, failed, du, 0.25, failed.iterations, 0, "strength",
+            "; continuation stalled at t = {t:.3f} of the strength path",
+        )
+
+    # ------------------------------------------------------------------ stability
+    def _gravity_state(self, problem: Increment) -> np.ndarray | None:
+        """Static gravity state at rfc = rff = 1 from σ = 0, cached per operators and law."""
+        key = (id(problem.law), repr(problem.law.settings))
+        if key not in self._gravity:
+            n = problem.ops.n_stress_nodes
+            grav = self._newton(
+                replace(problem, rfc=np.ones(n), rff=np.ones(n), sigma0=np.zeros_like(problem.sigma0), dt=None)
+            )
+            self._gravity[key] = grav.sigma if grav.status == "solved" else None
+        return self._gravity[key]
+
+    def _nearest_solved(self, problem: Increment):
+        """(rfc, rff, Δu) of the solved static problem from the same σ₀ with the largest factors
+        not above this problem's, or None."""
+        best = None
+        for sigma0, rfc, rff, du in self._solved:
+            if sigma0 is problem.sigma0 and np.all(rfc <= problem.rfc) and np.all(rff <= problem.rff):
+                if best is None or rfc.mean() + rff.mean() > best[0].mean() + best[1].mean():
+                    best = (rfc, rff, du)
+        return best
+
+    def stability(self, problem: Increment) -> Stability:
+        static = replace(problem, dt=None, v0=None)
+        self._get_setup(static)
+        solves = 0
+        if problem.law.associated and not np.any(problem.sigma0):
+            sigma0 = self._gravity_state(static)
+            solves += 1
+            if sigma0 is not None:
+                static = replace(static, sigma0=sigma0)
+        s = self.settings
+        nonassociated = not problem.law.associated
+        if nonassociated and s.continuation:
+            # a non-associated static solve from σ₀ straight to the reduced strength often fails
+            # to converge well below collapse: continue from the nearest solved lower factors
+            start = self._nearest_solved(static)
+            du0 = None if start is None else start[2]
+            result = self._newton(static, du0=du0, max_iter=min(s.max_iter, s.direct_max_iter))
+            if result.status != "solved" and "blow-up" not in result.info["detail"]:
+                result = self._continuation(static, result, start=start, sub_iter=s.max_iter)
+        else:
+            result = self._newton(static)
+        stable = result.status == "solved"
+        if stable and nonassociated:
+            self._solved.append((static.sigma0, static.rfc.copy(), static.rff.copy(), result.du.copy()))
+        return Stability(
+            stable,
+            margin=None,
+            solves=solves + 1,
+            detail=result.info["detail"],
+            sigma=result.sigma,
+            mechanism=result.du,
+            info={k: v for k, v in result.info.items() if k != "detail"},
+        )
+
+
+def substitute_cones(Gy, h, Gf, frozen):
+    """Krabbenhoft et al.'s associated substitute of a non-associated cone at frozen stresses σ̃ (n, ns),
+    from the return cones: the flow cone G_f with its apex moved so that it meets the yield cone at
+    σ = σ̃, h₀' = max(h₀ − (G_y,0 − G_f,0)·σ̃, 0), and the yield cone's apex plane G_y,0·σ ≤ h₀ as a
+    half-space (as `MaterialLaw.cones(..., sigma_frozen)`, for any law with `return_cones`).
+    Returns ((G, h', G) associated, `Cone` of dimension 1)."""
+    h_sub = h.copy()
+    h_sub[:, 0] = np.maximum(h[:, 0] - np.einsum("nj,nj->n", Gy[:, 0] - Gf[:, 0], frozen), 0.0)
+    return (Gf, h_sub, Gf), Cone(G=Gy[:, :1].copy(), h=h[:, :1].copy())
+
+
+def _residual_line_search(evaluate, du, d, free, warm, res, ls_max, c, ref, alpha0=1.0):
+    """Backtracking from `alpha0` until ‖R‖ decreases by the Armijo fraction; the best
+    trial if none does."""
+    alpha, best = alpha0, None
+    for _ in range(ls_max + 1):
+        trial = du.copy()
+        trial[free] += alpha * d
+        try:
+            cand = evaluate(trial, warm)
+        except NumericalFailure:
+            alpha *= 0.5
+            continue
+        r_new = np.linalg.norm(cand[3]) / ref
+        if best is None or r_new < best[0]:
+            best = (r_new, alpha, trial, cand)
+        if r_new <= (1 - c * alpha) * res:
+            break
+        alpha *= 0.5
+    return best
+
+
+def _slope_line_search(evaluate, du, d, free, warm, R, ls_max, ref, eta=0.25):
+    """Line search on the incremental energy Π, convex for associated flow: its slope along
+    the step is g(α) = R(Δu + αδ)·δ, non-decreasing in α. The full step is taken when g(1) ≤ 0
+    or already small; otherwise regula falsi (Illinois) on g in [0, 1] until |g| ≤ η|g(0)|."""
+    g0 = float(R @ d)
+
+    def at(alpha):
+        trial = du.copy()
+        trial[free] += alpha * d
+        cand = evaluate(trial, warm)
+        return float(cand[3] @ d), (np.linalg.norm(cand[3]) / ref, alpha, trial, cand)
+
+    try:
+        g1, best = at(1.0)
+    except NumericalFailure:
+        g1, best = np.inf, None
+    if g0 >= 0 or g1 <= eta * abs(g0):
+        return best if best is not None else None
+    a, ga, b, gb = 0.0, g0, 1.0, g1
+    side = 0
+    for _ in range(ls_max):
+        alpha = 0.5 * (a + b) if not np.isfinite(gb) else (a * gb - b * ga) / (gb - ga)
+        try:
+            g, cand = at(alpha)
+        except NumericalFailure:
+            b, gb = alpha, np.inf
+            continue
+        best = cand
+        if abs(g) <= eta * abs(g0):
+            break
+        if g < 0:
+            a, ga = alpha, g
+            if side == -1:
+                gb *= 0.5
+            side = -1
+        else:
+            b, gb = alpha, g
+            if side == 1:
+                ga *= 0.5
+            side = 1
+    return best
+
+
+@hookimpl
+def pfemkit_solver(name):
+    if name == NewtonBackend.name:
+        return NewtonBackend
