@@ -57,11 +57,12 @@ class Recorder:
 
 
 def record(area: float, psi: float, t_end: float):
+    from pfemkit.app.build import build_loop
     from pfemkit.engine import dynamics
     from pfemkit.app.scene import load_scene
 
     overrides = [f"mesh.max_area={area:g}", f"material.psi={psi:g}", f"time.t_end={t_end:g}"]
-    loop = dynamics.setup(load_scene(str(REPO / "examples" / "case2.toml"), overrides))
+    loop = build_loop(load_scene(str(REPO / "examples" / "case2.toml"), overrides))
     rec = Recorder(loop.model.backend)
     loop.model.backend = rec
     state, _ = dynamics.gravity_balance(loop)

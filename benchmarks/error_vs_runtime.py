@@ -45,7 +45,7 @@ import numpy as np
 
 from pfemkit.app.commands.compare import loaded_for_backend
 from pfemkit.errors import NumericalFailure, SceneError
-from pfemkit.engine.model import build_model
+from pfemkit.app.build import build_model
 from pfemkit.engine.strength_reduction import factor_of_safety
 
 REPO = Path(__file__).resolve().parents[1]

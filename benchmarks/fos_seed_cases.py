@@ -16,7 +16,7 @@ import csv
 import time
 from pathlib import Path
 
-from pfemkit.engine.model import build_model
+from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.strength_reduction import factor_of_safety
 

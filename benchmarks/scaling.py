@@ -40,7 +40,7 @@ def worker(backend: str, max_area: float) -> dict:
 
     from pfemkit.app.commands.compare import loaded_for_backend
     from pfemkit.errors import NumericalFailure
-    from pfemkit.engine.model import build_model
+    from pfemkit.app.build import build_model
     from pfemkit.app.scene import apply_overrides
 
     data = tomllib.loads((REPO / "examples" / "case2.toml").read_text())

@@ -39,11 +39,10 @@ def write_scene(path: Path, data: dict) -> Path:
 
 def model_from(data: dict):
     """The `Model` of a scene given as a dict (validated and resolved as a file would be)."""
-    from pfemkit.engine.model import build_model
-    from pfemkit.app.scene import LoadedScene, resolve, validate_data
+    from pfemkit.app.build import build_model
+    from pfemkit.app.scene import load_data
 
-    scene = validate_data(data, "<test>")
-    return build_model(resolve(LoadedScene(scene, "<test>", Path.cwd(), data), ["material", "solver"]))
+    return build_model(load_data(data, "<test>"))
 
 
 def run_pfemkit(*args, cwd=None, timeout=300) -> subprocess.CompletedProcess:

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pfemkit.app.build import build_loop
 from pfemkit.engine import checkpoint, dynamics
 from pfemkit.app.cli import main
 from pfemkit.errors import SceneError
@@ -75,7 +76,7 @@ def test_ctrl_c_writes_checkpoint_then_resume_matches(straight, tmp_path, monkey
 
 
 def test_state_round_trip_and_atomic_write(tmp_path):
-    loop = dynamics.setup(load_scene(CASE2, ["mesh.max_area=2.0", "remesh.enabled=false"]))
+    loop = build_loop(load_scene(CASE2, ["mesh.max_area=2.0", "remesh.enabled=false"]))
     state, _ = dynamics.gravity_balance(loop)
     data = {"file": "x.toml", "data": {"name": "x"}}
     checkpoint.write(tmp_path, state, data, [(0.0, "frame_00000.vtu")])

@@ -6,7 +6,7 @@ import pytest
 pytest.importorskip("cvxpy")
 
 from pfemkit.errors import NumericalFailure, SceneError  # noqa: E402
-from pfemkit.engine.model import build_model  # noqa: E402
+from pfemkit.app.build import build_model  # noqa: E402
 from pfemkit.app.scene import load_scene  # noqa: E402
 
 COARSE = ["mesh.max_area=1.0"]

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from pfemkit.app.build import build_loop
 from pfemkit.engine import dynamics
 from pfemkit.errors import SceneError
 from pfemkit.app.scene import load_scene
@@ -16,7 +17,7 @@ COARSE = ["mesh.max_area=1.0"]
 
 
 def run_all(overrides):
-    loop = dynamics.setup(load_scene(CASE2, COARSE + overrides))
+    loop = build_loop(load_scene(CASE2, COARSE + overrides))
     state, record0 = dynamics.gravity_balance(loop)
     steps = list(dynamics.run(loop, state))
     return loop, state, record0, steps
@@ -32,8 +33,8 @@ def test_stable_slope_stays_put_and_stops_at_once(psi, rel):
     assert len(steps) == 1
     final, record = steps[-1]
     assert final.stop_reason == "velocity"
-    m = loop.scene.material
-    settlement = m.rho * loop.scene.gravity.g * 7.0**2 / m.E
+    m = loop.config.material
+    settlement = m.rho * loop.config.gravity.g * 7.0**2 / m.E
     d = np.linalg.norm(final.displacement, axis=1)
     assert d.max() < rel * settlement
     assert record["mean_velocity"] == 0.0  # no node above 1e-4 m/s
@@ -136,7 +137,7 @@ def test_missing_time_section_is_a_scene_error():
     loaded = load_scene(CASE2, COARSE)
     loaded.scene.time = None
     with pytest.raises(SceneError, match="time"):
-        dynamics.setup(loaded)
+        build_loop(loaded)
 
 
 def test_compact_drops_unused_nodes_keeping_corners_first():
@@ -186,7 +187,7 @@ def test_a_body_at_rest_is_not_remeshed_until_it_has_moved():
     """RF = 1 (stable): the particles move by ~1e-7 of the element size, so no remesh is due with
     `remesh.min_motion` and the mesh is the initial one; with min_motion = 0 it is remeshed every step."""
     def three_steps(extra):
-        loop = dynamics.setup(load_scene(CASE2, COARSE + ["reduction.rfc=1", "reduction.rff=1"] + extra))
+        loop = build_loop(load_scene(CASE2, COARSE + ["reduction.rfc=1", "reduction.rff=1"] + extra))
         state, _ = dynamics.gravity_balance(loop)
         out = []
         for _ in range(3):  # `advance` directly: the run would stop on the velocity at once

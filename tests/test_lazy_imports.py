@@ -19,7 +19,7 @@ UNUSED_PLUGINS = ["pfemkit_plugins.remesher.alpha_shape", "pfemkit_plugins.mappe
 SCRIPT = """
 import json, sys
 from pfemkit.app.scene import load_scene
-from pfemkit.engine.model import build_model
+from pfemkit.app.build import build_model
 model = build_model(load_scene("examples/case2.toml", ["mesh.max_area=2.0", 'solver.backend="{backend}"']))
 result = model.backend.solve(model.increment(1.0, 1.0))
 print(json.dumps({{"status": result.status, "loaded": [m for m in {modules!r} if m in sys.modules]}}))

@@ -9,7 +9,7 @@ import pytest
 
 from conftest import model_from
 from pfemkit.errors import NumericalFailure
-from pfemkit.engine.model import build_model
+from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.strength_reduction import factor_of_safety
 

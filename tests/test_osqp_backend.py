@@ -11,7 +11,7 @@ pytest.importorskip("osqp")
 
 from pfemkit.plugin.contracts import Cone  # noqa: E402
 from pfemkit.errors import SceneError  # noqa: E402
-from pfemkit.engine.model import build_model  # noqa: E402
+from pfemkit.app.build import build_model  # noqa: E402
 from pfemkit.app.scene import load_scene  # noqa: E402
 from pfemkit.engine.strength_reduction import factor_of_safety  # noqa: E402
 from pfemkit_plugins.conic.polygonal_cone import polygon_rows  # noqa: E402

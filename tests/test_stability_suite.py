@@ -35,8 +35,8 @@ from conftest import require_backend as require
 from pfemkit.app.commands.compare import loaded_for_backend, scene_data
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.mesh import quadratic_mesh
-from pfemkit.engine.model import build_model
-from pfemkit.app.scene import LoadedScene, resolve, validate_data
+from pfemkit.app.build import build_model
+from pfemkit.app.scene import load_data
 from pfemkit.engine.strength_reduction import factor_of_safety
 
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]
@@ -92,8 +92,7 @@ def column(backend, nu=0.3, E=1.0e7, mesh=None):
     }
     if mesh is None:
         return model_from(data)
-    scene = validate_data(data, "<test>")
-    return build_model(resolve(LoadedScene(scene, "<test>", REPO, data), ["material", "solver"]), mesh=mesh)
+    return build_model(load_data(data, "<test>", REPO), mesh=mesh)
 
 
 def column_tol(backend):

@@ -47,7 +47,7 @@ def serial(tmp_path_factory):
 
 
 def test_serial_points_are_the_fos_of_each_scene(serial):
-    from pfemkit.engine.model import build_model
+    from pfemkit.app.build import build_model
     from pfemkit.app.scene import load_scene
     from pfemkit.engine.strength_reduction import factor_of_safety
 

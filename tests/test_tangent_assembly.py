@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from pfemkit.engine.model import build_model
+from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit_plugins.newton.tangent_assembly import TangentAssembler, element_blocks
 

@@ -380,22 +380,37 @@ def resolve(loaded: LoadedScene, kinds) -> LoadedScene:
     return loaded
 
 
-def load_scene(path: str | Path | None, overrides: list[str] | None = None, kinds=("material", "solver")) -> LoadedScene:
-    """Read, override, validate and resolve a scene; `path=None` is the embedded default."""
-    if path is None:
-        from importlib.resources import files
+def default_scene_data() -> dict:
+    """The embedded default scene (the seed's Case 2 at its critical strength) as TOML data."""
+    from importlib.resources import files
 
-        res = files("pfemkit.app.scenes") / "default.toml"
-        data = tomllib.loads(res.read_text())
-        file, base = "<default scene>", Path.cwd()
-    else:
-        data = read_scene_data(path)
-        file, base = str(path), Path(path).resolve().parent
+    return tomllib.loads((files("pfemkit.app.scenes") / "default.toml").read_text())
+
+
+def load_data(data: dict, file: str | None = None, base_dir: str | Path | None = None,
+              overrides: list[str] | None = None, kinds=("material", "solver")) -> LoadedScene:
+    """Override, validate and resolve scene data (a dict as TOML gives it; not modified).
+
+    `file` names the scene in messages; relative paths in it are looked up in `base_dir`
+    (default: the folder of `file` when it is a path, else the working directory).
+    """
+    import copy
+
+    data = copy.deepcopy(data)
     try:
         data = apply_overrides(data, overrides or [])
     except SceneError as exc:
         exc.file = file
         raise
-    scene = validate_data(data, file, base)
-    loaded = LoadedScene(scene=scene, file=file, base_dir=base, raw=data)
+    if base_dir is None:
+        base_dir = Path(file).resolve().parent if file and not file.startswith("<") else Path.cwd()
+    scene = validate_data(data, file, base_dir)
+    loaded = LoadedScene(scene=scene, file=file, base_dir=Path(base_dir), raw=data)
     return resolve(loaded, kinds)
+
+
+def load_scene(path: str | Path | None, overrides: list[str] | None = None, kinds=("material", "solver")) -> LoadedScene:
+    """Read, override, validate and resolve a scene; `path=None` is the embedded default."""
+    if path is None:
+        return load_data(default_scene_data(), "<default scene>", Path.cwd(), overrides, kinds)
+    return load_data(read_scene_data(path), str(path), Path(path).resolve().parent, overrides, kinds)

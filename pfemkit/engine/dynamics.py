@@ -36,13 +36,13 @@ import numpy as np
 
 from pfemkit.fem.assembly import assemble
 from pfemkit.fem.boundary import default_fixed_dofs
-from pfemkit.plugin.contracts import IncrementResult, Mapper, Remesher
+from pfemkit.plugin.contracts import IncrementResult, Mapper, MaterialLaw, Remesher, WeakeningLaw
 from pfemkit.fem.element import EDGES, geometry
 from pfemkit.errors import NumericalFailure, SceneError
 from pfemkit.fem.fields import equivalent_strain, plastic_strain
 from pfemkit.fem.mesh import Mesh
-from pfemkit.engine.model import Model, build_model
-from pfemkit.app.scene import LoadedScene
+from pfemkit.engine.config import RunConfig, TimeConfig
+from pfemkit.engine.model import Model
 from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
 
 # A mapped stress counts as outside the yield set when its violation exceeds both this
@@ -57,38 +57,33 @@ PROJECT_TOL = 1e-6
 
 @dataclass
 class Loop:
-    """What the steps of one run share: the scene's plugins and settings (no state)."""
+    """What the steps of one run share: settings and plugins (no state)."""
 
-    loaded: LoadedScene
+    config: RunConfig
     model: Model  # law, backend and compliance; its mesh is replaced at every step
     factors: Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]
     remesher: Remesher | None
     mapper: Mapper | None
     weakening_name: str
+    initial_polygon: np.ndarray  # (n, 2) m, the domain the run started from
     hold_until: float = 0.0  # s: the weakening law still changes the factors before this time
 
     @property
-    def scene(self):
-        return self.loaded.scene
-
-    @property
-    def time(self):
-        return self.scene.time
+    def time(self) -> TimeConfig:
+        assert self.config.time is not None  # make_loop refuses a config without one
+        return self.config.time
 
     @property
     def element_size(self) -> float:
         """The remesher's element size: the scene's maximum triangle area (m²), kept at every remesh."""
-        return self.scene.mesh.max_area
+        return self.config.mesh.max_area
 
 
-def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
-    """factors(t, peeq) -> (rfc, rff) per stress node from the `[weakening]` plugin, its name,
-    and the time until which its factors change (no velocity stop before it)."""
-    red = loaded.scene.reduction
-    name = loaded.scene.weakening.law
-    plugin = loaded.plugin("weakening").instance()  # invalid keys are scene errors, "sudden" included
-    if hasattr(plugin, "bind"):
-        plugin.bind(law)
+def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tuple[Callable, float]:
+    """factors(t, peeq) -> (rfc, rff) per stress node from the weakening law at the scene's
+    `[reduction]` factors, and the time until which its factors change (no velocity stop before it)."""
+    red = config.reduction
+    plugin.bind(law)
 
     def factors(t: float, peeq: np.ndarray):
         n = peeq.shape[0]
@@ -96,25 +91,17 @@ def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
         return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
                 np.broadcast_to(np.asarray(rff, float), (n,)).copy())
 
-    hold = float(plugin.changes_until()) if hasattr(plugin, "changes_until") else 0.0
-    return factors, name, hold
+    return factors, float(plugin.changes_until())
 
 
-def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
-    if loaded.scene.time is None:
-        raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time",
-                         file=loaded.file)
-    model = build_model(loaded, mesh)
-    factors, wname, hold = weakening(loaded, model.law)
-    remesher = mapper = None
-    if loaded.scene.remesh.enabled:
-        try:
-            remesher = loaded.plugin("remesher").instance()
-            mapper = loaded.plugin("mapper").instance()
-        except SceneError as exc:
-            exc.message += " (set remesh.enabled=false to run without remeshing)"
-            raise
-    return Loop(loaded, model, factors, remesher, mapper, wname, hold)
+def make_loop(config: RunConfig, model: Model, weakening_law: WeakeningLaw, initial_polygon: np.ndarray,
+              remesher: Remesher | None = None, mapper: Mapper | None = None) -> Loop:
+    """A run of `model` weakened by `weakening_law`; without a remesher the connectivity is kept."""
+    if config.time is None:
+        raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time")
+    factors, hold = weakening(weakening_law, config, model.law)
+    return Loop(config, model, factors, remesher, mapper, weakening_law.name,
+                np.asarray(initial_polygon, dtype=float), hold)
 
 
 def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
@@ -122,9 +109,9 @@ def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
 
 
 def operators(loop: Loop, mesh: Mesh, step: int):
-    m = loop.scene.material
+    m = loop.config.material
     try:
-        return assemble(mesh, loop.model.compliance, m.rho, loop.scene.gravity.g)
+        return assemble(mesh, loop.model.compliance, m.rho, loop.config.gravity.g)
     except ValueError as exc:
         hint = "" if loop.remesher is not None else " (remeshing is off: enable it or use a smaller time.dt)"
         raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
@@ -159,7 +146,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         peeq=np.zeros(model.n_stress_nodes),
         t=0.0,
         step=0,
-        initial_polygon=np.asarray(loop.scene.geometry.vertices(), dtype=float),
+        initial_polygon=loop.initial_polygon.copy(),
         bounds=np.array([x.min(), x.max(), y.min()]),
         area_initial=mesh.area(),
         stress_scale=float(model.stress_scale),
@@ -280,7 +267,7 @@ def second_order_area_change(mesh: Mesh, du_corners: np.ndarray) -> float:
 def remesh_due(loop: Loop, s: RunState, corners: np.ndarray) -> bool:
     """Whether a scheduled remesh is needed: some particle moved more than `remesh.min_motion` of the
     element size since the last remesh (always, when that position is unknown or the mesh changed)."""
-    frac = loop.scene.remesh.min_motion
+    frac = loop.config.remesh.min_motion
     if frac <= 0 or s.remeshed_at.shape != corners.shape:
         return True
     moved = float(np.max(np.linalg.norm(corners - s.remeshed_at, axis=1))) if corners.size else 0.0
@@ -347,7 +334,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     remeshed_at = s.remeshed_at
-    if loop.remesher is not None and step % loop.scene.remesh.every == 0 and remesh_due(loop, s, corners):
+    if loop.remesher is not None and step % loop.config.remesh.every == 0 and remesh_due(loop, s, corners):
         tolerance = max(PROJECT_TOL * s.stress_scale, violation)
         mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
         times.update(rt)

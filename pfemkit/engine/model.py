@@ -1,4 +1,4 @@
-"""A model: the mesh, operators, material and backend a scene assembles, and its increments."""
+"""A model: the mesh, operators, material and backend of a static problem, and its increments."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.plugin.contracts import Increment, MaterialLaw, SolverBackend
 from pfemkit.fem.elasticity import compliance
 from pfemkit.fem.mesh import Mesh, triangulate_polygon
-from pfemkit.app.scene import LoadedScene
+from pfemkit.engine.config import ModelConfig
 
 
 @dataclass
 class Model:
-    loaded: LoadedScene
+    config: ModelConfig
     mesh: Mesh
     ops: Operators
     law: MaterialLaw
@@ -24,10 +24,6 @@ class Model:
     fixed: np.ndarray  # (2n,) bool
     compliance: np.ndarray  # (ns, ns)
     stress_scale: float  # Pa
-
-    @property
-    def scene(self):
-        return self.loaded.scene
 
     @property
     def n_stress_nodes(self) -> int:
@@ -63,14 +59,16 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
     return 1.0
 
 
-def build_model(loaded: LoadedScene, mesh: Mesh | None = None) -> Model:
-    scene = loaded.scene
+def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, *,
+                vertices: np.ndarray | None = None, mesh: Mesh | None = None) -> Model:
+    """The model of `config` on `mesh`, or on a new mesh of the polygon `vertices` (n, 2)."""
     if mesh is None:
-        mesh = triangulate_polygon(scene.geometry.vertices(), scene.mesh.max_area, scene.mesh.min_angle)
-    law = loaded.plugin("material").instance()
-    backend = loaded.plugin("solver").instance()
-    m = scene.material
+        if vertices is None:
+            raise ValueError("build_model needs the domain's vertices or a mesh")
+        mesh = triangulate_polygon(vertices, config.mesh.max_area, config.mesh.min_angle)
+    m = config.material
+    g = config.gravity.g
     D_inv = compliance(m.E, m.nu, law.n_components)
-    ops = assemble(mesh, D_inv, m.rho, scene.gravity.g)
-    S = stress_scale(mesh, m.rho, scene.gravity.g, law.cohesion, m.E)
-    return Model(loaded, mesh, ops, law, backend, default_fixed_dofs(mesh), D_inv, S)
+    ops = assemble(mesh, D_inv, m.rho, g)
+    S = stress_scale(mesh, m.rho, g, law.cohesion, m.E)
+    return Model(config, mesh, ops, law, backend, default_fixed_dofs(mesh), D_inv, S)

@@ -64,7 +64,7 @@ def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, floa
 
 
 def factor_of_safety(model: Model, progress=None) -> FosResult:
-    cfg = model.scene.strength_reduction
+    cfg = model.config.strength_reduction
     assoc = None
     if not model.law.associated and cfg.associated_bound:
         counterpart = model.law.associated_counterpart()
@@ -80,8 +80,8 @@ def factor_of_safety(model: Model, progress=None) -> FosResult:
 
 
 def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
-    cfg = model.scene.strength_reduction
-    red = model.scene.reduction
+    cfg = model.config.strength_reduction
+    red = model.config.reduction
     tol = cfg.tolerance
     t0 = time.perf_counter()
     trials: list[dict] = []

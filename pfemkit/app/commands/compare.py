@@ -25,8 +25,9 @@ import numpy as np
 
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
 from pfemkit.errors import NumericalFailure, SceneError
-from pfemkit.engine.model import Model, build_model
-from pfemkit.app.scene import LoadedScene, apply_overrides, read_scene_data, resolve, validate_data
+from pfemkit.app.build import build_model
+from pfemkit.engine.model import Model
+from pfemkit.app.scene import LoadedScene, apply_overrides, default_scene_data, load_data, read_scene_data
 
 MODES = ("fos", "static", "steps")
 
@@ -63,20 +64,12 @@ def loaded_for_backend(data: dict, file: str | None, backend: str, overrides: li
     own = solver.get("backend", "clarabel") == backend
     data["solver"] = dict(solver) if own else {"backend": backend}
     data["solver"]["backend"] = backend
-    data = apply_overrides(data, overrides or [])
-    base = Path(base_dir) if base_dir else (Path(file).resolve().parent if file and not file.startswith("<")
-                                             else Path.cwd())
-    scene = validate_data(data, file, base)
-    return resolve(LoadedScene(scene=scene, file=file, base_dir=base, raw=data), ("material", "solver"))
+    return load_data(data, file, base_dir, overrides)
 
 
 def scene_data(path: str | None, overrides: list[str]) -> tuple[dict, str]:
     if path is None:
-        import tomllib
-        from importlib.resources import files
-
-        return apply_overrides(tomllib.loads((files("pfemkit.app.scenes") / "default.toml").read_text()),
-                               overrides), "<default scene>"
+        return apply_overrides(default_scene_data(), overrides), "<default scene>"
     return apply_overrides(read_scene_data(path), overrides), str(path)
 
 
@@ -110,7 +103,7 @@ def run_static(model: Model) -> dict:
 
 def run_steps(model: Model, n_steps: int, dt: float | None = None) -> dict:
     """Gravity balance, then `n_steps` dynamic steps at the scene's [reduction] on the fixed mesh."""
-    sc = model.scene
+    sc = model.config
     dt = sc.time.dt if dt is None else dt
     t0 = time.perf_counter()
     grav = model.backend.solve(model.increment(1.0, 1.0))

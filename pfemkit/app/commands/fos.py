@@ -9,7 +9,7 @@ import numpy as np
 
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
-from pfemkit.engine.model import build_model
+from pfemkit.app.build import build_model
 from pfemkit.app.plots import plot_field
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.strength_reduction import factor_of_safety

@@ -16,12 +16,13 @@ from pathlib import Path
 
 from pfemkit.engine import checkpoint
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
-from pfemkit.engine.dynamics import gravity_balance, run, setup
+from pfemkit.app.build import build_loop
+from pfemkit.engine.dynamics import gravity_balance, run
 from pfemkit.errors import SceneError
 from pfemkit.fem.fields import nodal_average
 from pfemkit.app.history import History
 from pfemkit.app.history import read as read_history
-from pfemkit.app.scene import LoadedScene, apply_overrides, load_scene, read_scene_data, resolve, validate_data
+from pfemkit.app.scene import apply_overrides, load_data, load_scene, read_scene_data
 from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
 from pfemkit.app.vtk_output import write_pvd, write_vtu
 
@@ -31,12 +32,6 @@ def add_arguments(p) -> None:
     p.add_argument("--out", default=None, help="output folder (default: ./<scene name>-run)")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help="continue the run checkpointed in DIR (its outputs are extended in place)")
-
-
-def _loaded_from_data(data: dict, file: str | None) -> LoadedScene:
-    scene = validate_data(data, file)
-    base = Path(file).resolve().parent if file and not file.startswith("<") else Path.cwd()
-    return resolve(LoadedScene(scene=scene, file=file, base_dir=base, raw=data), ("material", "solver"))
 
 
 def _changed_sections(a: dict, b: dict) -> list[str]:
@@ -52,7 +47,7 @@ def _resume_scene(args):
         if diff:
             progress(f"warning: {args.scene} differs from the scene checkpointed in {args.resume} in "
                      f"{', '.join('[' + k + ']' for k in diff)}; the checkpointed scene is used (change keys with --set)")
-    return _loaded_from_data(data, stored.get("file")), state, frames
+    return load_data(data, stored.get("file")), state, frames
 
 
 def _frame(out: Path, state: RunState, frames: list) -> None:
@@ -85,7 +80,7 @@ def main(args) -> int:
                              f"({args.resume})", key="--out")
         loaded, state, frames = _resume_scene(args)
         out = Path(args.resume)
-        loop = setup(loaded, mesh=state.mesh)
+        loop = build_loop(loaded, mesh=state.mesh)
         resumed_from = state.step
         history = History(out / "history.csv", resume_step=state.step)
         stored_file = loaded.file
@@ -95,7 +90,7 @@ def main(args) -> int:
         stem = sc.name or (Path(args.scene).stem if args.scene else "default")
         out = Path(args.out or f"{stem}-run")
         out.mkdir(parents=True, exist_ok=True)
-        loop = setup(loaded)
+        loop = build_loop(loaded)
         progress(f"{loaded.file}: {loop.model.mesh.n_triangles} triangles, material {loop.model.law.name} "
                  f"({'associated' if loop.model.law.associated else 'non-associated'}), backend "
                  f"{loop.model.backend.name}, weakening {loop.weakening_name}, remeshing "

@@ -1,0 +1,75 @@
+"""What the engine reads from a scene, as structural types.
+
+The engine never sees a scene file: it takes any object with these attributes (the app's
+pydantic sections have them, and a script may pass its own). Units are those of the scene
+keys (docs/scenes.md): SI, angles in degrees.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+
+class MeshConfig(Protocol):
+    max_area: float  # m², Triangle's area constraint (also the remesher's element size)
+    min_angle: float  # degrees
+
+
+class MaterialConfig(Protocol):
+    E: float  # Pa
+    nu: float
+    rho: float  # kg/m³
+
+
+class GravityConfig(Protocol):
+    g: float  # m/s², acting in −y
+
+
+class ReductionConfig(Protocol):
+    rfc: float  # c / rfc
+    rff: float  # tan φ / rff
+
+
+class SearchConfig(Protocol):
+    tolerance: float  # width of the final RF bracket
+    mode: str  # "both" | "c" | "phi"
+    rf_start: float
+    rf_max: float
+    associated_bound: bool
+
+
+class TimeConfig(Protocol):
+    dt: float  # s
+    t_end: float  # s
+    stop_velocity: float  # m/s
+    split_area_change: float
+    max_splits: int
+
+
+class RemeshConfig(Protocol):
+    every: int
+    min_motion: float  # fraction of the element size √max_area
+
+
+class ModelConfig(Protocol):
+    """The sections a static model reads."""
+
+    @property
+    def mesh(self) -> MeshConfig: ...
+    @property
+    def material(self) -> MaterialConfig: ...
+    @property
+    def gravity(self) -> GravityConfig: ...
+    @property
+    def reduction(self) -> ReductionConfig: ...
+    @property
+    def strength_reduction(self) -> SearchConfig: ...
+
+
+class RunConfig(ModelConfig, Protocol):
+    """The sections a dynamic run reads besides the model's."""
+
+    @property
+    def time(self) -> TimeConfig | None: ...
+    @property
+    def remesh(self) -> RemeshConfig: ...
