@@ -8,7 +8,8 @@ from pydantic import ValidationError
 from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.fem.geometry import seed_slope
 from pfemkit.fem.mesh import quadratic_mesh, triangulate_polygon
-from pfemkit_plugins.mapper.element_mapper import ElementMapper, locate
+from pfemkit.fem.point_location import locate
+from pfemkit_plugins.mapper.element_mapper import ElementMapper
 from pfemkit_plugins.remesher.alpha_shape import (
     AlphaShapeRemesher,
     boundary_edges,

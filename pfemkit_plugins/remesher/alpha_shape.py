@@ -56,7 +56,7 @@ from pfemkit.fem.element import EDGES
 from pfemkit.errors import NumericalFailure
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit.fem.mesh import Mesh, quadratic_mesh
-from pfemkit_plugins.mapper.element_mapper import locate_in
+from pfemkit.fem.point_location import locate_in
 
 # Particles closer than this fraction of h are one point: all but one are dropped (detached).
 MERGE_DISTANCE = 1e-6
