@@ -60,7 +60,10 @@ def progress(msg: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from pfemkit import __version__
+
     parser = _Parser(prog="pfemkit", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"pfemkit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name, help_text in COMMANDS.items():
         module = importlib.import_module(f".commands.{name}", __package__)

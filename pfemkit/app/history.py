@@ -27,8 +27,14 @@ def _fmt(v) -> str:
 
 
 class History:
-    def __init__(self, path: str | Path, resume_step: int | None = None):
-        self.path = Path(path)
+    """The rows of a run, kept in `records` and, with a `path`, written as they come."""
+
+    def __init__(self, path: str | Path | None, resume_step: int | None = None):
+        self.path = None if path is None else Path(path)
+        self.records: list[dict] = []
+        self._fh = None
+        if self.path is None:
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         kept: list[list[str]] = []
         if resume_step is not None and self.path.is_file():
@@ -36,6 +42,7 @@ class History:
                 rows = list(csv.reader(fh))
             if rows and tuple(rows[0]) == COLUMNS:
                 kept = [r for r in rows[1:] if r and int(r[1]) <= resume_step]
+        self.records = [{c: _parse(v) for c, v in zip(COLUMNS, r)} for r in kept]
         self._fh = open(self.path, "w", newline="")
         self._writer = csv.writer(self._fh)
         self._writer.writerow(COLUMNS)
@@ -43,11 +50,25 @@ class History:
         self._fh.flush()
 
     def append(self, row: dict) -> None:
-        self._writer.writerow([_fmt(row.get(c, "")) for c in COLUMNS])
-        self._fh.flush()
+        self.records.append(dict(row))
+        if self._fh is not None:
+            self._writer.writerow([_fmt(row.get(c, "")) for c in COLUMNS])
+            self._fh.flush()
+
+    def columns(self) -> dict[str, list[float]]:
+        """The records as columns of floats, as `read` gives them from the file."""
+        return {c: [float(r[c]) if r.get(c, "") != "" else float("nan") for r in self.records] for c in COLUMNS}
 
     def close(self) -> None:
-        self._fh.close()
+        if self._fh is not None:
+            self._fh.close()
+
+
+def _parse(text: str) -> float | str:
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def read(path: str | Path) -> dict[str, list[float]]:

@@ -16,9 +16,11 @@ def _outline(ax, polygon: np.ndarray) -> None:
     ax.plot(o[:, 0], o[:, 1], "k--", lw=0.8, label="initial profile")
 
 
-def plot_profile(path: str | Path, state: RunState, threshold: float = 0.2) -> Path:
+def plot_profile(path: str | Path, state: RunState, threshold: float | None = None) -> Path:
     """Final mesh coloured by displacement magnitude over the initial profile; particles that
-    moved less than `threshold` (m) in grey, as in the seed's Fig. 3 (0.2 m)."""
+    moved less than `threshold` (m) in grey. Default: the seed's Fig. 3 threshold, 0.2 m, or a
+    tenth of the largest displacement where that is smaller, so that a run with small
+    displacements still shows where the slope moved."""
     import matplotlib.tri as mtri
 
     plt = _pyplot()
@@ -32,6 +34,8 @@ def plot_profile(path: str | Path, state: RunState, threshold: float = 0.2) -> P
     cmap = plt.get_cmap("viridis").copy()
     cmap.set_under("lightgrey")
     vmax = max(float(d.max()) if d.size else 0.0, 1e-12)
+    if threshold is None:
+        threshold = min(0.2, 0.1 * vmax)
     vmin = threshold if vmax > threshold else 0.0
     tc = ax.tripcolor(tri, d, shading="gouraud", cmap=cmap, vmin=vmin, vmax=vmax)
     ax.triplot(tri, color="k", lw=0.1, alpha=0.3)

@@ -10,16 +10,13 @@ on a rerun; it never stops the others. `OUT/sweep.csv` collects one row per poin
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import itertools
 import json
 import math
 import os
 import re
 import sys
-import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -131,49 +128,45 @@ def grid_points(grids: list[tuple[str, list]]) -> list[Point]:
 
 # --------------------------------------------------------------------------- one point
 
-_POINT_LOCK = threading.Lock()  # stdout/stderr redirection is per process: one point at a time per process
-
-
 def _atomic_json(path: Path, obj: dict) -> None:
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
     tmp.write_text(json.dumps(obj, indent=1, default=str))
     os.replace(tmp, path)
 
 
-def _point_mi(scene: str, overrides: list[str], point_dir: Path) -> float | None:
-    """MI of the run's final ground surface against [profiles] observed (initial: [profiles] initial,
-    else the top of the scene's geometry); None when the scene has no observed profile."""
+def _point_mi(loaded, final) -> float | None:
+    """MI of the run's final ground surface `final` against [profiles] observed (initial: [profiles]
+    initial, else the top of the scene's geometry); None when the scene has no observed profile."""
     from pfemkit.app.misfit import misfit_index
-    from pfemkit.app.profiles import polygon_top, run_surface, scene_profiles, write_profile
-    from pfemkit.app.scene import load_scene
+    from pfemkit.app.profiles import polygon_top, scene_profiles
 
-    loaded = load_scene(scene, overrides, kinds=())
     if loaded.scene.profiles.observed is None:
         return None
     profiles = scene_profiles(loaded)
     initial = profiles.get("initial")
     if initial is None:
         initial = polygon_top(loaded.scene.geometry.vertices())
-    final, _ = run_surface(point_dir)
-    write_profile(point_dir / "final_profile.csv", final)
     return misfit_index(initial, profiles["observed"], final).mi
 
 
-def _call_command(argv: list[str], log: Path) -> dict:
-    """Run a pfemkit command in this process; its summary is the last stdout line."""
-    from pfemkit.app.cli import build_parser
+def _run_command(spec: dict, point_dir: Path, log) -> dict:
+    """The point's command through the Python API, in this process; its summary figures."""
+    from pfemkit.app import api
+    from pfemkit.app.commands.fos import write_outputs
+    from pfemkit.app.profiles import ground_surface, write_profile
 
-    out, err = io.StringIO(), io.StringIO()
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            args = build_parser().parse_args(argv)
-            code = int(args._module.main(args) or 0)
-    finally:
-        log.write_text(f"$ pfemkit {' '.join(argv)}\n{err.getvalue()}{out.getvalue()}")
-    if code != 0:
-        raise RuntimeError(f"exit status {code}")
-    lines = [ln for ln in out.getvalue().splitlines() if ln.strip()]
-    return json.loads(lines[-1])
+    loaded = api.load_scene(spec["scene"], list(spec["overrides"]))
+    if spec["command"] == "fos":
+        result = api.factor_of_safety(loaded, progress=log)
+        write_outputs(result, point_dir)
+        return result.summary()
+    run = api.run(loaded, out=point_dir, progress=log)
+    mesh = run.state.mesh
+    final = ground_surface(mesh.nodes[: mesh.n_corners], mesh.corner_triangles)
+    mi = _point_mi(loaded, final)
+    if mi is not None:
+        write_profile(point_dir / "final_profile.csv", final)
+    return {**run.summary, "mi": mi}
 
 
 def run_point(spec: dict) -> dict:
@@ -181,22 +174,26 @@ def run_point(spec: dict) -> dict:
     point_dir = Path(spec["dir"])
     point_dir.mkdir(parents=True, exist_ok=True)
     (point_dir / "error.json").unlink(missing_ok=True)
-    overrides = list(spec["overrides"])
-    argv = [spec["command"], spec["scene"], *sum((["--set", o] for o in overrides), []),
-            "--out", str(point_dir), "--json"]
     t0 = time.perf_counter()
     row = {"status": "done", "error": ""}
-    with _POINT_LOCK:
+    with open(point_dir / "log.txt", "w") as fh:
+        fh.write(f"$ pfemkit {spec['command']} {spec['scene']} "
+                 + " ".join(f"--set {o}" for o in spec["overrides"]) + f" --out {point_dir}\n")
+
+        def log(msg: str) -> None:
+            fh.write(msg + "\n")
+            fh.flush()
+
         try:
-            summary = _call_command(argv, point_dir / "log.txt")
+            summary = _run_command(spec, point_dir, log)
             row.update({k: summary.get(k) for k in COMMAND_FIGURES[spec["command"]]})
             if spec["command"] == "run":
-                row["mi"] = _point_mi(spec["scene"], overrides, point_dir)
-        except SystemExit as exc:  # argparse on a bad argument
-            row = {"status": "failed", "error": f"bad arguments (exit {exc.code})"}
+                row["mi"] = summary.get("mi")
         except (SceneError, NumericalFailure) as exc:
+            log(f"error: {exc}")
             row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
         except Exception as exc:  # a failed point must not stop the sweep
+            log(traceback.format_exc())
             row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
                    "traceback": traceback.format_exc(limit=8)}
     row["point_wall_s"] = round(time.perf_counter() - t0, 3)

@@ -1,0 +1,156 @@
+"""The Python API: load a scene, compute its factor of safety, run it to deposition, sweep it.
+
+    import pfemkit
+    scene = pfemkit.load_scene("examples/case1.toml", {"mesh.max_area": 1.0})
+    fos = pfemkit.factor_of_safety(scene)
+    run = pfemkit.run("examples/case2.toml", out="case2-run")
+
+The command line, `pfemkit sweep` and `pfemkit compare` call these same functions in process.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pfemkit.app.build import build_model
+from pfemkit.app.results import FactorOfSafety, RunResult
+from pfemkit.app.scene import LoadedScene, default_scene_data, load_data, read_scene_data
+from pfemkit.engine import strength_reduction
+from pfemkit.engine.model import Model
+from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
+
+SceneSource = str | os.PathLike[str] | Mapping[str, Any] | LoadedScene | None
+Overrides = Mapping[str, Any] | Sequence[str] | None
+Progress = Callable[[str], None]
+
+
+def _override_items(overrides: Overrides) -> list[str]:
+    """`--set` strings from a mapping of dotted keys to Python values (or strings as given)."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, Mapping):
+        return [f"{key}={_toml(value)}" for key, value in overrides.items()]
+    if isinstance(overrides, str):
+        return [overrides]
+    return list(overrides)
+
+
+def _toml(value: Any) -> str:
+    import json
+
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return repr(float(value)) if isinstance(value, (float, np.floating)) else str(int(value))
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml(v) for v in np.asarray(value).tolist()) + "]"
+    return json.dumps(value) if isinstance(value, str) else str(value)
+
+
+def load_scene(source: SceneSource = None, overrides: Overrides = None, *,
+               base_dir: str | os.PathLike[str] | None = None) -> LoadedScene:
+    """A validated scene from a TOML file, a dict shaped like one, or the embedded default (None).
+
+    `overrides` are dotted keys with values, `{"material.c": 5e3}`, or `--set` strings,
+    `["material.c=5e3"]`. A dict's relative paths are looked up in `base_dir` (default: the
+    working directory). Bad input raises `pfemkit.SceneError` naming the key.
+    """
+    items = _override_items(overrides)
+    if isinstance(source, LoadedScene):
+        if not items:
+            return source
+        return load_data(source.raw, source.file, source.base_dir, items)
+    if source is None:
+        return load_data(default_scene_data(), "<default scene>", base_dir or Path.cwd(), items)
+    if isinstance(source, Mapping):
+        return load_data(dict(source), "<dict>", base_dir or Path.cwd(), items)
+    path = Path(source)
+    return load_data(read_scene_data(path), str(source), base_dir or path.resolve().parent, items)
+
+
+def _mechanism(model: Model, result: strength_reduction.FosResult) -> tuple[np.ndarray, np.ndarray] | None:
+    """Nodal mechanism displacement (normalized) and plastic-strain field at the last stable RF.
+
+    Associated laws: the collapse mechanism of limit analysis, all of whose strain is plastic.
+    Non-associated: the static increment from the gravity-balanced state to the last stable
+    reduction, less its elastic part D⁻¹(σ − σ₀).
+    """
+    critical = result.critical
+    if critical is None or critical.mechanism is None:
+        return None
+    du = critical.mechanism
+    dsigma = None
+    if result.sigma0 is not None and critical.sigma is not None:
+        dsigma = critical.sigma - result.sigma0
+    eq = equivalent_strain(plastic_strain(model.ops, du, dsigma, model.compliance))
+    scale = np.max(np.abs(du)) or 1.0
+    return du.reshape(-1, 2) / scale, nodal_average(model.mesh, eq)
+
+
+def factor_of_safety(scene: SceneSource = None, overrides: Overrides = None, *,
+                     progress: Progress | None = None) -> FactorOfSafety:
+    """The factor of safety by strength reduction (`pfemkit fos`), with its failure mechanism.
+
+    `progress` receives one line per trial. A solver breakdown raises `pfemkit.NumericalFailure`.
+    """
+    loaded = load_scene(scene, overrides)
+    model = build_model(loaded)
+    if progress:
+        progress(f"{loaded.file}: {model.mesh.n_triangles} triangles, material {model.law.name} "
+                 f"({'associated' if model.law.associated else 'non-associated'}), backend {model.backend.name}")
+    result = strength_reduction.factor_of_safety(model, progress=progress)
+    mech = _mechanism(model, result)
+    cfg = loaded.scene.strength_reduction
+    assoc = result.associated
+    return FactorOfSafety(
+        fos=result.fos if result.found else None, bracket=tuple(result.bracket), solves=result.solves,
+        wall_s=result.wall_s, n_triangles=model.mesh.n_triangles, backend=model.backend.name,
+        material=model.law.name, associated=model.law.associated, mode=cfg.mode, tolerance=cfg.tolerance,
+        found=result.found, trials=result.trials, mesh=model.mesh, search=result,
+        associated_fos=(assoc.fos if assoc.found else None) if assoc is not None else None,
+        critical_rf=result.critical_rf,
+        mechanism=None if mech is None else mech[0], plastic_strain=None if mech is None else mech[1],
+    )
+
+
+def run(scene: SceneSource = None, overrides: Overrides = None, *, out: str | os.PathLike[str] | None = None,
+        progress: Progress | None = None, bar: bool = False) -> RunResult:
+    """A PFEM run from the gravity balance to deposition (`pfemkit run`).
+
+    With `out`, the outputs of `pfemkit run --out` are written there (history, ParaView frames,
+    checkpoints, plots, run.json) and the run can be resumed with `resume(out)`; without, the
+    run lives in memory. `bar` shows a progress bar on a terminal.
+    """
+    from pfemkit.app.runner import run_scene
+
+    return run_scene(load_scene(scene, overrides), out, progress=progress, bar=bar)
+
+
+def resume(out: str | os.PathLike[str], overrides: Overrides = None, *, progress: Progress | None = None,
+           bar: bool = False) -> RunResult:
+    """Continue the run checkpointed in `out` (e.g. to a later `time.t_end` given in `overrides`)."""
+    from pfemkit.app.runner import Resumed, run_scene
+    from pfemkit.engine import checkpoint
+
+    state, stored, frames = checkpoint.read(out)
+    loaded = load_data(stored["data"], stored.get("file"), overrides=_override_items(overrides))
+    return run_scene(loaded, out, resumed=Resumed(state, frames), progress=progress, bar=bar)
+
+
+def sweep(scene: str | os.PathLike[str], grid: Mapping[str, Sequence[Any]], *, out: str | os.PathLike[str],
+          overrides: Overrides = None, command: str = "run", workers: int = 1, scheduler: str | None = None,
+          progress: bool = False, plots: bool = True):
+    """`command` ("run" or "fos") at every point of the cartesian grid of scene keys (`pfemkit sweep`).
+
+    Returns a `SweepResult`; `OUT/sweep.csv` has one row per point. A rerun skips finished points.
+    """
+    from pfemkit.app import sweep as sweeps
+
+    grids = [(key, list(values)) for key, values in grid.items()]
+    return sweeps.sweep(scene, grids, out, _override_items(overrides), command=command, workers=workers,
+                        scheduler=scheduler, progress=progress, plots=plots)

@@ -1,0 +1,140 @@
+"""Typed results of the Python API: the figures of the JSON summaries, the state, fields as arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+from pfemkit.engine.strength_reduction import FosResult
+from pfemkit.fem.fields import nodal_average
+from pfemkit.fem.mesh import Mesh
+
+if TYPE_CHECKING:
+    import meshio
+
+
+def _meshio(mesh: Mesh, point_data: dict[str, np.ndarray]) -> "meshio.Mesh":
+    import meshio
+
+    points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
+    return meshio.Mesh(points, [("triangle6", mesh.triangles)], point_data=point_data)
+
+
+@dataclass(frozen=True)
+class FactorOfSafety:
+    """A strength-reduction factor of safety (`pfemkit fos`), with its failure mechanism.
+
+    `fos` is None when the search found no bracket (`detail` says why); `mechanism` (n, 2) is the
+    nodal collapse displacement normalized to a largest component of 1 and `plastic_strain` (n,)
+    its equivalent plastic strain, both at the last stable reduction factor `critical_rf`.
+    """
+
+    fos: float | None
+    bracket: tuple[float, float]
+    solves: int
+    wall_s: float
+    n_triangles: int
+    backend: str
+    material: str
+    associated: bool
+    mode: str
+    tolerance: float
+    found: bool
+    trials: list[dict]
+    mesh: Mesh
+    search: FosResult = field(repr=False)
+    associated_fos: float | None = None
+    critical_rf: float | None = None
+    mechanism: np.ndarray | None = field(default=None, repr=False)
+    plastic_strain: np.ndarray | None = field(default=None, repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """The figures of `pfemkit fos --json`."""
+        out: dict[str, Any] = {
+            "fos": self.fos, "bracket": list(self.bracket), "solves": self.solves, "wall_s": round(self.wall_s, 3),
+            "n_triangles": self.n_triangles, "backend": self.backend, "material": self.material,
+            "associated": self.associated, "mode": self.mode, "tolerance": self.tolerance, "found": self.found,
+            "trials": self.trials,
+        }
+        if self.search.associated is not None:
+            a = self.search.associated
+            out["associated_fos"] = a.fos if a.found else None
+            out["associated_bracket"] = list(a.bracket)
+        if not self.found:
+            out["detail"] = self.search.detail
+        return out
+
+    def to_meshio(self) -> "meshio.Mesh":
+        """The mesh with the mechanism fields as point data (empty when there is no mechanism)."""
+        data = {} if self.mechanism is None else {"mechanism": self.mechanism, "plastic_strain": self.plastic_strain}
+        return _meshio(self.mesh, data)
+
+    def plot(self, path: str | Path) -> Path | None:
+        """The plastic strain of the mechanism as a PNG; None when there is no mechanism."""
+        from pfemkit.app.plots import plot_field
+
+        if self.plastic_strain is None or self.critical_rf is None:
+            return None
+        return plot_field(path, self.mesh, self.plastic_strain,
+                          f"failure mechanism at RF = {self.critical_rf:.4f} (FOS {self.search.fos:.3f})",
+                          "plastic strain (normalized)", normalize=True, cmap="inferno")
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A PFEM run (`pfemkit run`): the figures of its JSON summary, its final state and history.
+
+    `history` has one record per step (the gravity balance first), as in `history.csv`.
+    """
+
+    summary: dict[str, Any]
+    state: RunState = field(repr=False)
+    history: list[dict[str, Any]] = field(repr=False)
+
+    @property
+    def steps(self) -> int:
+        return int(self.state.step)
+
+    @property
+    def t(self) -> float:
+        return float(self.state.t)
+
+    @property
+    def stopped(self) -> bool:
+        return self.state.stop_reason == "velocity"
+
+    @property
+    def max_displacement(self) -> float:
+        return max_displacement(self.state)
+
+    @property
+    def mean_displacement(self) -> float:
+        """The seed's D: the mean over the nodes that moved more than 0.1 m (m)."""
+        return mean_displacement(self.state)
+
+    @property
+    def mean_velocity(self) -> float:
+        return mean_velocity(self.state)
+
+    @property
+    def out(self) -> Path | None:
+        return Path(self.summary["out"]) if self.summary.get("out") else None
+
+    def fields(self) -> dict[str, np.ndarray]:
+        """Nodal fields of the final state: displacement and velocity (n, 2), PEEQ (n,), stress (n, ns)."""
+        s = self.state
+        return {"displacement": s.displacement, "velocity": s.velocity, "PEEQ": nodal_average(s.mesh, s.peeq),
+                "stress": nodal_average(s.mesh, s.sigma)}
+
+    def to_meshio(self) -> "meshio.Mesh":
+        return _meshio(self.state.mesh, self.fields())
+
+    def plot_profile(self, path: str | Path) -> Path:
+        """The deformed domain over the initial outline, coloured by displacement (PNG)."""
+        from pfemkit.app.run_plots import plot_profile
+
+        return plot_profile(path, self.state)
