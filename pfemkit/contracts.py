@@ -158,6 +158,11 @@ class Increment:
     v0: np.ndarray | None = None  # (2n,) m/s
     stress_scale: float = 1.0  # Pa, a typical stress (for solver scaling only)
     sigma_guess: np.ndarray | None = None  # a stress field near the answer (iterative schemes)
+    # what the backend returned in `backend_state` from the previous increment of this run (a dynamic
+    # run, or the trials of one strength reduction); empty at the start. The kernel stores it in the
+    # run state and its checkpoint, so a backend object keeps no memory between increments and a
+    # resumed run repeats the uninterrupted one. Values: arrays or scalars, keys prefixed by the backend.
+    backend_state: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -167,6 +172,11 @@ class IncrementResult:
     du: np.ndarray | None = None  # (2n,)
     iterations: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    # whether the answer meets the backend's own optimality or residual criterion (for "unstable":
+    # whether the backend has a certificate of it), and which criterion, or what was missed
+    certified: bool = True
+    certificate: str = ""
+    backend_state: dict[str, Any] = field(default_factory=dict)  # for the next increment (`Increment`)
 
 
 @dataclass
@@ -180,6 +190,12 @@ class Stability:
     sigma: np.ndarray | None = None
     mechanism: np.ndarray | None = None  # (2n,) collapse mechanism, any scale
     info: dict[str, Any] = field(default_factory=dict)
+    # the verdict meets the backend's own criterion (stable: a converged answer; unstable: a
+    # certificate such as an infeasibility certificate or a displacement blow-up); strength
+    # reduction stops with a NumericalFailure on a verdict that does not
+    certified: bool = True
+    certificate: str = ""
+    backend_state: dict[str, Any] = field(default_factory=dict)  # for the next check (`Increment`)
 
 
 class SolverBackend(ABC):

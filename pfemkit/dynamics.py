@@ -134,6 +134,10 @@ def _checked(res: IncrementResult, what: str) -> IncrementResult:
     if res.sigma is None or res.du is None or not (np.all(np.isfinite(res.sigma)) and np.all(np.isfinite(res.du))):
         detail = res.info.get("detail", res.status)
         raise NumericalFailure(f"{what}: the solver returned no usable answer ({detail})")
+    if not res.certified:
+        # the next steps would be built on it: stop, saying what the backend tried
+        raise NumericalFailure(f"{what}: the solver's answer misses its own criterion: "
+                               f"{res.certificate or res.info.get('detail', res.status)}")
     return res
 
 
@@ -165,6 +169,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         stress_scale=float(model.stress_scale),
         unconverged=int(res.status != "solved"),
         remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
+        backend_state=dict(res.backend_state),
     )
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
     f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
@@ -315,7 +320,8 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     rfc, rff = loop.factors(t_new, s.peeq)
     model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale)
     t0 = time.perf_counter()
-    res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel()))
+    res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel(),
+                                              backend_state=s.backend_state))
     times["solve_s"] = time.perf_counter() - t0
     res = _checked(res, f"step {step} (t = {t_new:g} s)")
     du = res.du.reshape(-1, 2)
@@ -356,6 +362,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
         peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
         unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
+        backend_state=dict(res.backend_state),
     )
     mv = mean_velocity(new)
     if mv > new.peak_mean_velocity:

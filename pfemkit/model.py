@@ -36,7 +36,7 @@ class Model:
     def uniform(self, value: float) -> np.ndarray:
         return np.full(self.n_stress_nodes, float(value))
 
-    def increment(self, rfc, rff, sigma0=None, dt=None, v0=None, sigma_guess=None) -> Increment:
+    def increment(self, rfc, rff, sigma0=None, dt=None, v0=None, sigma_guess=None, backend_state=None) -> Increment:
         ns = self.ops.n_components
         return Increment(
             mesh=self.mesh,
@@ -51,6 +51,7 @@ class Model:
             v0=v0,
             stress_scale=self.stress_scale,
             sigma_guess=sigma_guess,
+            backend_state={} if backend_state is None else dict(backend_state),
         )
 
 

@@ -19,6 +19,7 @@ from .mesh import Mesh
 
 MOVING_SPEED = 1e-4  # m/s: a node "moves" above this speed (seed §3.2, Fig. 5)
 MOVED_DISTANCE = 0.1  # m: D averages the nodes that moved more than this (seed §3.2)
+BACKEND_STATE_PREFIX = "backend_state."  # array names of `RunState.backend_state` entries in a checkpoint
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,9 @@ class RunState:
     # particle positions at the last remesh (or the start), to skip remeshing a body at rest;
     # empty: the next due remesh happens
     remeshed_at: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    # what the solver backend carries from one increment to the next (`Increment.backend_state`),
+    # e.g. which path Newton starts on: part of the state, or a resumed run could take another path
+    backend_state: dict = field(default_factory=dict)
 
     @property
     def particles(self) -> np.ndarray:
@@ -54,8 +58,10 @@ class RunState:
         out = {"nodes": self.mesh.nodes, "triangles": self.mesh.triangles,
                "n_corners": np.asarray(self.mesh.n_corners)}
         for f in fields(self):
-            if f.name != "mesh":
+            if f.name not in ("mesh", "backend_state"):
                 out[f.name] = np.asarray(getattr(self, f.name))
+        for k, v in self.backend_state.items():
+            out[BACKEND_STATE_PREFIX + k] = np.asarray(v)
         return out
 
     @classmethod
@@ -65,7 +71,7 @@ class RunState:
         kw = {}
         for f in fields(cls):
             has_default = f.default is not MISSING or f.default_factory is not MISSING
-            if f.name == "mesh" or (f.name not in data and has_default):
+            if f.name in ("mesh", "backend_state") or (f.name not in data and has_default):
                 continue  # a checkpoint older than a field with a default: the default
             v = np.array(data[f.name])
             if f.type in ("float",):
@@ -75,7 +81,9 @@ class RunState:
             elif f.type in ("str",):
                 v = str(v)
             kw[f.name] = v
-        return cls(mesh=mesh, **kw)
+        n = len(BACKEND_STATE_PREFIX)
+        backend_state = {k[n:]: np.array(data[k]) for k in data.keys() if k.startswith(BACKEND_STATE_PREFIX)}
+        return cls(mesh=mesh, backend_state=backend_state, **kw)
 
 
 def speeds(state: RunState) -> np.ndarray:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .contracts import Stability
+from .errors import NumericalFailure
 from .model import Model
 
 
@@ -53,6 +54,21 @@ def _secant_root(checks: dict[float, Stability]):
     if l1 == l2 or r1 == r2:
         return None
     return math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
+
+
+def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dict]) -> str:
+    """What an FOS search that met an uncertified verdict says: the verdict, why, and the bracket the
+    certified trials had reached."""
+    stable = [t["rf"] for t in trials if t.get("certified", True) and t["stable"]]
+    unstable = [t["rf"] for t in trials if t.get("certified", True) and not t["stable"] and t["rf"] != rf]
+    lo = f"{max(stable):.4f}" if stable else "none"
+    hi = f"{min(unstable):.4f}" if unstable else "none"
+    name = getattr(model.backend, "name", "the backend")
+    flow = "associated" if model.law.associated else "non-associated"
+    return (f"{name} cannot certify its verdict at RF {rf:.4f} ({flow} flow, {'stable' if st.stable else 'unstable'}): "
+            f"{st.certificate or st.detail}; no factor of safety from it (certified so far: stable up to {lo}, "
+            f"unstable from {hi}, after {len(trials)} trials); try another solver.backend, a finer or coarser "
+            f"mesh, or the backend's iteration budget")
 
 
 def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
@@ -88,23 +104,30 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     checks: dict[float, Stability] = {}
     solves = 0
     sigma0 = None
+    backend_state: dict = {}  # what the backend hands from one trial to the next (`Increment.backend_state`)
     if not model.law.associated:
         # non-associated: reduce from the gravity-balanced state with the unreduced strength
         grav = model.backend.solve(model.increment(1.0, 1.0))
         solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
         sigma0 = grav.sigma if grav.status == "solved" else None
+        backend_state = dict(grav.backend_state)
 
     def check(rf: float) -> Stability:
         # every trial starts from the associated answer at its RF, not from a neighbour's stresses:
         # near the limit a warm start failed after ~19 passes where the cold start converged in 19
-        nonlocal solves
+        nonlocal solves, backend_state
         rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
-        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0))
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, backend_state=backend_state))
         solves += st.solves
         checks[rf] = st
-        trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})
+        backend_state = dict(st.backend_state)
+        trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail,
+                       "certified": st.certified})
         if progress:
             progress(f"RF {rf:.4f}: {'stable' if st.stable else 'unstable'} ({st.detail})")
+        if not st.certified:
+            # a verdict the backend cannot vouch for would place the bracket anywhere: no FOS
+            raise NumericalFailure(uncertified_message(model, rf, st, trials))
         return st
 
     lo = hi = None

@@ -2,6 +2,7 @@
 tolerance (elastic, plastic static, two dynamic steps, associated and ψ = 0), and the FOS
 by non-convergence agrees with clarabel's load-multiplier FOS."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -194,17 +195,22 @@ def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
 
 
 def test_auto_starts_on_the_substitute_path_after_needing_it(monkeypatch):
-    """'auto' remembers that the last increment needed the substitute path and starts the next
-    there (same answer), until one settles in EASY_PASSES passes; then direct first again."""
+    """'auto' says in its `backend_state` that the last increment needed the substitute path, and
+    the next increment given that state starts there (same answer), until one settles in
+    EASY_PASSES passes; then direct first again. The backend object itself keeps nothing: the same
+    increment without the state starts direct again."""
     import pfemkit_plugins.solver.newton as newton
 
     m, inc = first_weakened_step(["solver.dynamic_max_iter=5"])
     first = m.backend.solve(inc)
     assert first.info["first_path"] == "auto" and "substitute passes" in first.info["detail"]
-    second = m.backend.solve(inc)
+    assert first.backend_state[newton.SUBSTITUTE_FIRST]
+    second = m.backend.solve(replace(inc, backend_state=first.backend_state))
     assert second.info["first_path"] == "substitute"
     assert second.iterations < first.iterations  # no direct attempt before the passes
     np.testing.assert_allclose(second.du, first.du, rtol=0, atol=1e-6 * np.abs(first.du).max())
+    assert m.backend.solve(inc).info["first_path"] == "auto"  # no memory on the object
     monkeypatch.setattr(newton, "EASY_PASSES", 100)  # every increment counts as settled
-    m.backend.solve(inc)
-    assert m.backend.solve(inc).info["first_path"] == "auto"
+    third = m.backend.solve(replace(inc, backend_state=second.backend_state))
+    assert not third.backend_state[newton.SUBSTITUTE_FIRST]
+    assert m.backend.solve(replace(inc, backend_state=third.backend_state)).info["first_path"] == "auto"

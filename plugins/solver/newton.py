@@ -93,6 +93,14 @@ PROGRESS_FACTOR = 0.5
 # until one settles in this many passes (coarse real case: 1-2 near rest, 3-4 while flowing)
 EASY_PASSES = 2
 
+# `Increment.backend_state` keys: what one increment or check hands to the next (the run state
+# and its checkpoint carry them, so a resumed run takes the same paths as the uninterrupted one)
+SUBSTITUTE_FIRST = "newton.substitute_first"  # 'auto': the last increment needed the substitute path
+GRAVITY = "newton.gravity_sigma"  # stability of an associated law from σ₀ = 0: the gravity state at RF 1
+GRAVITY_LAW = "newton.gravity_law"  # ... and the law it belongs to
+SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.solved_sigma0")  # the
+# non-associated static problem solved at the largest factors so far, and its σ₀ (a warm start)
+
 
 class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
@@ -145,6 +153,20 @@ class NewtonSettings(PluginSettings):
     )
     local_tol: float = Field(1e-12, gt=0, description="return mapping: scaled residual to stop")
     local_max_iter: int = Field(60, ge=1, description="return mapping: semismooth-Newton iteration limit")
+    max_total_iter: int = Field(
+        1500, ge=1, description="budget of one increment or stability check: Newton iterations of all its "
+        "attempts, substitute passes and continuation substeps together; an answer not reached within it is "
+        "uncertified (exit 3)")
+    time_limit: float = Field(
+        0.0, ge=0, description="budget of one increment or stability check in seconds (0: none); as max_total_iter")
+
+
+@dataclass
+class _Budget:
+    """What one `solve` or `stability` call has spent (`max_total_iter`, `time_limit`)."""
+
+    t0: float
+    iterations: int = 0
 
 
 @dataclass
@@ -188,10 +210,9 @@ class NewtonBackend(SolverBackend):
 
     def __init__(self, settings):
         super().__init__(settings)
+        # derived from the operators only (the same answer with or without it), not memory of increments
         self._setup: _Setup | None = None
-        self._gravity: dict = {}
-        self._solved: list = []  # (σ₀, rfc, rff, Δu) of solved non-associated static problems
-        self._substitute_first = False  # 'auto': the last dynamic increment needed the substitute path
+        self._budget: _Budget | None = None  # of the solve or check under way, set at its start
 
     def check_material(self, law):
         reason = super().check_material(law)
@@ -203,9 +224,19 @@ class NewtonBackend(SolverBackend):
     def _get_setup(self, problem: Increment) -> _Setup:
         if self._setup is None or not self._setup.same(problem.ops, problem.free):
             self._setup = _Setup(problem.ops, problem.free)
-            self._gravity = {}
-            self._solved = []
         return self._setup
+
+    def _spent(self) -> str:
+        """Why the budget of the solve or check under way is spent, or ''."""
+        b = self._budget
+        if b is None:
+            return ""
+        s = self.settings
+        if b.iterations >= s.max_total_iter:
+            return f"budget spent: {b.iterations} Newton iterations (max_total_iter = {s.max_total_iter})"
+        if s.time_limit > 0 and time.perf_counter() - b.t0 > s.time_limit:
+            return f"budget spent: {time.perf_counter() - b.t0:.0f} s (time_limit = {s.time_limit:g} s)"
+        return ""
 
     def _local_cones(self, st: _Setup, problem: Increment, cones, associated=None, half_space=None):
         """The return mapping's arguments that do not depend on Δu, grouped and prepared once per solve.
@@ -359,17 +390,24 @@ class NewtonBackend(SolverBackend):
         it = 0
         factorizations = 0
         max_iter = s.max_iter if max_iter is None else max_iter
+        failure = "max_iter"
         for it in range(1, max_iter + 1):
+            spent = self._spent()
+            if spent:
+                reason, failure, it = spent, "budget", it - 1
+                break
+            if self._budget is not None:
+                self._budget.iterations += 1
             if T is None:
                 _, T, _, _, anchor = self._local(st, problem, du, z, local_cones)
             try:
                 d = self._factor_tangent(st, T, mass_factor).solve(-R)
             except RuntimeError as exc:  # singular tangent: a mechanism
-                reason = f"singular tangent at iteration {it} ({exc})"
+                reason, failure = f"singular tangent at iteration {it} ({exc})", "singular"
                 break
             factorizations += 1
             if not np.all(np.isfinite(d)):
-                reason = f"non-finite Newton correction at iteration {it}"
+                reason, failure = f"non-finite Newton correction at iteration {it}", "non-finite"
                 break
             if energy_ls:
                 best = _slope_line_search(evaluate, du, d, free, anchor, R, s.ls_max, ref)
@@ -377,14 +415,16 @@ class NewtonBackend(SolverBackend):
                 alpha0 = min(1.0, max(LS_GROWTH * alphas[-1], LS_FLOOR)) if alphas else 1.0
                 best = _residual_line_search(evaluate, du, d, free, anchor, res, s.ls_max, s.ls_c, ref, alpha0)
             if best is None:
-                reason = f"return mapping failed along the whole line search at iteration {it}"
+                reason, failure = f"return mapping failed along the whole line search at iteration {it}", "local"
                 break
             r_new, alpha, du, (sigma, T, z, R, li, _) = best
             local_its = max(local_its, li)
-            # a dynamic problem with the energy line search is strongly convex (inertia): every step
-            # lowers the energy, though ‖R‖ may rise for a while (a flowing substitute of the
-            # real case: 0.1 -> 0.6 for 6 iterations before falling), so no residual stall there
-            stalls = stalls + 1 if r_new >= res and not (dynamic and energy_ls) else 0
+            # with the energy line search every step lowers the (convex) energy, though ‖R‖ may rise
+            # for a while (a flowing substitute of the real case: 0.1 -> 0.6 for 6 iterations before
+            # falling), so no residual stall there: a static problem then either converges or runs
+            # along a mechanism to a blow-up, the certificate of collapse (Case 1 at RF 1.3867: a
+            # residual stall at ‖R‖/‖f‖ = 9.4 after 8 iterations, a blow-up after 33 without it)
+            stalls = stalls + 1 if r_new >= res and not energy_ls else 0
             res = r_new
             history.append(res)
             alphas.append(alpha)
@@ -392,26 +432,29 @@ class NewtonBackend(SolverBackend):
             corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), u_el_norm)
             if np.max(np.abs(du)) > s.blowup * u_el:
                 reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
+                failure = "blow-up"
                 break
             if res <= s.tol and corr <= s.du_tol:
                 status = "solved"
                 break
             if stalls >= s.stall_max:
-                reason = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}"
+                reason, failure = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}", "stall"
                 break
             if watch and it > PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
                 reason = (f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} "
                           f"{PROGRESS_WINDOW} iterations before")
+                failure = "no progress"
                 break
             if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
-                reason = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}"
+                reason, failure = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}", "diverging"
                 break
         else:
             reason = f"no convergence in {max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
         if status == "solved":
-            reason = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+            reason, failure = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}", ""
         info = {
+            "failure": failure,
             "newton_iterations": it,
             "factorizations": factorizations,
             "residual_history": history,
@@ -421,9 +464,17 @@ class NewtonBackend(SolverBackend):
             "solve_s": time.perf_counter() - t0,
             "detail": reason,
         }
-        return IncrementResult(status=status, sigma=sigma, du=du, iterations=it, info=info)
+        return IncrementResult(status=status, sigma=sigma, du=du, iterations=it, info=info,
+                               certified=status == "solved", certificate=reason)
 
     def solve(self, problem: Increment) -> IncrementResult:
+        self._budget = _Budget(time.perf_counter())
+        try:
+            return self._solve(problem)
+        finally:
+            self._budget = None
+
+    def _solve(self, problem: Increment) -> IncrementResult:
         s = self.settings
         # with continuation as the fallback, a slow static direct attempt is cut short; a dynamic one
         # runs to dynamic_max_iter (it still stops on a stall or a blow-up): on Case 2 its
@@ -437,7 +488,7 @@ class NewtonBackend(SolverBackend):
         dynamic = problem.dt is not None
         mode = s.dynamic_nonassociated if dynamic and not problem.law.associated else "direct"
         auto = mode == "auto"
-        if auto and self._substitute_first:
+        if auto and bool(problem.backend_state.get(SUBSTITUTE_FIRST, False)):
             # the previous increment's direct attempt failed and the substitute path solved it: the
             # flow goes on, start there (real case, 19,284 triangles: auto's direct attempts cost a
             # third of each step); back to direct once an increment takes ≤ EASY_PASSES passes
@@ -460,17 +511,24 @@ class NewtonBackend(SolverBackend):
         tried = [f"line search (≤ {s.ls_max} halvings), {direct} iterations" if mode != "substitute"
                  else f"{s.nonassociated_max_iter} substitute passes"]
         for fallback in fallbacks:
-            if result.status == "solved":
+            if result.status == "solved" or self._spent():
                 break
             tried.append({self._substitute_path: "the substitute path", self._direct_attempt: "the direct attempt",
                           self._continuation:
                           "continuation in the strength factors from 1",
                           self._flow_continuation: "continuation in the flow rule"}[fallback])
             result = fallback(problem, result)
+        result.backend_state = dict(problem.backend_state)
         if auto and result.status == "solved":
             passes = result.info.get("substitute_passes")
-            self._substitute_first = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
+            result.backend_state[SUBSTITUTE_FIRST] = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
             result.info["first_path"] = mode
+        if self._spent():
+            tried.append(self._spent())
+        if result.status != "solved":
+            result.certified, result.certificate = False, f"not converged: {result.info['detail']}; tried: " + ", ".join(tried)
+        elif result.certified:  # (the substitute passes' own answer, when not converged to their tolerance, is not)
+            result.certificate = result.info["detail"]
         if result.status != "solved" and dynamic:
             raise NumericalFailure(
                 f"Newton did not converge on a dynamic increment: {result.info['detail']}; tried: " + ", ".join(tried))
@@ -552,13 +610,17 @@ class NewtonBackend(SolverBackend):
             failed, r.du, 0.5, total, substeps, "flow-rule", "; flow-rule continuation stalled at t = {t:.3f}",
         )
 
-    @staticmethod
-    def _homotopy(solve_at, failed: IncrementResult, du, step: float, total: int, substeps: int, what: str,
+    def _homotopy(self, solve_at, failed: IncrementResult, du, step: float, total: int, substeps: int, what: str,
                   stalled: str) -> IncrementResult:
         """Advance t from 0 to 1 by `solve_at(t, du)`, each solve from the last Δu: the step grows
-        ×1.5 after a success and halves after a failure, giving up below 1/64."""
+        ×1.5 after a success and halves after a failure, giving up below 1/64 (or when the budget is spent)."""
         t = 0.0
         while step >= 1.0 / 64:
+            if self._spent():
+                failed.info["detail"] += stalled.format(t=t) + f" ({self._spent()})"
+                failed.info["failure"] = "budget"
+                failed.iterations = total
+                return failed
             t_try = min(1.0, t + step)
             r = solve_at(t_try, du)
             total += r.iterations
@@ -574,6 +636,7 @@ class NewtonBackend(SolverBackend):
             else:
                 step *= 0.5
         failed.info["detail"] += stalled.format(t=t)
+        failed.info["failure"] = "continuation"
         failed.iterations = total
         return failed
 
@@ -603,34 +666,51 @@ class NewtonBackend(SolverBackend):
         )
 
     # ------------------------------------------------------------------ stability
-    def _gravity_state(self, problem: Increment) -> np.ndarray | None:
-        """Static gravity state at rfc = rff = 1 from σ = 0, cached per operators and law."""
-        key = (id(problem.law), repr(problem.law.settings))
-        if key not in self._gravity:
-            n = problem.ops.n_stress_nodes
-            grav = self._newton(
-                replace(problem, rfc=np.ones(n), rff=np.ones(n), sigma0=np.zeros_like(problem.sigma0), dt=None)
-            )
-            self._gravity[key] = grav.sigma if grav.status == "solved" else None
-        return self._gravity[key]
+    def _gravity_state(self, problem: Increment, state: dict) -> np.ndarray | None:
+        """Static gravity state at rfc = rff = 1 from σ = 0, kept in `state` (the next checks' `backend_state`)."""
+        law = f"{problem.law.name} {problem.law.settings!r}"
+        known = state.get(GRAVITY)
+        if known is not None and str(state.get(GRAVITY_LAW)) == law:
+            if np.shape(known) == problem.sigma0.shape:
+                return np.asarray(known)
+            if np.size(known) == 0:  # tried, not solved
+                return None
+        n = problem.ops.n_stress_nodes
+        grav = self._newton(
+            replace(problem, rfc=np.ones(n), rff=np.ones(n), sigma0=np.zeros_like(problem.sigma0), dt=None)
+        )
+        state[GRAVITY] = grav.sigma if grav.status == "solved" else np.zeros((0, problem.sigma0.shape[1]))
+        state[GRAVITY_LAW] = law
+        return grav.sigma if grav.status == "solved" else None
 
-    def _nearest_solved(self, problem: Increment):
+    @staticmethod
+    def _nearest_solved(problem: Increment):
         """(rfc, rff, Δu) of the solved static problem from the same σ₀ with the largest factors
-        not above this problem's, or None."""
-        best = None
-        for sigma0, rfc, rff, du in self._solved:
-            if sigma0 is problem.sigma0 and np.all(rfc <= problem.rfc) and np.all(rff <= problem.rff):
-                if best is None or rfc.mean() + rff.mean() > best[0].mean() + best[1].mean():
-                    best = (rfc, rff, du)
-        return best
+        so far (`backend_state`), if they are not above this problem's; else None."""
+        st = problem.backend_state
+        if not all(k in st for k in SOLVED):
+            return None
+        rfc, rff, du, sigma0 = (np.asarray(st[k]) for k in SOLVED)
+        if (sigma0.shape == problem.sigma0.shape and np.array_equal(sigma0, problem.sigma0) and rfc.shape ==
+                problem.rfc.shape and np.all(rfc <= problem.rfc) and np.all(rff <= problem.rff)):
+            return rfc, rff, du
+        return None
 
     def stability(self, problem: Increment) -> Stability:
+        self._budget = _Budget(time.perf_counter())
+        try:
+            return self._stability(problem)
+        finally:
+            self._budget = None
+
+    def _stability(self, problem: Increment) -> Stability:
         static = replace(problem, dt=None, v0=None)
         self._get_setup(static)
+        state = dict(problem.backend_state)
         solves = 0
         if problem.law.associated and not np.any(problem.sigma0):
-            sigma0 = self._gravity_state(static)
             solves += 1
+            sigma0 = self._gravity_state(static, state)
             if sigma0 is not None:
                 static = replace(static, sigma0=sigma0)
         s = self.settings
@@ -641,13 +721,16 @@ class NewtonBackend(SolverBackend):
             start = self._nearest_solved(static)
             du0 = None if start is None else start[2]
             result = self._newton(static, du0=du0, max_iter=min(s.max_iter, s.direct_max_iter))
-            if result.status != "solved" and "blow-up" not in result.info["detail"]:
+            if result.status != "solved" and result.info["failure"] not in ("blow-up", "budget"):
                 result = self._continuation(static, result, start=start, sub_iter=s.max_iter)
         else:
             result = self._newton(static)
         stable = result.status == "solved"
         if stable and nonassociated:
-            self._solved.append((static.sigma0, static.rfc.copy(), static.rff.copy(), result.du.copy()))
+            kept = self._nearest_solved(static)  # the kept answer, unless at larger factors (or another σ₀)
+            if kept is None or kept[0].mean() + kept[1].mean() <= static.rfc.mean() + static.rff.mean():
+                state.update(zip(SOLVED, (static.rfc.copy(), static.rff.copy(), result.du.copy(), static.sigma0)))
+        certified, certificate = self._verdict(result, nonassociated)
         return Stability(
             stable,
             margin=None,
@@ -656,7 +739,31 @@ class NewtonBackend(SolverBackend):
             sigma=result.sigma,
             mechanism=result.du,
             info={k: v for k, v in result.info.items() if k != "detail"},
+            certified=certified,
+            certificate=certificate,
+            backend_state=state,
         )
+
+    def _verdict(self, result: IncrementResult, nonassociated: bool) -> tuple[bool, str]:
+        """Whether a stability verdict meets Newton's own criterion, and which (or what is missing).
+
+        Stable: Newton converged (‖R‖ ≤ tol·‖f‖ with σ ∈ K: a statically admissible field). Unstable,
+        associated flow: the incremental energy is convex, bounded below where the slope stands and
+        unbounded below along a mechanism where it does not, so only a displacement blow-up (the energy
+        line search running along a mechanism) certifies collapse; an iteration limit or a stalled line
+        search is also what a slowly converging stable problem gives (c = 0: the tangent vanishes at
+        the apex; clarabel's FOS 1.152 where those verdicts bracketed 1.129). Non-associated flow (no
+        energy): a blow-up, or the strength continuation from the last solved factors that cannot
+        advance (the displacement-based SSR criterion)."""
+        failure = result.info.get("failure", "")
+        detail = result.info["detail"]
+        if result.status == "solved":
+            return True, detail
+        if failure == "blow-up" or (nonassociated and failure == "continuation"):
+            return True, detail
+        why = ("only a displacement blow-up certifies collapse with associated flow" if not nonassociated else
+               "neither a blow-up nor a strength continuation that cannot advance")
+        return False, f"{detail} ({why})"
 
 
 def substitute_cones(Gy, h, Gf, frozen):

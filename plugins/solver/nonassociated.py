@@ -181,6 +181,10 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             x, last_plain = (F if anderson > 0 else x + PLAIN_RELAXATION * residual), None
     if not converged and problem.dt is not None:
         result.info["nonassociated_converged"] = False
+        # the passes' last answer: not the fixed point to `tol` (a step built on it exits 3)
+        result.certified = False
+        result.certificate = (f"non-associated iteration stopped at {len(history)} passes with a change of "
+                              f"{history[-1]:.2e} (nonassociated_tol {tol:g}, nonassociated_max_iter {max_iter})")
     elif not converged:
         result = replace(result, status="unstable")
         stalled = history[-1] < STALL_CEILING * tol
@@ -190,6 +194,10 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             detail=f"non-associated iteration {'stalled' if stalled else 'did not converge'}: change "
                    f"{history[-1]:.2e} after {len(history)} iterations",
         )
+        # as the answer of a static increment (a gravity balance) it is no answer; as a stability
+        # verdict it is the iteration's collapse criterion (`iteration_stability`)
+        result.certified = False
+        result.certificate = result.info["detail"] + f" (nonassociated_tol {tol:g}, nonassociated_max_iter {max_iter})"
     result.iterations = total_iterations
     result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
     return result, history
@@ -228,8 +236,11 @@ def iteration_stability(result: IncrementResult, history: list[float], default_d
                 margin = float(lam) - 1.0
                 if not stalled:
                     detail += f"; substitute load multiplier {lam:.5f}"
+    # the verdict follows the criterion above (docs/formulation.md): a converged iteration, an
+    # infeasible substitute, an iteration that does not settle, or a stalled one judged by λ*
+    certificate = detail + ("" if result.certified or stable else " (the non-associated iteration's collapse criterion)")
     return Stability(stable, margin=margin, solves=solves, detail=detail, sigma=result.sigma,
-                     mechanism=result.du if stable else None, info=info)
+                     mechanism=result.du if stable else None, info=info, certified=True, certificate=certificate)
 
 
 def solve_increment(problem: Increment, solve_associated, settings) -> IncrementResult:
