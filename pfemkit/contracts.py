@@ -14,14 +14,16 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict
+from pydantic import ConfigDict
 
 from .assembly import Operators
 from .mesh import Mesh
+from .strict_numbers import StrictNumbers
 
 
-class PluginSettings(BaseModel):
-    """Base of every plugin's settings model: unknown keys are errors, not silently ignored."""
+class PluginSettings(StrictNumbers):
+    """Base of every plugin's settings model: unknown keys are errors, not silently ignored; numbers
+    are finite and never booleans (`StrictNumbers`)."""
 
     model_config = ConfigDict(extra="forbid")
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+COINCIDENT = 1e-12  # two vertices closer than this fraction of the polygon's extent are the same vertex
+
 
 def normalize_polygon(points) -> np.ndarray:
     """A simple, non-degenerate polygon as an (n, 2) array, counter-clockwise, not closed.
@@ -18,21 +20,25 @@ def normalize_polygon(points) -> np.ndarray:
         raise ValueError("must be a list of [x, y] pairs")
     if not np.all(np.isfinite(p)):
         raise ValueError("has a non-finite coordinate")
-    if len(p) > 1 and np.allclose(p[0], p[-1]):
+    # coincidence is judged relative to the polygon's size, never to its distance from the origin
+    # (np.allclose's relative tolerance merged vertices 10 m apart at y = 1e6 m)
+    same = COINCIDENT * max(float(np.max(np.ptp(p, axis=0))), np.finfo(float).tiny) if len(p) else 0.0
+    if len(p) > 1 and np.all(np.abs(p[0] - p[-1]) <= same):
         p = p[:-1]
     if len(p) < 3:
         raise ValueError(f"needs at least 3 distinct vertices, got {len(p)}")
     step = np.linalg.norm(np.diff(np.vstack([p, p[:1]]), axis=0), axis=1)
-    if np.any(step == 0):
-        i = int(np.flatnonzero(step == 0)[0])
+    if np.any(step <= same):
+        i = int(np.flatnonzero(step <= same)[0])
         raise ValueError(f"has a repeated vertex at index {i} ({p[i, 0]:g}, {p[i, 1]:g})")
-    poly = Polygon(p)
+    local = p - p.min(axis=0)  # areas of a polygon far from the origin cancel in its own coordinates
+    poly = Polygon(local)
     if not poly.is_valid:
         raise ValueError(f"is not simple: {explain_validity(poly)}")
     extent = max(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
     if poly.area <= 1e-12 * extent**2:
         raise ValueError("has zero area")
-    signed = 0.5 * np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+    signed = 0.5 * np.sum(local[:, 0] * np.roll(local[:, 1], -1) - np.roll(local[:, 0], -1) * local[:, 1])
     return p if signed > 0 else p[::-1].copy()
 
 

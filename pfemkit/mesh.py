@@ -82,14 +82,63 @@ def quadratic_mesh(points: np.ndarray, corner_triangles: np.ndarray) -> Mesh:
     return Mesh(nodes=np.vstack([points, mid]), triangles=triangles, n_corners=n)
 
 
+# Triangle's area switch bounds the area of every triangle; its quality meshes average about 0.6 of
+# it, so area / max_area is a lower bound of the count and a safe estimate to refuse a mesh on.
+AREA_TOLERANCE = 1e-9  # relative: the mesh must cover the polygon exactly, up to rounding
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be built as asked (too many triangles, or not covering its polygon)."""
+
+
+def polygon_area(polygon: np.ndarray) -> float:
+    """Signed area of a polygon (counter-clockwise positive), m²."""
+    p = np.asarray(polygon, dtype=float)
+    return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+
+
+def local_frame(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """(origin, length) of a point set: its lower-left corner and the power of two nearest its extent.
+
+    Survey coordinates (UTM, elevations) put a 20 m slope at 1e6 m: geometric tests in those
+    coordinates lose about 1e-10 of the offset. In (points - origin) / length everything is
+    of order one, so meshes and tolerances do not depend on where or how large the domain is.
+    A power of two scales exactly: a domain at the origin meshes bit for bit as it did unscaled.
+    """
+    p = np.asarray(points, dtype=float)
+    origin = p.min(axis=0)
+    extent = float(np.max(p.max(axis=0) - origin))
+    return origin, (float(2.0 ** round(np.log2(extent))) if extent > 0 else 1.0)
+
+
+def estimated_triangles(polygon: np.ndarray, max_area: float) -> float:
+    """A lower bound of the triangles Triangle makes for `polygon` under `max_area` (area / max_area)."""
+    origin, length = local_frame(polygon)
+    return abs(polygon_area((np.asarray(polygon, float) - origin) / length)) / (max_area / length**2)
+
+
 def triangulate_polygon(polygon: np.ndarray, max_area: float, min_angle: float = 30.0) -> Mesh:
-    """Quality-constrained Delaunay mesh of a simple polygon (counter-clockwise, not closed)."""
+    """Quality-constrained Delaunay mesh of a simple polygon (counter-clockwise, not closed).
+
+    Meshed in the polygon's local frame (`local_frame`), returned in the user's coordinates.
+    Raises MeshError when the mesh does not cover the polygon to `AREA_TOLERANCE`.
+    """
     import triangle
 
+    from .triangle_switches import quality_switches
+
     polygon = np.asarray(polygon, dtype=float)
+    origin, length = local_frame(polygon)
+    local = (polygon - origin) / length
     n = polygon.shape[0]
     segments = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
-    out = triangle.triangulate(
-        {"vertices": polygon, "segments": segments}, f"pq{min_angle:g}a{max_area:.12g}Q"
-    )
-    return quadratic_mesh(out["vertices"], out["triangles"])
+    switches = "p" + quality_switches(min_angle, max_area / length**2) + "Q"
+    out = triangle.triangulate({"vertices": local, "segments": segments}, switches)
+    mesh_local = quadratic_mesh(out["vertices"], out["triangles"])
+    expected = abs(polygon_area(local))
+    got = mesh_local.area()
+    if not abs(got - expected) <= AREA_TOLERANCE * expected:
+        raise MeshError(f"the mesh covers {got * length**2:.12g} m² of the polygon's {expected * length**2:.12g} m² "
+                        f"(Triangle switches {switches!r})")
+    return Mesh(nodes=mesh_local.nodes * length + origin, triangles=mesh_local.triangles,
+                n_corners=mesh_local.n_corners)

@@ -10,7 +10,8 @@ from .assembly import Operators, assemble
 from .boundary import default_fixed_dofs
 from .contracts import Increment, MaterialLaw, SolverBackend
 from .elasticity import compliance
-from .mesh import Mesh, triangulate_polygon
+from .errors import NumericalFailure
+from .mesh import Mesh, MeshError, triangulate_polygon
 from .scene import LoadedScene
 
 
@@ -66,7 +67,10 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
 def build_model(loaded: LoadedScene, mesh: Mesh | None = None) -> Model:
     scene = loaded.scene
     if mesh is None:
-        mesh = triangulate_polygon(scene.geometry.vertices(), scene.mesh.max_area, scene.mesh.min_angle)
+        try:
+            mesh = triangulate_polygon(scene.geometry.vertices(), scene.mesh.max_area, scene.mesh.min_angle)
+        except MeshError as exc:
+            raise NumericalFailure(f"meshing: {exc}") from None
     law = loaded.plugin("material").instance()
     backend = loaded.plugin("solver").instance()
     m = scene.material

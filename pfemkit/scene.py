@@ -18,13 +18,14 @@ from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 
 from .errors import SceneError
 from .geometry import normalize_polygon, seed_slope
+from .strict_numbers import StrictNumbers
 
 
-class Section(BaseModel):
+class Section(StrictNumbers):
     model_config = ConfigDict(extra="forbid")
 
 
-class PluginSection(BaseModel):
+class PluginSection(StrictNumbers):
     """A section naming a plugin; its other keys belong to the plugin's settings model."""
 
     model_config = ConfigDict(extra="allow")
@@ -110,6 +111,11 @@ class GeometrySection(Section):
 class MeshSection(Section):
     max_area: float = Field(gt=0, description="Triangle area constraint, m²")
     min_angle: float = Field(30.0, gt=0, le=34, description="Triangle minimum-angle constraint, degrees")
+    max_triangles: int = Field(
+        1_000_000, ge=1, description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
+        "lower bound of Triangle's count) exceeds this, before meshing: a huge polygon with a small max_area "
+        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 13,000"
+    )
 
 
 class MaterialSection(PluginSection):
@@ -187,9 +193,34 @@ class ProfilesSection(Section):
     observed: str | None = Field(None, description="observed deposit profile CSV (x,y), m")
     slip_surface: str | None = Field(None, description="observed slip surface CSV (x,y), m")
 
+    @field_validator("initial", "observed", "slip_surface")
+    @classmethod
+    def _readable(cls, v, info: ValidationInfo):
+        # read now, so that a sweep with a missing observed profile stops before its first point
+        if v is None:
+            return v
+        from .profiles import ProfileError, read_profile
+
+        base = Path((info.context or {}).get("base_dir") or Path.cwd())
+        try:
+            read_profile(Path(v) if Path(v).is_absolute() else base / v)
+        except ProfileError as exc:
+            raise ValueError(str(exc)) from None
+        return v
+
+
+def _plain_name(v: str | None) -> str | None:
+    """A scene name picks the default output folder `./<name>-run`: it must stay in the current folder."""
+    if v is None:
+        return v
+    if not v.strip() or v in (".", "..") or any(c in v for c in "/\\\0") or Path(v).is_absolute() or ":" in v:
+        raise ValueError(f"must be a plain name without folders, '..' or ':' (it names the output folder), got {v!r}")
+    return v
+
 
 class Scene(Section):
-    name: str | None = Field(None, description="a label for outputs")
+    name: str | None = Field(None, description="a label for outputs and the default output folder "
+                             "(./<name>-fos, ./<name>-run): a plain name, no folders")
     geometry: GeometrySection
     mesh: MeshSection
     material: MaterialSection
@@ -203,6 +234,11 @@ class Scene(Section):
     weakening: WeakeningSection = WeakeningSection()
     output: OutputSection = OutputSection()
     profiles: ProfilesSection = ProfilesSection()
+
+    @field_validator("name")
+    @classmethod
+    def _name_is_plain(cls, v):
+        return _plain_name(v)
 
 
 # --------------------------------------------------------------------------- loading
@@ -287,15 +323,26 @@ def _messages(exc: ValidationError, model: type[BaseModel], prefix: tuple = ()) 
         elif typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
             rng = _constraint_text(model, tuple(err["loc"]))
             msg = f"{key} must be in {rng} (got {given!r})" if rng else f"{key}: {err['msg']} (got {given!r})"
-        elif typ in ("float_parsing", "float_type", "int_parsing", "int_type", "int_from_float"):
+        elif typ in ("float_parsing", "float_type", "int_parsing", "int_type", "int_from_float", "bool_for_number"):
             kind = "an integer" if typ.startswith("int") else "a number"
-            msg = f"{key} must be {kind} (got {given!r})"
+            msg = f"{key} must be {kind} (got {_toml(given)})"
+        elif typ == "finite_number":
+            msg = f"{key} must be a finite number (got {_toml(given)})"
         elif typ == "value_error":
             msg = f"{key}: {err['msg'].removeprefix('Value error, ')}"
         else:
             msg = f"{key}: {err['msg']} (got {given!r})"
         out.append((key, msg))
     return out
+
+
+def _toml(v) -> str:
+    """A value as the user wrote it in TOML (true, inf, nan), else its repr."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and not np.isfinite(v):
+        return "nan" if np.isnan(v) else ("inf" if v > 0 else "-inf")
+    return repr(v)
 
 
 def _raise(exc: ValidationError, model, file, prefix=()):
@@ -307,14 +354,18 @@ def _raise(exc: ValidationError, model, file, prefix=()):
 
 def read_scene_data(path: str | Path) -> dict:
     path = Path(path)
+    if path.is_dir():
+        raise SceneError(f"is a folder, not a scene file: {path}", file=str(path))
     if not path.is_file():
         raise SceneError(f"scene file not found: {path}", file=str(path))
     try:
-        return tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"not valid TOML: {exc}", file=str(path)) from None
     except UnicodeDecodeError:
         raise SceneError("not a text file", file=str(path)) from None
+    except OSError as exc:
+        raise SceneError(f"cannot read the scene file: {exc.strerror or exc}", file=str(path)) from None
 
 
 def validate_data(data: dict, file: str | None = None, base_dir: str | Path | None = None) -> Scene:
@@ -323,9 +374,23 @@ def validate_data(data: dict, file: str | None = None, base_dir: str | Path | No
     if base_dir is None and file and not file.startswith("<"):
         base_dir = Path(file).resolve().parent
     try:
-        return Scene.model_validate(data, context={"base_dir": base_dir})
+        scene = Scene.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
         _raise(exc, Scene, file)
+    _check_mesh_size(scene, file)
+    return scene
+
+
+def _check_mesh_size(scene: Scene, file: str | None) -> None:
+    """Refuse, before meshing, a mesh estimated above mesh.max_triangles."""
+    from .mesh import estimated_triangles
+
+    m = scene.mesh
+    estimate = estimated_triangles(scene.geometry.vertices(), m.max_area)
+    if estimate > m.max_triangles:
+        raise SceneError(f"mesh.max_area = {m.max_area:g} m² gives at least {estimate:.3g} triangles for this "
+                         f"geometry, more than mesh.max_triangles = {m.max_triangles} (raise max_area, or "
+                         "max_triangles if the machine has the memory)", key="mesh.max_area", file=file)
 
 
 @dataclass

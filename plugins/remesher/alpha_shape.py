@@ -494,7 +494,9 @@ class AlphaShapeRemesher(Remesher):
         local = np.full(n, -1, dtype=np.int64)
         local[inputs] = np.arange(inputs.size)
         extra, pslg = split_segments(x[inputs], local[segments], self.settings.split_length * element_spacing(element_size))
-        flags = f"pq{self.settings.min_angle:g}a{element_size:.12g}YYQ"
+        from pfemkit.triangle_switches import quality_switches
+
+        flags = "p" + quality_switches(self.settings.min_angle, element_size) + "YYQ"
         try:
             out = triangle.triangulate({"vertices": np.vstack([x[inputs], extra]), "segments": pslg}, flags)
         except Exception as exc:
