@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +54,8 @@ def read(directory: str | Path) -> tuple[RunState, dict, list[tuple[float, str]]
             state = RunState.from_arrays(data)
             scene = json.loads(str(data["scene_json"]))
             frames = [(float(t), str(f)) for t, f in json.loads(str(data["frames_json"]))]
-    except (KeyError, ValueError, OSError) as exc:
-        raise SceneError(f"{path}: not a readable pfemkit checkpoint ({exc})", key="--resume") from None
+    except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        # a truncated or foreign file: name it, never a traceback
+        raise SceneError(f"{path}: not a readable pfemkit checkpoint ({type(exc).__name__}: {exc})",
+                         key="--resume") from None
     return state, scene, frames

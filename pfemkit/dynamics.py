@@ -88,7 +88,11 @@ def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
     name = loaded.scene.weakening.law
     plugin = loaded.plugin("weakening").instance()  # invalid keys are scene errors, "sudden" included
     if hasattr(plugin, "bind"):
-        plugin.bind(law)
+        try:
+            plugin.bind(law)
+        except (ValueError, AttributeError, TypeError) as exc:
+            raise SceneError(f"weakening.law: {name!r} cannot be used with material {loaded.scene.material.law!r} "
+                             f"({exc})", key="weakening.law", file=loaded.file) from None
 
     def factors(t: float, peeq: np.ndarray):
         n = peeq.shape[0]

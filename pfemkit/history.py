@@ -1,12 +1,17 @@
 """The time history of a dynamic run as CSV: one row per step (row 0: the gravity balance).
 
 A resumed run appends to the same file after dropping the rows past the checkpoint's step
-(a run killed between two checkpoints wrote rows that the resumed run writes again).
+(a run killed between two checkpoints wrote rows that the resumed run writes again). That
+rewrite is atomic (temporary file, `os.replace`), and every row is one write of a whole line, so
+a killed run leaves at most a partial last line, which the readers here drop: the history is
+its complete rows.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import os
 from pathlib import Path
 
 COLUMNS = (
@@ -32,26 +37,56 @@ class History:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         kept: list[list[str]] = []
         if resume_step is not None and self.path.is_file():
-            with open(self.path, newline="") as fh:
-                rows = list(csv.reader(fh))
-            if rows and tuple(rows[0]) == COLUMNS:
-                kept = [r for r in rows[1:] if r and int(r[1]) <= resume_step]
-        self._fh = open(self.path, "w", newline="")
-        self._writer = csv.writer(self._fh)
-        self._writer.writerow(COLUMNS)
-        self._writer.writerows(kept)
-        self._fh.flush()
+            kept = [r for r in complete_rows(self.path) if int(float(r[1])) <= resume_step]
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(COLUMNS)
+            w.writerows(kept)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)
+        self._fh = open(self.path, "a", newline="")
 
     def append(self, row: dict) -> None:
-        self._writer.writerow([_fmt(row.get(c, "")) for c in COLUMNS])
+        line = io.StringIO()
+        csv.writer(line).writerow([_fmt(row.get(c, "")) for c in COLUMNS])
+        self._fh.write(line.getvalue())  # the whole line in one write
         self._fh.flush()
 
     def close(self) -> None:
         self._fh.close()
 
 
+def _complete(row: list[str], n: int) -> bool:
+    if len(row) != n:
+        return False
+    try:
+        for v in row:
+            if v != "":
+                float(v)
+    except ValueError:
+        return False
+    return True
+
+
+def _table(path: str | Path) -> tuple[list[str], list[list[str]]]:
+    """(header, complete data rows) of a CSV: rows with every column present and numeric (a partial
+    last line, left by a run killed while writing it, is dropped)."""
+    with open(path, newline="", encoding="utf-8", errors="replace") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        return list(COLUMNS), []
+    return rows[0], [r for r in rows[1:] if _complete(r, len(rows[0]))]
+
+
+def complete_rows(path: str | Path) -> list[list[str]]:
+    """The complete data rows of a history file of this format ([] for another header)."""
+    header, rows = _table(path)
+    return rows if tuple(header) == COLUMNS else []
+
+
 def read(path: str | Path) -> dict[str, list[float]]:
-    """Columns of a history file as lists of floats."""
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    return {c: [float(r[c]) if r[c] != "" else float("nan") for r in rows] for c in (rows[0].keys() if rows else COLUMNS)}
+    """Columns of a history file as lists of floats (its complete rows)."""
+    header, rows = _table(path)
+    return {c: [float(r[i]) if r[i] != "" else float("nan") for r in rows] for i, c in enumerate(header)}

@@ -7,6 +7,8 @@ from __future__ import annotations
 import csv
 import re
 import xml.etree.ElementTree as ET
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +26,24 @@ class ProfileError(ValueError):
 def read_profile(path: str | Path) -> np.ndarray:
     """An (n, 2) polyline from a CSV with the header `x,y`; raises ProfileError naming file and line."""
     path = Path(path)
+    if path.is_dir():
+        raise ProfileError(f"{path}: is a folder, not a profile file")
     if not path.is_file():
         raise ProfileError(f"{path}: profile file not found")
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")  # Excel writes a byte-order mark
     except UnicodeDecodeError:
         raise ProfileError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise ProfileError(f"{path}: cannot read the profile file ({exc.strerror or exc})") from None
     rows = list(csv.reader(text.splitlines()))
     lines = [(i + 1, r) for i, r in enumerate(rows) if r and any(c.strip() for c in r)]
     if not lines:
         raise ProfileError(f"{path}: empty file, expected a header 'x,y'")
     lineno, header = lines[0]
     if [c.strip().lower() for c in header] != ["x", "y"]:
-        raise ProfileError(f"{path}, line {lineno}: expected the header 'x,y', got {','.join(header)!r}")
+        # the file's own text is not echoed: a mistyped path may name any file on the machine
+        raise ProfileError(f"{path}, line {lineno}: expected the header 'x,y' (a CSV of x,y points)")
     pts = []
     for lineno, row in lines[1:]:
         if len(row) != 2:
@@ -44,7 +51,7 @@ def read_profile(path: str | Path) -> np.ndarray:
         try:
             x, y = float(row[0]), float(row[1])
         except ValueError:
-            raise ProfileError(f"{path}, line {lineno}: not a number in {','.join(row)!r}") from None
+            raise ProfileError(f"{path}, line {lineno}: not a number (x and y must be numbers)") from None
         if not (np.isfinite(x) and np.isfinite(y)):
             raise ProfileError(f"{path}, line {lineno}: non-finite coordinate")
         if pts and x <= pts[-1][0]:
@@ -172,8 +179,8 @@ def _checkpoint_mesh(run_dir: Path):
     try:
         with np.load(path, allow_pickle=False) as data:
             return np.array(data["nodes"], float), np.array(data["triangles"]), float(data["t"]) if "t" in data else None
-    except (OSError, KeyError, ValueError):
-        return None
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):
+        return None  # a truncated checkpoint: the frames are read instead
 
 
 def run_surface(run_dir: str | Path) -> tuple[np.ndarray, Path]:

@@ -269,6 +269,32 @@ def _executor(workers: int, scheduler: str | None):
     return _Later, (lambda fs: iter(fs)), (lambda: None)
 
 
+def validate_points(scene: str, points: list[Point], command: str) -> None:
+    """Every point's scene validated (files it names read, plugins resolved) before the first one runs:
+    a missing observed profile used to fail every point at its end, and again on every rerun.
+
+    An error in a key the grid sets is that point's own failure (recorded when it runs, the others
+    go on); any other is an error of the scene or the --set values and stops the sweep (exit 2)."""
+    import copy
+
+    from .registry import KINDS
+    from .scene import LoadedScene, resolve, validate_data
+
+    data = read_scene_data(scene)
+    kinds = KINDS if command == "run" else ("material", "solver")
+    for p in points:
+        try:
+            point_data = apply_overrides(copy.deepcopy(data), p.spec["overrides"])
+            loaded = LoadedScene(validate_data(point_data, scene), scene, Path(scene).parent, point_data)
+            resolve(loaded, kinds)
+        except SceneError as exc:
+            if exc.key in p.values:
+                continue
+            exc.message = f"point {p.id}: {exc.message}"
+            exc.file = scene
+            raise
+
+
 def sweep(scene: str | Path, grids: list[tuple[str, list]], out: str | Path, overrides: list[str] | None = None,
           command: str = "run", workers: int = 2, scheduler: str | None = None, progress: bool = True,
           plots: bool = True) -> SweepResult:
@@ -293,6 +319,7 @@ def sweep(scene: str | Path, grids: list[tuple[str, list]], out: str | Path, ove
     for p in points:
         p.spec = {"command": command, "scene": scene, "scene_sha1": scene_hash, "dir": str(out / "points" / p.id),
                   "overrides": overrides + [f"{k}={_fmt(v)}" for k, v in p.values.items()]}
+    validate_points(scene, points, command)
     records: dict[str, dict] = {}
     todo = []
     for p in points:

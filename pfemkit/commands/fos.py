@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import output_folder
 from ..cli import add_scene_arguments, emit_json, progress
 from ..fields import equivalent_strain, nodal_average, plastic_strain
 from ..model import build_model
@@ -48,6 +49,20 @@ def mechanism_fields(model, result):
 
 def main(args) -> int:
     loaded = load_scene(args.scene, args.overrides)
+    sc = loaded.scene
+    out = lock = None
+    if not args.no_files:  # the folder is checked and locked before the search, not after it
+        stem = sc.name or (Path(args.scene).stem if args.scene else "default")
+        out = output_folder.prepare(args.out or f"{stem}-fos")
+        lock = output_folder.FolderLock(out).acquire()
+    try:
+        return _fos(args, loaded, out)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _fos(args, loaded, out: Path | None) -> int:
     model = build_model(loaded)
     sc = loaded.scene
     progress(f"{loaded.file}: {model.mesh.n_triangles} triangles, material {model.law.name} "
@@ -73,10 +88,7 @@ def main(args) -> int:
         summary["associated_bracket"] = list(a.bracket)
     if not result.found:
         summary["detail"] = result.detail
-    if not args.no_files:
-        stem = sc.name or (Path(args.scene).stem if args.scene else "default")
-        out = Path(args.out or f"{stem}-fos")
-        out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         fields = mechanism_fields(model, result)
         if fields is not None:
             write_vtu(out / "mechanism.vtu", model.mesh, point_data=fields)
@@ -85,7 +97,7 @@ def main(args) -> int:
                        f"failure mechanism at RF = {rf:.4f} (FOS {result.fos:.3f})",
                        "plastic strain (normalized)", normalize=True, cmap="inferno")
         summary["out"] = str(out)
-        (out / "fos.json").write_text(json.dumps({k: v for k, v in summary.items()}, default=str, indent=1))
+        output_folder.write_text_atomic(out / "fos.json", json.dumps(summary, default=str, indent=1))
     lo, hi = result.bracket
     progress(f"FOS = {result.fos:.4f} in [{lo:.4f}, {hi:.4f}] after {result.solves} solves, {result.wall_s:.1f} s")
     if args.json:

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from .. import checkpoint
+from .. import checkpoint, output_folder
 from ..cli import add_scene_arguments, emit_json, progress
 from ..dynamics import gravity_balance, run, setup
 from ..errors import SceneError
@@ -45,14 +45,18 @@ def _changed_sections(a: dict, b: dict) -> list[str]:
 
 def _resume_scene(args):
     state, stored, frames = checkpoint.read(args.resume)
-    data = apply_overrides(json.loads(json.dumps(stored["data"])), args.overrides)
+    try:
+        data = apply_overrides(json.loads(json.dumps(stored["data"])), args.overrides)
+    except (KeyError, TypeError) as exc:
+        raise SceneError(f"{Path(args.resume) / checkpoint.FILE}: no scene stored in this checkpoint ({exc})",
+                         key="--resume") from None
     if args.scene:
         given = apply_overrides(read_scene_data(args.scene), args.overrides)
         diff = _changed_sections(given, data)
         if diff:
             progress(f"warning: {args.scene} differs from the scene checkpointed in {args.resume} in "
                      f"{', '.join('[' + k + ']' for k in diff)}; the checkpointed scene is used (change keys with --set)")
-    return _loaded_from_data(data, stored.get("file")), state, frames
+    return _loaded_from_data(data, stored.get("file")), state, frames, data == stored["data"]
 
 
 def _frame(out: Path, state: RunState, frames: list) -> None:
@@ -77,24 +81,51 @@ def _bar(loop, state):
                 bar_format="{l_bar}{bar}| t={n:.2f}/{total:g} s [{elapsed}<{remaining}{postfix}]")
 
 
+def _already_stopped(out: Path, state: RunState, as_json: bool) -> int:
+    """A resumed run that had stopped, with nothing changed: no step, no file touched."""
+    progress(f"{out}: the run already stopped ({state.stop_reason}) at step {state.step}, t = {state.t:g} s; "
+             "nothing to do (change a key with --set, e.g. time.t_end or the reduction factors, to go on)")
+    try:
+        summary = json.loads((out / "run.json").read_text())
+    except (OSError, ValueError):
+        summary = {"steps": state.step, "t": state.t, "stop_reason": state.stop_reason, "out": str(out)}
+    summary = {**summary, "steps_this_run": 0, "already_stopped": True}
+    if as_json:
+        emit_json(summary)
+    else:
+        print(f"steps {state.step} t {state.t:g} stopped {state.stop_reason == 'velocity'} (already) out {out}")
+    return 0
+
+
 def main(args) -> int:
-    wall0 = time.perf_counter()
+    # the folder is checked and locked before the first solve; a second writer stops with exit 2
     if args.resume:
         if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
             raise SceneError("--out cannot be combined with --resume: the run continues in its own folder "
                              f"({args.resume})", key="--out")
-        loaded, state, frames = _resume_scene(args)
-        out = Path(args.resume)
+        folder, key, loaded = Path(args.resume), "--resume", None
+        if not folder.is_dir():
+            raise SceneError(f"--resume {folder}: no such run folder", key="--resume")
+        output_folder.prepare(folder, key=key)
+    else:
+        loaded = load_scene(args.scene, args.overrides)
+        stem = loaded.scene.name or (Path(args.scene).stem if args.scene else "default")
+        folder, key = output_folder.prepare(args.out or f"{stem}-run"), "--out"
+    with output_folder.FolderLock(folder, key=key):
+        return _main(args, loaded, folder)
+
+
+def _main(args, loaded: LoadedScene | None, out: Path) -> int:
+    wall0 = time.perf_counter()
+    if args.resume:
+        loaded, state, frames, unchanged = _resume_scene(args)
+        if state.stop_reason and unchanged:
+            return _already_stopped(out, state, args.json)
         loop = setup(loaded, mesh=state.mesh)
         resumed_from = state.step
         history = History(out / "history.csv", resume_step=state.step)
         stored_file = loaded.file
     else:
-        loaded = load_scene(args.scene, args.overrides)
-        sc = loaded.scene
-        stem = sc.name or (Path(args.scene).stem if args.scene else "default")
-        out = Path(args.out or f"{stem}-run")
-        out.mkdir(parents=True, exist_ok=True)
         loop = setup(loaded)
         progress(f"{loaded.file}: {loop.model.mesh.n_triangles} triangles, material {loop.model.law.name} "
                  f"({'associated' if loop.model.law.associated else 'non-associated'}), backend "
@@ -146,6 +177,10 @@ def main(args) -> int:
         checkpoint.write(out, state, scene_store, frames)
         again = f"pfemkit run --resume {out}"
         progress(f"interrupted after step {state.step} (t = {state.t:g} s); checkpoint written; resume with: {again}")
+        if args.json:  # a script waiting for the last line gets one
+            emit_json({"interrupted": True, "steps": state.step, "t": round(state.t, 12), "out": str(out),
+                       "steps_this_run": steps_here, "resume": again,
+                       "max_displacement": max_displacement(state), "mean_displacement": mean_displacement(state)})
         return 130
     if cfg.vtu and state.step > 0 and (not frames or frames[-1][1] != f"frame_{state.step:05d}.vtu"):
         _frame(out, state, frames)
@@ -185,7 +220,7 @@ def main(args) -> int:
         "resumed_from_step": resumed_from,
         "timing_s": {k: round(v, 3) for k, v in totals.items()},
     }
-    (out / "run.json").write_text(json.dumps(summary, indent=1))
+    output_folder.write_text_atomic(out / "run.json", json.dumps(summary, indent=1))
     per = f"{wall / steps_here:.2f} s/step" if steps_here else "no steps"
     progress(f"{state.stop_reason or 'ran'}: {state.step} steps, t = {state.t:g} s, max displacement "
              f"{summary['max_displacement']:.3g} m, D = {summary['mean_displacement']:.3g} m, "

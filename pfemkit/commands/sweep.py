@@ -9,6 +9,7 @@ points already finished with the same settings; failed points are retried.
 
 from __future__ import annotations
 
+from .. import output_folder
 from ..cli import emit_json, progress
 from ..errors import SceneError
 from ..sweep import parse_grid, sweep
@@ -39,8 +40,10 @@ def main(args) -> int:
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers} local worker(s)"
     progress(f"sweep of {args.scene}: {n} points ({' x '.join(f'{k}[{len(v)}]' for k, v in grids)}), "
              f"'{args.command}' on {where}")
-    res = sweep(args.scene, grids, args.out, overrides=args.overrides, command=args.command, workers=args.workers,
-                scheduler=args.scheduler, plots=not args.no_plots)
+    folder = output_folder.prepare(args.out)
+    with output_folder.FolderLock(folder):
+        res = sweep(args.scene, grids, args.out, overrides=args.overrides, command=args.command,
+                    workers=args.workers, scheduler=args.scheduler, plots=not args.no_plots)
     progress(f"{res.points} points: {res.ran} ran, {res.skipped} skipped, {res.failed} failed, "
              f"{res.wall_s:.1f} s -> {res.out}/sweep.csv")
     for r in res.rows:
@@ -50,4 +53,8 @@ def main(args) -> int:
         emit_json(res.summary())
     else:
         print(f"points {res.points} ran {res.ran} skipped {res.skipped} failed {res.failed} out {res.out}")
+    if res.points and res.failed == res.points:
+        first = next(r for r in res.rows if r["status"] != "done")
+        progress(f"numerical failure: every point failed (the first: {first['point']}: {first.get('error', '')})")
+        return 3
     return 0

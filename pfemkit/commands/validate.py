@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..cli import add_scene_arguments, emit_json, progress
+from ..errors import SceneError
 from ..registry import KINDS
 from ..scene import load_scene
 
@@ -13,6 +14,14 @@ def add_arguments(p) -> None:
 
 def main(args) -> int:
     loaded = load_scene(args.scene, args.overrides, kinds=KINDS)
+    # every plugin built, and the weakening law bound to the material, as a run would do it
+    instances = {kind: p.instance() for kind, p in loaded.plugins.items()}
+    if hasattr(instances.get("weakening"), "bind"):
+        try:
+            instances["weakening"].bind(instances["material"])
+        except (ValueError, AttributeError, TypeError) as exc:
+            raise SceneError(f"weakening.law: {loaded.scene.weakening.law!r} cannot be used with material "
+                             f"{loaded.scene.material.law!r} ({exc})", key="weakening.law", file=loaded.file) from None
     names = {k: p.cls.name for k, p in loaded.plugins.items()}
     progress(f"{loaded.file}: valid ({', '.join(f'{k} {v}' for k, v in names.items())})")
     if args.json:
