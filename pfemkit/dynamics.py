@@ -38,6 +38,7 @@ from .assembly import assemble
 from .boundary import default_fixed_dofs
 from .contracts import IncrementResult, Mapper, Remesher
 from .element import EDGES, geometry
+from . import physical_guards as guards
 from .errors import NumericalFailure, SceneError
 from .fields import equivalent_strain, plastic_strain
 from .mesh import Mesh
@@ -327,6 +328,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     k = s.mesh.n_corners
     corners, stopped = contained(s.mesh.nodes[:k] + du[:k], s.bounds)
     tm = loop.time
+    guards.check_jump(step, t_new, corners - s.mesh.nodes[:k], guards.domain_extent(s), tm.max_step_displacement)
     if tm.split_area_change > 0 and depth < tm.max_splits:
         added = abs(second_order_area_change(s.mesh, corners - s.mesh.nodes[:k])) / s.mesh.area()
         if added > tm.split_area_change:
@@ -351,16 +353,20 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     remeshed_at = s.remeshed_at
+    after = "the solve"
     if loop.remesher is not None and step % loop.scene.remesh.every == 0 and remesh_due(loop, s, corners):
         tolerance = max(PROJECT_TOL * s.stress_scale, violation)
         mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
         times.update(rt)
         remeshed_at = mesh.nodes[: mesh.n_corners].copy()
+        after = "the remesh and mapping"
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
         peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
         unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
     )
+    guards.check_finite(new, after)
+    guards.check_area(new, tm.max_area_change)
     mv = mean_velocity(new)
     if mv > new.peak_mean_velocity:
         new = replace(new, peak_mean_velocity=mv, t_peak=t_new)

@@ -147,6 +147,15 @@ class TimeSection(Section):
         "update adds beyond the volumetric strain, ∝ Δt²) exceeds this is redone as two half steps; 0 never splits"
     )
     max_splits: int = Field(3, ge=0, le=10, description="halvings of dt at most within one step (dt / 2^max_splits)")
+    max_area_change: float = Field(
+        0.05, ge=0, description="stop with exit 3 when the domain's area differs from the initial one by more than "
+        "this fraction (the documented runs change it by 0.03-4.6 %; Case 2 with E = 1e3 Pa gained 7.5 % in its "
+        "first step and ended at 40 %); 0: no bound"
+    )
+    max_step_displacement: float = Field(
+        0.25, ge=0, description="stop with exit 3 when a particle moves more than this fraction of the initial "
+        "domain's extent (its larger side) in one step; 0: no bound"
+    )
 
 
 class StrengthReductionSection(Section):

@@ -1,0 +1,60 @@
+"""Physical bounds of a dynamic step: a run that leaves them stops (NumericalFailure, exit 3) naming
+the step, instead of ending with exit 0 on a state that means nothing.
+
+A very soft material (Case 2 with E = 1e3 Pa, coarse) ran on with NaNs from the mapper and ended at
+40 % of its area; with c = 0 the area grew 6 %. The guards, checked on every step:
+
+- every field of the new state (node positions, σ, velocity, displacement, PEEQ) is finite;
+- the domain's area stays within `time.max_area_change` of the initial one (a slide conserves its
+  area up to the remesher's and the update's small losses: 0.03-3 % in docs/benchmarks-dynamic.md);
+- no particle moves more than `time.max_step_displacement` of the domain's extent in one step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import NumericalFailure
+from .state import RunState
+
+
+def _where(step: int, t: float) -> str:
+    return f"step {step} (t = {t:g} s)"
+
+
+def check_finite(state: RunState, after: str) -> None:
+    fields = {"node positions": state.mesh.nodes, "stress": state.sigma, "velocity": state.velocity,
+              "displacement": state.displacement, "PEEQ": state.peeq}
+    bad = [name for name, a in fields.items() if not np.all(np.isfinite(a))]
+    if bad:
+        raise NumericalFailure(f"{_where(state.step, state.t)}: non-finite {', '.join(bad)} after {after}; "
+                               "the run stopped there (a softer material or a larger time.dt than the mesh can "
+                               "carry?)")
+
+
+def check_area(state: RunState, bound: float) -> None:
+    if bound <= 0:
+        return
+    area = state.mesh.area()
+    change = area / state.area_initial - 1.0
+    if not abs(change) <= bound:  # NaN fails too
+        raise NumericalFailure(f"{_where(state.step, state.t)}: the domain's area is {area:.6g} m², {100 * change:+.3g} % "
+                               f"of the initial {state.area_initial:.6g} m², beyond time.max_area_change = {bound:g}: "
+                               "the run left physical bounds (try a smaller time.dt or mesh.max_area, or check "
+                               "E and the strength)")
+
+
+def check_jump(step: int, t: float, moved: np.ndarray, extent: float, bound: float) -> None:
+    """`moved` (k, 2): the particles' displacement in this step, m; `extent`: the initial domain's size, m."""
+    if bound <= 0 or moved.size == 0:
+        return
+    jump = float(np.max(np.linalg.norm(moved, axis=1)))
+    if not jump <= bound * extent:
+        raise NumericalFailure(f"{_where(step, t)}: a particle moved {jump:.4g} m in one step, more than "
+                               f"time.max_step_displacement = {bound:g} of the domain's extent ({extent:.4g} m): the "
+                               "run left physical bounds (try a smaller time.dt, or check E and the strength)")
+
+
+def domain_extent(state: RunState) -> float:
+    p = state.initial_polygon
+    return float(np.max(np.ptp(p, axis=0))) if p.size else 1.0
