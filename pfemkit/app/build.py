@@ -34,4 +34,8 @@ def build_loop(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
         except SceneError as exc:
             exc.message += " (set remesh.enabled=false to run without remeshing)"
             raise
-    return make_loop(scene, model, weakening, scene.geometry.vertices(), remesher, mapper)
+    try:
+        return make_loop(scene, model, weakening, scene.geometry.vertices(), remesher, mapper)
+    except SceneError as exc:
+        exc.file = loaded.file
+        raise

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pfemkit.app import output_folder
 from pfemkit.app.build import build_loop
 from pfemkit.app.history import History
 from pfemkit.app.results import RunResult
@@ -66,20 +67,47 @@ def _describe(loaded: LoadedScene, loop: Loop) -> str:
             f"weakening {loop.weakening_name}, remeshing {remesh}")
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """An interrupted run (Ctrl-C): the last complete state, checkpointed when the run has a folder."""
+
+    def __init__(self, state: RunState, steps_this_run: int):
+        super().__init__(f"interrupted after step {state.step}")
+        self.state = state
+        self.steps_this_run = steps_this_run
+
+
+def already_stopped(out: Path, state: RunState) -> RunResult:
+    """A resumed run that had stopped, with nothing changed: no step, no file touched."""
+    try:
+        summary = json.loads((out / "run.json").read_text())
+    except (OSError, ValueError):
+        summary = {"steps": state.step, "t": state.t, "stop_reason": state.stop_reason, "out": str(out)}
+    summary = {**summary, "steps_this_run": 0, "already_stopped": True}
+    return RunResult(summary=summary, state=state, history=[])
+
+
 def run_scene(loaded: LoadedScene, out: str | Path | None = None, *, resumed: Resumed | None = None,
-              progress: Progress | None = None, bar: bool = False) -> RunResult:
+              progress: Progress | None = None, bar: bool = False, key: str = "--out") -> RunResult:
     """Gravity balance (unless `resumed`), then dynamic steps until the slide stops or `time.t_end`.
 
-    `progress` receives one-line messages; `bar` shows a progress bar on standard error.
-    A KeyboardInterrupt writes a checkpoint (with `out`) and propagates.
+    `out` is checked writable and locked against a second writer before the first solve (a
+    SceneError naming `key` otherwise). `progress` receives one-line messages; `bar` shows a
+    progress bar on standard error. A KeyboardInterrupt writes a checkpoint (with `out`) and
+    propagates.
     """
+    if out is None:
+        return _run(loaded, None, resumed, progress, bar)
+    folder = output_folder.prepare(out, key=key)
+    with output_folder.FolderLock(folder, key=key):
+        return _run(loaded, folder, resumed, progress, bar)
+
+
+def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progress: Progress | None,
+         bar: bool) -> RunResult:
     wall0 = time.perf_counter()
     say = progress or (lambda msg: None)
-    out = None if out is None else Path(out)
     sc = loaded.scene
     cfg = sc.output
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
     if resumed is not None:
         state, frames = resumed.state, list(resumed.frames)
         loop = build_loop(loaded, mesh=state.mesh)
@@ -127,7 +155,7 @@ def run_scene(loaded: LoadedScene, out: str | Path | None = None, *, resumed: Re
             checkpoint.write(out, state, scene_store, frames)
             say(f"interrupted after step {state.step} (t = {state.t:g} s); checkpoint written; "
                 f"resume with: pfemkit run --resume {out}")
-        raise
+        raise RunInterrupted(state, steps_here) from None
     finally:
         progress_bar.close()
         history.close()
@@ -171,7 +199,7 @@ def run_scene(loaded: LoadedScene, out: str | Path | None = None, *, resumed: Re
         "timing_s": {k: round(v, 3) for k, v in totals.items()},
     }
     if out is not None:
-        (out / "run.json").write_text(json.dumps(summary, indent=1))
+        output_folder.write_text_atomic(out / "run.json", json.dumps(summary, indent=1))
     per = f"{wall / steps_here:.2f} s/step" if steps_here else "no steps"
     say(f"{state.stop_reason or 'ran'}: {state.step} steps, t = {state.t:g} s, max displacement "
         f"{summary['max_displacement']:.3g} m, D = {summary['mean_displacement']:.3g} m, "

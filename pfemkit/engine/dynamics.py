@@ -41,6 +41,7 @@ from pfemkit.fem.element import EDGES, geometry
 from pfemkit.errors import NumericalFailure, SceneError
 from pfemkit.fem.fields import equivalent_strain, plastic_strain
 from pfemkit.fem.mesh import Mesh
+from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, TimeConfig
 from pfemkit.engine.model import Model
 from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
@@ -83,7 +84,11 @@ def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tupl
     """factors(t, peeq) -> (rfc, rff) per stress node from the weakening law at the scene's
     `[reduction]` factors, and the time until which its factors change (no velocity stop before it)."""
     red = config.reduction
-    plugin.bind(law)
+    try:
+        plugin.bind(law)
+    except (ValueError, AttributeError, TypeError) as exc:
+        raise SceneError(f"weakening.law: {plugin.name!r} cannot be used with material {law.name!r} ({exc})",
+                         key="weakening.law") from None
 
     def factors(t: float, peeq: np.ndarray):
         n = peeq.shape[0]
@@ -316,6 +321,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     k = s.mesh.n_corners
     corners, stopped = contained(s.mesh.nodes[:k] + du[:k], s.bounds)
     tm = loop.time
+    guards.check_jump(step, t_new, corners - s.mesh.nodes[:k], guards.domain_extent(s), tm.max_step_displacement)
     if tm.split_area_change > 0 and depth < tm.max_splits:
         added = abs(second_order_area_change(s.mesh, corners - s.mesh.nodes[:k])) / s.mesh.area()
         if added > tm.split_area_change:
@@ -340,17 +346,21 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     remeshed_at = s.remeshed_at
+    after = "the solve"
     if loop.remesher is not None and step % loop.config.remesh.every == 0 and remesh_due(loop, s, corners):
         tolerance = max(PROJECT_TOL * s.stress_scale, violation)
         mesh, fields, detached, projected, rt = remesh(loop, mesh, fixed, fields, t_new, tolerance)
         times.update(rt)
         remeshed_at = mesh.nodes[: mesh.n_corners].copy()
+        after = "the remesh and mapping"
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
         peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
         unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
         backend_state=dict(res.backend_state),
     )
+    guards.check_finite(new, after)
+    guards.check_area(new, tm.max_area_change)
     mv = mean_velocity(new)
     if mv > new.peak_mean_velocity:
         new = replace(new, peak_mean_velocity=mv, t_peak=t_new)

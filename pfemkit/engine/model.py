@@ -10,7 +10,8 @@ from pfemkit.fem.assembly import Operators, assemble
 from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.plugin.contracts import Increment, MaterialLaw, SolverBackend
 from pfemkit.fem.elasticity import compliance
-from pfemkit.fem.mesh import Mesh, triangulate_polygon
+from pfemkit.errors import NumericalFailure
+from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
 from pfemkit.engine.config import ModelConfig
 
 
@@ -66,7 +67,10 @@ def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, *
     if mesh is None:
         if vertices is None:
             raise ValueError("build_model needs the domain's vertices or a mesh")
-        mesh = triangulate_polygon(vertices, config.mesh.max_area, config.mesh.min_angle)
+        try:
+            mesh = triangulate_polygon(vertices, config.mesh.max_area, config.mesh.min_angle)
+        except MeshError as exc:
+            raise NumericalFailure(f"meshing: {exc}") from None
     m = config.material
     g = config.gravity.g
     D_inv = compliance(m.E, m.nu, law.n_components)

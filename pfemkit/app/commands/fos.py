@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from pfemkit.app import output_folder
 from pfemkit.app.api import factor_of_safety
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
 from pfemkit.app.results import FactorOfSafety
@@ -26,16 +27,25 @@ def write_outputs(result: FactorOfSafety, out: Path) -> None:
         write_vtu(out / "mechanism.vtu", result.mesh,
                   point_data={"mechanism": result.mechanism, "plastic_strain": result.plastic_strain})
         result.plot(out / "mechanism.png")
-    (out / "fos.json").write_text(json.dumps({**result.summary(), "out": str(out)}, default=str, indent=1))
+    output_folder.write_text_atomic(out / "fos.json",
+                                    json.dumps({**result.summary(), "out": str(out)}, default=str, indent=1))
 
 
 def main(args) -> int:
     loaded = load_scene(args.scene, args.overrides)
+    if args.no_files:
+        return _fos(args, loaded, None)
+    # the folder is checked and locked before the search, not after it
+    stem = loaded.scene.name or (Path(args.scene).stem if args.scene else "default")
+    out = output_folder.prepare(args.out or f"{stem}-fos")
+    with output_folder.FolderLock(out):
+        return _fos(args, loaded, out)
+
+
+def _fos(args, loaded, out: Path | None) -> int:
     result = factor_of_safety(loaded, progress=progress)
     summary = result.summary()
-    if not args.no_files:
-        stem = loaded.scene.name or (Path(args.scene).stem if args.scene else "default")
-        out = Path(args.out or f"{stem}-fos")
+    if out is not None:
         write_outputs(result, out)
         summary["out"] = str(out)
     lo, hi = result.bracket

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
+from pfemkit.engine.dynamics import weakening
+from pfemkit.errors import SceneError
 from pfemkit.plugin.registry import KINDS
 from pfemkit.app.scene import load_scene
 
@@ -13,6 +15,13 @@ def add_arguments(p) -> None:
 
 def main(args) -> int:
     loaded = load_scene(args.scene, args.overrides, kinds=KINDS)
+    # every plugin built, and the weakening law bound to the material, as a run does it
+    instances = {kind: p.instance() for kind, p in loaded.plugins.items()}
+    try:
+        weakening(instances["weakening"], loaded.scene, instances["material"])
+    except SceneError as exc:
+        exc.file = loaded.file
+        raise
     names = {k: p.cls.name for k, p in loaded.plugins.items()}
     progress(f"{loaded.file}: valid ({', '.join(f'{k} {v}' for k, v in names.items())})")
     if args.json:
