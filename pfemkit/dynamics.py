@@ -34,8 +34,6 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .assembly import assemble
-from .boundary import default_fixed_dofs
 from .contracts import IncrementResult, Mapper, Remesher
 from .element import EDGES, geometry
 from .errors import NumericalFailure, SceneError
@@ -43,6 +41,7 @@ from .fields import equivalent_strain, plastic_strain
 from .mesh import Mesh
 from .model import Model, build_model
 from .scene import LoadedScene
+from .site_conditions import site_fixed_dofs, site_law, site_operators
 from .state import RunState, mean_displacement, max_displacement, mean_velocity
 
 # A mapped stress counts as outside the yield set when its violation exceeds both this
@@ -117,14 +116,25 @@ def setup(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:
     return Loop(loaded, model, factors, remesher, mapper, wname, hold)
 
 
-def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
-    return default_fixed_dofs(mesh, x_bounds=(float(bounds[0]), float(bounds[1])), y_min=float(bounds[2]))
+def fixed_dofs(mesh: Mesh, bounds: np.ndarray, scene=None) -> np.ndarray:
+    """Fixed dofs at the walls and base of the initial mesh, by the scene's `[boundary]` (default: the contract's)."""
+    if scene is None:
+        from .boundary import default_fixed_dofs
+
+        return default_fixed_dofs(mesh, x_bounds=(float(bounds[0]), float(bounds[1])), y_min=float(bounds[2]))
+    return site_fixed_dofs(scene, mesh, bounds)
 
 
-def operators(loop: Loop, mesh: Mesh, step: int):
-    m = loop.scene.material
+def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None):
+    """Operators on the current mesh with the whole external load (`site_conditions.site_operators`):
+    the walls are those of the initial mesh, and surface loads stay on the particles that started
+    on their stretch (where a particle started: its position less its displacement)."""
+    bounds = initial = None
+    if state is not None:
+        bounds = state.bounds
+        initial = mesh.nodes[: mesh.n_corners] - state.displacement[: mesh.n_corners]
     try:
-        return assemble(mesh, loop.model.compliance, m.rho, loop.scene.gravity.g)
+        return site_operators(loop.scene, mesh, loop.model.compliance, bounds, initial)
     except ValueError as exc:
         hint = "" if loop.remesher is not None else " (remeshing is off: enable it or use a smaller time.dt)"
         raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
@@ -252,12 +262,13 @@ def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, to
     peeq = np.maximum(mp.map_stress_nodes(mesh, new, fields["peeq"]), 0.0)
     new, keep = compact(new)
     velocity, displacement = velocity[keep], displacement[keep]
-    law = loop.model.law
+    law = site_law(loop.model.law, loop.scene, new)  # the pore pressure where the new stress nodes are
     rfc, rff = loop.factors(t, peeq)
     outside = law.yield_function(sigma, rfc, rff) > tolerance
     if np.any(outside):
         sigma = sigma.copy()
-        sigma[outside] = law.project(sigma[outside], rfc[outside], rff[outside])
+        part = law.subset(outside) if hasattr(law, "subset") else law
+        sigma[outside] = part.project(sigma[outside], rfc[outside], rff[outside])
     t2 = time.perf_counter()
     out = {"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq}
     return new, out, int(len(result.detached)), int(np.count_nonzero(outside)), {"remesh_s": t1 - t0, "map_s": t2 - t1}
@@ -308,12 +319,13 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
 def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, dict]:
     tw = time.perf_counter()
     step = s.step + 1
-    ops = operators(loop, s.mesh, step)
-    fixed = fixed_dofs(s.mesh, s.bounds)
+    ops = operators(loop, s.mesh, step, s)
+    fixed = fixed_dofs(s.mesh, s.bounds, loop.scene)
     times = {"assembly_s": time.perf_counter() - tw}
     t_new = s.t + dt
     rfc, rff = loop.factors(t_new, s.peeq)
-    model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale)
+    model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale,
+                    law=site_law(loop.model.law, loop.scene, s.mesh))
     t0 = time.perf_counter()
     res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel()))
     times["solve_s"] = time.perf_counter() - t0

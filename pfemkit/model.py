@@ -6,12 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assembly import Operators, assemble
-from .boundary import default_fixed_dofs
+from .assembly import Operators
 from .contracts import Increment, MaterialLaw, SolverBackend
 from .elasticity import compliance
 from .mesh import Mesh, triangulate_polygon
 from .scene import LoadedScene
+from .site_conditions import domain_polygon, site_fixed_dofs, site_law, site_operators
 
 
 @dataclass
@@ -66,11 +66,11 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
 def build_model(loaded: LoadedScene, mesh: Mesh | None = None) -> Model:
     scene = loaded.scene
     if mesh is None:
-        mesh = triangulate_polygon(scene.geometry.vertices(), scene.mesh.max_area, scene.mesh.min_angle)
-    law = loaded.plugin("material").instance()
+        mesh = triangulate_polygon(domain_polygon(scene), scene.mesh.max_area, scene.mesh.min_angle)
+    law = site_law(loaded.plugin("material").instance(), scene, mesh)
     backend = loaded.plugin("solver").instance()
     m = scene.material
     D_inv = compliance(m.E, m.nu, law.n_components)
-    ops = assemble(mesh, D_inv, m.rho, scene.gravity.g)
+    ops = site_operators(scene, mesh, D_inv)
     S = stress_scale(mesh, m.rho, scene.gravity.g, law.cohesion, m.E)
-    return Model(loaded, mesh, ops, law, backend, default_fixed_dofs(mesh), D_inv, S)
+    return Model(loaded, mesh, ops, law, backend, site_fixed_dofs(scene, mesh), D_inv, S)

@@ -116,7 +116,17 @@ class MaterialSection(PluginSection):
     law: str = Field("mohr-coulomb", description="material plugin name")
     E: float = Field(gt=0, description="Young's modulus, Pa")
     nu: float = Field(ge=0, lt=0.5, description="Poisson's ratio")
-    rho: float = Field(gt=0, description="density, kg/m³")
+    rho: float = Field(gt=0, description="density, kg/m³ (bulk, above the phreatic line)")
+    rho_sat: float | None = Field(None, gt=0, description="density below the phreatic line, kg/m³, ≥ rho "
+                                  "(default: rho)")
+
+    @field_validator("rho_sat")
+    @classmethod
+    def _saturated_not_lighter(cls, v, info: ValidationInfo):
+        rho = info.data.get("rho")
+        if v is not None and rho is not None and v < rho:
+            raise ValueError(f"rho_sat ({v:g} kg/m³) must not be below rho ({rho:g} kg/m³)")
+        return v
 
 
 class SolverSection(PluginSection):
@@ -188,6 +198,51 @@ class ProfilesSection(Section):
     slip_surface: str | None = Field(None, description="observed slip surface CSV (x,y), m")
 
 
+class WaterSection(Section):
+    phreatic: list[tuple[float, float]] = Field(
+        description="phreatic line [[x, y], ...], m: x strictly increasing, spanning the domain's x-range; "
+        "pore pressure ρw·g·(y_w(x) − y) below it, zero above")
+    rho_w: float = Field(1000.0, ge=0, description="density of the pore water, kg/m³")
+
+    @field_validator("phreatic")
+    @classmethod
+    def _increasing(cls, v):
+        from .pore_pressure import check_phreatic
+
+        check_phreatic(np.asarray(v, dtype=float))
+        return v
+
+
+class LoadSection(Section):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    from_: tuple[float, float] = Field(alias="from", description="a point on the boundary where the load starts, m")
+    to: tuple[float, float] = Field(description="a point on the boundary where the load ends, m (the load acts "
+                                    "on the shorter stretch of boundary between the two)")
+    q: float | None = Field(None, description="pressure normal to the surface, Pa, positive pushing into the ground")
+    traction: tuple[float, float] | None = Field(None, description="traction (tx, ty) in global axes, Pa")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        if (self.q is None) == (self.traction is None):
+            raise ValueError("give exactly one of 'q' (normal pressure, Pa) or 'traction' ([tx, ty], Pa)")
+        return self
+
+
+class SeismicSection(Section):
+    kh: float = Field(0.0, ge=-1, le=1, description="pseudo-static horizontal coefficient: body force kh·ρ·g "
+                      "along +x")
+    kv: float = Field(0.0, gt=-1, le=1, description="pseudo-static vertical coefficient: body force kv·ρ·g "
+                      "downward")
+
+
+class BoundarySection(Section):
+    sides: Literal["roller", "fixed"] = Field("roller", description="the vertical sides at the smallest and "
+                                              "largest x: 'roller' (u_x = 0) or 'fixed' (u = 0)")
+    base: Literal["fixed", "roller"] = Field("fixed", description="the base at the smallest y: 'fixed' (u = 0) "
+                                             "or 'roller' (u_y = 0)")
+
+
 class Scene(Section):
     name: str | None = Field(None, description="a label for outputs")
     geometry: GeometrySection
@@ -203,6 +258,10 @@ class Scene(Section):
     weakening: WeakeningSection = WeakeningSection()
     output: OutputSection = OutputSection()
     profiles: ProfilesSection = ProfilesSection()
+    water: WaterSection | None = None
+    loads: list[LoadSection] = []
+    seismic: SeismicSection = SeismicSection()
+    boundary: BoundarySection = BoundarySection()
 
 
 # --------------------------------------------------------------------------- loading
@@ -323,9 +382,33 @@ def validate_data(data: dict, file: str | None = None, base_dir: str | Path | No
     if base_dir is None and file and not file.startswith("<"):
         base_dir = Path(file).resolve().parent
     try:
-        return Scene.model_validate(data, context={"base_dir": base_dir})
+        scene = Scene.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
         _raise(exc, Scene, file)
+    check_against_domain(scene, file)
+    return scene
+
+
+def check_against_domain(scene: Scene, file: str | None = None) -> None:
+    """What a section can only be checked against the domain: the phreatic line spans its x-range,
+    load points lie on its boundary."""
+    from .loads import check_on_boundary
+    from .pore_pressure import check_phreatic
+
+    poly = scene.geometry.vertices()
+    if scene.water is not None:
+        try:
+            check_phreatic(np.asarray(scene.water.phreatic, float), (float(poly[:, 0].min()), float(poly[:, 0].max())))
+        except ValueError as exc:
+            raise SceneError(f"water.phreatic {exc}", key="water.phreatic", file=file) from None
+    for i, load in enumerate(scene.loads):
+        for name, point in (("from", load.from_), ("to", load.to)):
+            try:
+                check_on_boundary(poly, point)
+            except ValueError as exc:
+                raise SceneError(f"loads.{i}.{name}: {exc}", key=f"loads.{i}.{name}", file=file) from None
+        if np.allclose(load.from_, load.to):
+            raise SceneError(f"loads.{i}: 'from' and 'to' are the same point", key=f"loads.{i}.to", file=file)
 
 
 @dataclass

@@ -1,0 +1,87 @@
+"""What a scene's site adds to a mesh: groundwater, surface loads, seismic force and boundary conditions.
+
+One place that turns `[water]`, `[[loads]]`, `[seismic]`, `[boundary]` and `material.rho_sat`
+into the arrays the kernel uses, for the first mesh of a static analysis and for every mesh of
+a dynamic run alike (the phreatic line stays fixed in space, so p, the density and the free
+water load are evaluated where the mesh is now; loads follow the particles they were put on).
+A scene without these sections gets exactly the operators, law and dofs it got before.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .assembly import Operators, assemble
+from .boundary import fixed_dofs
+from .contracts import MaterialLaw
+from .effective_stress import with_pore_pressure
+from .loads import polygon_with_points, seismic_load, surface_load
+from .mesh import Mesh
+from .pore_pressure import element_density, free_water_load, pore_pressure
+
+
+def domain_polygon(scene) -> np.ndarray:
+    """The domain polygon with the end points of every surface load as vertices (so that the mesh
+    has nodes there and a load covers whole element edges)."""
+    poly = scene.geometry.vertices()
+    points = [p for load in scene.loads for p in (load.from_, load.to)]
+    return polygon_with_points(poly, points) if points else poly
+
+
+def bounds_of(mesh: Mesh) -> np.ndarray:
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    return np.array([x.min(), x.max(), y.min()])
+
+
+def stress_node_pore_pressure(scene, mesh: Mesh) -> np.ndarray | None:
+    """p (Pa) at every stress node (element corners), or None without `[water]`."""
+    w = scene.water
+    if w is None:
+        return None
+    return pore_pressure(mesh.stress_node_coordinates(), np.asarray(w.phreatic, float), w.rho_w, scene.gravity.g)
+
+
+def node_pore_pressure(scene, mesh: Mesh) -> np.ndarray | None:
+    """p (Pa) at every mesh node (for output), or None without `[water]`."""
+    w = scene.water
+    if w is None:
+        return None
+    return pore_pressure(mesh.nodes, np.asarray(w.phreatic, float), w.rho_w, scene.gravity.g)
+
+
+def site_law(law: MaterialLaw, scene, mesh: Mesh) -> MaterialLaw:
+    """The material on effective stress with this mesh's pore pressure (the plain law without water)."""
+    return with_pore_pressure(law, stress_node_pore_pressure(scene, mesh))
+
+
+def site_fixed_dofs(scene, mesh: Mesh, bounds: np.ndarray | None = None) -> np.ndarray:
+    b = bounds_of(mesh) if bounds is None else bounds
+    return fixed_dofs(mesh, scene.boundary.sides, scene.boundary.base, x_bounds=(float(b[0]), float(b[1])),
+                      y_min=float(b[2]))
+
+
+def site_operators(scene, mesh: Mesh, compliance: np.ndarray, bounds: np.ndarray | None = None,
+                   initial_corners: np.ndarray | None = None) -> Operators:
+    """`assemble` with the per-element density, and `f` the whole external load: gravity, the seismic
+    body force, the surface loads and the free water on the submerged surface (N).
+    `bounds` (x_min, x_max, y_min): where the walls and base are (default: the mesh's extent);
+    `initial_corners`: the particles' positions at t = 0 (default: where they are)."""
+    w = scene.water
+    phreatic = None if w is None else np.asarray(w.phreatic, float)
+    m = scene.material
+    g = scene.gravity.g
+    rho = element_density(mesh, m.rho, m.rho_sat, phreatic)
+    ops = assemble(mesh, compliance, rho, g)
+    f = ops.f.copy()
+    s = scene.seismic
+    if s.kh != 0.0 or s.kv != 0.0:
+        f += seismic_load(ops.f, s.kh, s.kv)
+    if scene.loads:
+        poly = domain_polygon(scene)
+        for load in scene.loads:
+            f += surface_load(mesh, load, poly, initial_corners)
+    if w is not None:
+        f += free_water_load(mesh, phreatic, w.rho_w, g, bounds_of(mesh) if bounds is None else bounds)
+    return replace(ops, f=f)
