@@ -55,16 +55,19 @@ def surface_edge_mask(mesh: Mesh, edges: np.ndarray, bounds: np.ndarray) -> np.n
 
 
 def edge_forces(mesh: Mesh, edges: np.ndarray, traction: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                n_gauss: int = 3) -> np.ndarray:
+                n_gauss: int = 3, n_sub: int = 1) -> np.ndarray:
     """Consistent nodal forces (2n,) N of a traction on straight P2 edges (k, 3).
 
-    `traction(points (k, q, 2), outward_normal (k, 2)) -> (k, q, 2)` in Pa at the Gauss points.
+    `traction(points (k, q, 2), outward_normal (k, 2)) -> (k, q, 2)` in Pa at the Gauss points:
+    `n_gauss` Gauss–Legendre points on each of `n_sub` equal parts of every edge (parts for a
+    traction with a kink inside an edge, where one polynomial rule converges slowly).
     """
     f = np.zeros(2 * mesh.n_nodes)
     if edges.shape[0] == 0:
         return f
-    xi, w = np.polynomial.legendre.leggauss(n_gauss)
-    xi, w = 0.5 * (xi + 1.0), 0.5 * w
+    xg, wg = np.polynomial.legendre.leggauss(n_gauss)
+    xi = ((np.arange(n_sub)[:, None] + 0.5 * (xg[None, :] + 1.0)) / n_sub).ravel()
+    w = np.tile(0.5 * wg / n_sub, n_sub)
     N = np.column_stack([(1 - xi) * (1 - 2 * xi), xi * (2 * xi - 1), 4 * xi * (1 - xi)])  # (q, 3): a, b, mid
     a, b = mesh.nodes[edges[:, 0]], mesh.nodes[edges[:, 1]]
     d = b - a

@@ -90,9 +90,9 @@ def element_density(mesh: Mesh, rho: float, rho_sat: float | None, phreatic: np.
 def free_water_load(mesh: Mesh, phreatic: np.ndarray, rho_w: float, g: float, bounds: np.ndarray) -> np.ndarray:
     """Consistent nodal forces (2n,) of the water standing above the ground surface: pressure
     ρw g (y_w(x) − y)⁺ normal to every boundary edge that is not on a side wall or the base
-    (`bounds` = x_min, x_max, y_min of those). Six Gauss points per edge: exact where the
-    line is straight over an edge, and the kink where the surface leaves the water is resolved
-    to the quadrature's accuracy."""
+    (`bounds` = x_min, x_max, y_min of those). Three Gauss points on each of 16 parts of an
+    edge: exact where the line is straight over the edge, and the kink where the surface leaves
+    the water costs an error of order (edge length / 16)² of that edge's force."""
     edges = boundary_edges(mesh)
     edges = edges[surface_edge_mask(mesh, edges, bounds)]
 
@@ -100,4 +100,4 @@ def free_water_load(mesh: Mesh, phreatic: np.ndarray, rho_w: float, g: float, bo
         p = pore_pressure(points, phreatic, rho_w, g)
         return -p[..., None] * normal[:, None, :]
 
-    return edge_forces(mesh, edges, traction, n_gauss=6)
+    return edge_forces(mesh, edges, traction, n_gauss=3, n_sub=16)
