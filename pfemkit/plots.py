@@ -47,3 +47,34 @@ def plot_field(path: str | Path, mesh: Mesh, values: np.ndarray, title: str, lab
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_pore_pressure(path: str | Path, mesh: Mesh, p: np.ndarray, scene, outline: np.ndarray | None = None) -> Path:
+    """Pore pressure (kPa) over the slope with the phreatic line drawn on it."""
+    import matplotlib.tri as mtri
+
+    plt = _pyplot()
+
+    k = mesh.n_corners
+    tri = mtri.Triangulation(mesh.nodes[:k, 0], mesh.nodes[:k, 1], mesh.corner_triangles)
+    width = np.ptp(mesh.nodes[:, 0])
+    height = np.ptp(mesh.nodes[:, 1])
+    fig, ax = plt.subplots(figsize=(9, max(2.5, 9 * height / max(width, 1e-9) + 1.2)))
+    tc = ax.tripcolor(tri, np.asarray(p)[:k] / 1e3, shading="gouraud", cmap="Blues")
+    line = np.asarray(scene.water.phreatic, float)
+    ax.plot(line[:, 0], line[:, 1], "b-", lw=1.2, label="phreatic line")
+    if outline is not None:
+        o = np.vstack([outline, outline[:1]])
+        ax.plot(o[:, 0], o[:, 1], "k--", lw=0.8, label="initial profile")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"pore pressure (ρw = {scene.water.rho_w:g} kg/m³)")
+    fig.colorbar(tc, ax=ax, label="p (kPa)", shrink=0.8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

@@ -10,7 +10,8 @@ import numpy as np
 from ..cli import add_scene_arguments, emit_json, progress
 from ..fields import equivalent_strain, nodal_average, plastic_strain
 from ..model import build_model
-from ..plots import plot_field
+from ..plots import plot_field, plot_pore_pressure
+from ..site_conditions import node_pore_pressure
 from ..scene import load_scene
 from ..strength_reduction import factor_of_safety
 from ..vtk_output import write_vtu
@@ -78,6 +79,11 @@ def main(args) -> int:
         out = Path(args.out or f"{stem}-fos")
         out.mkdir(parents=True, exist_ok=True)
         fields = mechanism_fields(model, result)
+        p = node_pore_pressure(sc, model.mesh)
+        if p is not None:
+            plot_pore_pressure(out / "pore_pressure.png", model.mesh, p, sc)
+            if fields is not None:
+                fields["pore_pressure"] = p
         if fields is not None:
             write_vtu(out / "mechanism.vtu", model.mesh, point_data=fields)
             rf = result.critical_rf

@@ -23,6 +23,8 @@ from ..history import History
 from ..history import read as read_history
 from ..scene import LoadedScene, apply_overrides, load_scene, read_scene_data, resolve, validate_data
 from ..state import RunState, mean_displacement, max_displacement, mean_velocity
+from ..plots import plot_pore_pressure
+from ..site_conditions import node_pore_pressure
 from ..vtk_output import write_pvd, write_vtu
 
 
@@ -55,7 +57,7 @@ def _resume_scene(args):
     return _loaded_from_data(data, stored.get("file")), state, frames
 
 
-def _frame(out: Path, state: RunState, frames: list) -> None:
+def _frame(out: Path, state: RunState, frames: list, scene=None) -> None:
     mesh = state.mesh
     name = f"frame_{state.step:05d}.vtu"
     point_data = {
@@ -64,6 +66,9 @@ def _frame(out: Path, state: RunState, frames: list) -> None:
         "PEEQ": nodal_average(mesh, state.peeq),
         "stress": nodal_average(mesh, state.sigma),
     }
+    p = None if scene is None else node_pore_pressure(scene, mesh)
+    if p is not None:
+        point_data["pore_pressure"] = p  # Pa, where the particles are now (the phreatic line is fixed)
     write_vtu(out / name, mesh, point_data=point_data)
     frames[:] = [f for f in frames if f[1] != name] + [(state.t, name)]
     write_pvd(out / "run.pvd", frames)
@@ -111,7 +116,7 @@ def main(args) -> int:
     scene_store = {"file": stored_file, "data": loaded.raw}
     cfg = sc.output
     if cfg.vtu and resumed_from is None:
-        _frame(out, state, frames)
+        _frame(out, state, frames, loop.scene)
     if resumed_from is None:
         checkpoint.write(out, state, scene_store, frames)
 
@@ -132,7 +137,7 @@ def main(args) -> int:
                 progress(f"warning: step {state.step}: {record['below_base']} particles below the fixed base "
                          "(the remesher removed elements on it); results past this step are not physical")
             if cfg.vtu and (state.step % cfg.every == 0 or state.stop_reason):
-                _frame(out, state, frames)
+                _frame(out, state, frames, loop.scene)
             if state.step % cfg.checkpoint_every == 0 or state.stop_reason:
                 checkpoint.write(out, state, scene_store, frames)
             bar.update(min(state.t, loop.time.t_end) - bar.n)
@@ -148,7 +153,7 @@ def main(args) -> int:
         progress(f"interrupted after step {state.step} (t = {state.t:g} s); checkpoint written; resume with: {again}")
         return 130
     if cfg.vtu and state.step > 0 and (not frames or frames[-1][1] != f"frame_{state.step:05d}.vtu"):
-        _frame(out, state, frames)
+        _frame(out, state, frames, loop.scene)
     checkpoint.write(out, state, scene_store, frames)
     if cfg.plots:
         from ..run_plots import plot_peeq, plot_profile, plot_velocity
@@ -156,6 +161,9 @@ def main(args) -> int:
         plot_profile(out / "profile.png", state)
         plot_peeq(out / "peeq.png", state)
         plot_velocity(out / "velocity.png", read_history(out / "history.csv"), loop.time.stop_velocity)
+        p = node_pore_pressure(loop.scene, state.mesh)
+        if p is not None:
+            plot_pore_pressure(out / "pore_pressure.png", state.mesh, p, loop.scene, state.initial_polygon)
 
     wall = time.perf_counter() - wall0
     summary = {
