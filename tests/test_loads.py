@@ -133,3 +133,28 @@ def test_boundary_edges_are_counter_clockwise():
     a, b = mesh.nodes[e[:, 0]], mesh.nodes[e[:, 1]]
     # Σ over the boundary of x dy = the enclosed area when it runs counter-clockwise
     assert np.sum(0.5 * (a[:, 0] + b[:, 0]) * (b[:, 1] - a[:, 1])) == pytest.approx(12.0, rel=1e-12)
+
+
+def test_a_load_stays_with_the_particles_it_was_put_on():
+    """Rotate and shift the whole mesh: the crest load acts on the same particles, normal to the
+    rotated crest (a follower pressure), with the same magnitude 12 q."""
+    from dataclasses import replace as dc_replace
+
+    from pfemkit.loads import surface_load
+
+    q = 20000.0
+    data = without_gravity(case1(loads=[{"from": [0.0, 15.0], "to": [12.0, 15.0], "q": q}]))
+    model = model_from(data)
+    scene = model.scene
+    th = np.radians(7.0)
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    moved = dc_replace(model.mesh, nodes=model.mesh.nodes @ R.T + np.array([0.4, -0.3]))
+    initial = model.mesh.nodes[: model.mesh.n_corners]
+    from pfemkit.site_conditions import domain_polygon
+
+    f = surface_load(moved, scene.loads[0], domain_polygon(scene), initial)
+    np.testing.assert_allclose([f[0::2].sum(), f[1::2].sum()], R @ np.array([0.0, -12 * q]), rtol=1e-12,
+                               atol=1e-9 * q)
+    # the particles that started elsewhere carry nothing
+    loaded = np.flatnonzero(np.abs(f.reshape(-1, 2)).sum(axis=1) > 0)
+    assert np.all(np.abs(model.mesh.nodes[loaded, 1] - 15.0) < 1e-9)

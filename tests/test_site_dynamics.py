@@ -1,0 +1,49 @@
+"""Dynamic runs with a water table, a crest load and a seismic coefficient (Case 2, coarse mesh)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pfemkit import dynamics
+from pfemkit.scene import load_scene
+from pfemkit.site_conditions import stress_node_pore_pressure
+
+CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+BASE = ["mesh.max_area=0.5", "reduction.rfc=1.6", "reduction.rff=1.6"]
+WATER = ["water.phreatic=[[0,5],[5,5],[15,2],[20,2]]", "material.rho_sat=1950.0"]
+
+
+def run_all(overrides):
+    loop = dynamics.setup(load_scene(CASE2, BASE + overrides))
+    state, _ = dynamics.gravity_balance(loop)
+    steps = list(dynamics.run(loop, state))
+    return loop, state, steps
+
+
+@pytest.mark.slow
+def test_run_with_a_water_table_stops_and_conserves_area_like_the_dry_one():
+    _, s_dry, dry = run_all([])
+    loop, s0, wet = run_all(WATER)
+    final = wet[-1][0]
+    assert final.stop_reason == "velocity"
+    assert dry[-1][0].stop_reason == "velocity"
+    # the water weakens the slope: at the same factors it slides further than the dry one
+    assert final.displacement.max() > 0 and np.linalg.norm(final.displacement[: final.mesh.n_corners], axis=1).max() > \
+        np.linalg.norm(dry[-1][0].displacement[: dry[-1][0].mesh.n_corners], axis=1).max()
+    loss_wet = abs(final.mesh.area() - s0.area_initial) / s0.area_initial
+    loss_dry = abs(dry[-1][0].mesh.area() - s_dry.area_initial) / s_dry.area_initial
+    assert loss_wet < 1e-3 and loss_dry < 1e-3
+    # the phreatic line stays in space: p is that of the particles' current positions
+    p = stress_node_pore_pressure(loop.scene, final.mesh)
+    y = final.mesh.stress_node_coordinates()
+    yw = np.interp(y[:, 0], [0, 5, 15, 20], [5, 5, 2, 2])
+    np.testing.assert_allclose(p, 1000.0 * 9.81 * np.maximum(yw - y[:, 1], 0.0))
+
+
+@pytest.mark.slow
+def test_run_with_a_crest_load_and_kh_stops():
+    _, s0, steps = run_all(["loads=[{from=[0.0,7.0],to=[4.0,7.0],q=5000.0}]", "seismic.kh=0.02"])
+    final = steps[-1][0]
+    assert final.stop_reason == "velocity"
+    assert abs(final.mesh.area() - s0.area_initial) / s0.area_initial < 1e-3
