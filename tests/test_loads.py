@@ -95,8 +95,7 @@ def test_seismic_rotates_gravity_resultant(kh, kv):
     assert np.degrees(np.arctan2(fx, -fy)) == pytest.approx(np.degrees(np.arctan(kh / (1 + kv))), rel=1e-12)
     assert np.hypot(fx, fy) == pytest.approx(W * np.hypot(kh, 1 + kv), rel=1e-12)
     # the body force goes where the weight goes: its moment is kh·W times the centroid's height
-    _, _, m_dry = resultant(dry, dry.ops.f)
-    x, y = quake.mesh.nodes[:, 0], quake.mesh.nodes[:, 1]
+    y = quake.mesh.nodes[:, 1]
     assert np.sum(y * (quake.ops.f[0::2])) == pytest.approx(-kh * np.sum(y * dry.ops.f[1::2]), rel=1e-12)
 
 

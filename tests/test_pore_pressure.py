@@ -9,7 +9,6 @@ element: the T6/3 answer equals the closed form to round-off.
 import numpy as np
 import pytest
 
-from conftest import model_from
 from pfemkit.contracts import Cone
 from pfemkit.effective_stress import EffectiveStress, mean_vector, with_pore_pressure
 from pfemkit.mesh import quadratic_mesh
