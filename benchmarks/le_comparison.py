@@ -2,8 +2,8 @@
 pfemkit (strength reduction) beside an independent limit-equilibrium code, as the FOS of each
 case relative to the dry one.
 
-    pip install -e ".[bench]"            # pyslope (Bishop's simplified method, circular surfaces)
-    python benchmarks/le_comparison.py [--max-area 0.25] [--json out.json]
+    pip install -e ".[bench]"            # pyslope and xslope (Bishop's simplified method, circles)
+    python benchmarks/le_comparison.py [--max-area 0.25] [--json out.json] [--no-xslope]
 
 The four inputs (examples/case1.toml, H = 10 m at 2:1 on a 5 m foundation, c = 10 kPa, φ = 20°,
 γ = 19.62 kN/m³), written once for both codes:
@@ -17,7 +17,10 @@ The four inputs (examples/case1.toml, H = 10 m at 2:1 on a 5 m foundation, c = 1
 pfemkit runs with associated flow (ψ = φ): limit equilibrium has no flow rule, and the associated
 strength-reduction FOS is its closest counterpart (Case 1: 1.381 associated, 1.364 with ψ = 0).
 pyslope 1.4.0 has no seismic coefficient (its `analyse_dynamic` moves a load, it is not a
-pseudo-static analysis), so the seismic row has no LE value from it; see docs/real-slopes.md.
+pseudo-static analysis), so its seismic row is empty; xslope has one (`k_seismic`, applied in the
+failure-driving direction, here +x towards the toe as pfemkit's kh). Both LE codes run Bishop's
+simplified method with their own circle search (xslope from a toe circle and a base circle, 40
+slices; about a minute a case). See docs/real-slopes.md.
 """
 
 from __future__ import annotations
@@ -72,27 +75,70 @@ def pyslope_fos(case: str) -> dict | None:
     return {"fos": float(s.get_min_FOS()), "wall_s": time.perf_counter() - t0}
 
 
+def xslope_fos(case: str, workdir: Path) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from shapely.geometry import Polygon
+    from xslope.fileio import default_template_path, load_slope_data, save_slope_data_to_xlsx
+    from xslope.search import circular_search
+
+    sd = {
+        "unit_system": "si", "gamma_water": 9.81, "tcrack_depth": 0.0, "tcrack_water": 0.0,
+        "k_seismic": 0.1 if case.startswith("seismic") else 0.0, "k_vertical": 0.0,
+        "materials": [{"name": "soil", "gamma": GAMMA, "gamma_sat": None, "option": "mc", "c": 10.0, "phi": 20.0,
+                       "u": "piezo" if case == "water" else "none", "E": 1e5, "nu": 0.3}],
+        "polygons": [{"mat_id": 0, "polygon": Polygon([(0, 0), (45, 0), (45, 5), (32, 5), (12, 15), (0, 15)])}],
+        # a circle through the toe (32, 5) and one down to the base, both centred above the face
+        "circles": [{"Xo": 22.0, "Yo": 25.0, "Depth": 25.0 - ((22 - 32) ** 2 + (25 - 5) ** 2) ** 0.5},
+                    {"Xo": 22.0, "Yo": 25.0, "Depth": 0.0}],
+    }
+    if case == "water":
+        sd["piezo_line"] = [(0, WATER_Y), (45, WATER_Y)]
+    if case == "surcharge":
+        sd["dloads"] = [[{"X": 0.0, "Y": 15.0, "Normal": Q / 1000.0}, {"X": 12.0, "Y": 15.0, "Normal": Q / 1000.0}]]
+        sd["dload_dirs"] = ["normal"]
+    workdir.mkdir(parents=True, exist_ok=True)
+    dst = workdir / f"{case.split()[0]}.xlsx"
+    if dst.exists():
+        dst.unlink()
+    save_slope_data_to_xlsx(sd, str(dst), template=default_template_path())
+    t0 = time.perf_counter()
+    fs_cache, converged, _, _ = circular_search(load_slope_data(str(dst)), "bishop", num_slices=40)
+    best = fs_cache[0]
+    fs = best["FS"] if "FS" in best else best["solver_result"]["FS"]
+    return {"fos": float(fs), "converged": bool(converged), "wall_s": time.perf_counter() - t0}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-area", type=float, default=0.25, help="pfemkit mesh.max_area, m²")
     ap.add_argument("--json", help="write the table as JSON here")
+    ap.add_argument("--no-xslope", action="store_true", help="skip xslope (the slower LE code)")
+    ap.add_argument("--workdir", default="le-comparison-out", help="where xslope's input workbooks go")
     args = ap.parse_args()
+    codes = ["pyslope"] + ([] if args.no_xslope else ["xslope"])
     rows = {}
     for case, overrides in CASES.items():
         rows[case] = {"pfemkit": pfemkit_fos(overrides, args.max_area), "pyslope": pyslope_fos(case)}
+        if not args.no_xslope:
+            rows[case]["xslope"] = xslope_fos(case, Path(args.workdir))
         print(case, json.dumps(rows[case]), flush=True)
-    dry_p, dry_l = rows["dry"]["pfemkit"]["fos"], rows["dry"]["pyslope"]["fos"]
-    print("\n| case | pfemkit FOS | FOS / dry | pyslope FOS | FOS / dry | ratio difference |")
-    print("|---|---|---|---|---|---|")
+    dry = {code: rows["dry"][code]["fos"] for code in ["pfemkit"] + codes}
+    head = "| case | pfemkit FOS | / dry |" + "".join(f" {c} FOS | / dry | pfemkit vs {c} |" for c in codes)
+    print("\n" + head)
+    print("|---" * (3 + 3 * len(codes)) + "|")
     for case, r in rows.items():
-        rp = r["pfemkit"]["fos"] / dry_p
-        if r["pyslope"] is None:
-            print(f"| {case} | {r['pfemkit']['fos']:.3f} | {rp:.3f} | n/a | n/a | n/a |")
-            continue
-        rl = r["pyslope"]["fos"] / dry_l
-        r["ratio_difference"] = rp / rl - 1
-        print(f"| {case} | {r['pfemkit']['fos']:.3f} | {rp:.3f} | {r['pyslope']['fos']:.3f} | {rl:.3f} | "
-              f"{100 * (rp / rl - 1):+.1f} % |")
+        rp = r["pfemkit"]["fos"] / dry["pfemkit"]
+        line = f"| {case} | {r['pfemkit']['fos']:.3f} | {rp:.3f} |"
+        for c in codes:
+            if r[c] is None:
+                line += " n/a | n/a | n/a |"
+                continue
+            rl = r[c]["fos"] / dry[c]
+            r[f"ratio_difference_{c}"] = rp / rl - 1
+            line += f" {r[c]['fos']:.3f} | {rl:.3f} | {100 * (rp / rl - 1):+.1f} % |"
+        print(line)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 
