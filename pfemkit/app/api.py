@@ -22,6 +22,7 @@ from pfemkit.app.results import FactorOfSafety, RunResult
 from pfemkit.app.scene import LoadedScene, default_scene_data, load_data, read_scene_data
 from pfemkit.engine import strength_reduction
 from pfemkit.engine.model import Model
+from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
 
 SceneSource = str | os.PathLike[str] | Mapping[str, Any] | LoadedScene | None
@@ -115,6 +116,7 @@ def factor_of_safety(scene: SceneSource = None, overrides: Overrides = None, *,
         associated_fos=(assoc.fos if assoc.found else None) if assoc is not None else None,
         critical_rf=result.critical_rf,
         mechanism=None if mech is None else mech[0], plastic_strain=None if mech is None else mech[1],
+        pore_pressure=node_pore_pressure(loaded.scene, model.mesh),
     )
 
 

@@ -14,7 +14,7 @@ def build_model(loaded: LoadedScene, mesh: Mesh | None = None) -> Model:
     """The static model of a scene: its mesh (or `mesh`), material law and solver backend."""
     scene = loaded.scene
     return _engine_model(scene, loaded.plugin("material").instance(), loaded.plugin("solver").instance(),
-                         vertices=scene.geometry.vertices() if mesh is None else None, mesh=mesh)
+                         scene.geometry.vertices(), mesh)
 
 
 def build_loop(loaded: LoadedScene, mesh: Mesh | None = None) -> Loop:

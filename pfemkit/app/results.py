@@ -51,6 +51,7 @@ class FactorOfSafety:
     critical_rf: float | None = None
     mechanism: np.ndarray | None = field(default=None, repr=False)
     plastic_strain: np.ndarray | None = field(default=None, repr=False)
+    pore_pressure: np.ndarray | None = field(default=None, repr=False)  # (n,) Pa at the nodes, with [water]
 
     def summary(self) -> dict[str, Any]:
         """The figures of `pfemkit fos --json`."""
@@ -70,8 +71,14 @@ class FactorOfSafety:
 
     def to_meshio(self) -> "meshio.Mesh":
         """The mesh with the mechanism fields as point data (empty when there is no mechanism)."""
+        return _meshio(self.mesh, self.fields())
+
+    def fields(self) -> dict[str, np.ndarray]:
+        """Nodal fields: the mechanism and its plastic strain (when found), the pore pressure (with water)."""
         data = {} if self.mechanism is None else {"mechanism": self.mechanism, "plastic_strain": self.plastic_strain}
-        return _meshio(self.mesh, data)
+        if self.pore_pressure is not None:
+            data["pore_pressure"] = self.pore_pressure
+        return data
 
     def plot(self, path: str | Path) -> Path | None:
         """The plastic strain of the mechanism as a PNG; None when there is no mechanism."""

@@ -19,10 +19,11 @@ from pfemkit.app import output_folder
 from pfemkit.app.build import build_loop
 from pfemkit.app.history import History
 from pfemkit.app.results import RunResult
-from pfemkit.app.scene import LoadedScene
+from pfemkit.app.scene import LoadedScene, Scene
 from pfemkit.app.vtk_output import write_pvd, write_vtu
 from pfemkit.engine import checkpoint
 from pfemkit.engine.dynamics import Loop, gravity_balance, run
+from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
 from pfemkit.fem.fields import nodal_average
 
@@ -37,7 +38,7 @@ class Resumed:
     frames: list[tuple[float, str]] = field(default_factory=list)
 
 
-def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]]) -> None:
+def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]], scene: Scene) -> None:
     mesh = state.mesh
     name = f"frame_{state.step:05d}.vtu"
     point_data = {
@@ -46,6 +47,9 @@ def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]]) -> 
         "PEEQ": nodal_average(mesh, state.peeq),
         "stress": nodal_average(mesh, state.sigma),
     }
+    p = node_pore_pressure(scene, mesh)
+    if p is not None:
+        point_data["pore_pressure"] = p  # Pa, where the particles are now (the phreatic line is fixed)
     write_vtu(out / name, mesh, point_data=point_data)
     frames[:] = [f for f in frames if f[1] != name] + [(state.t, name)]
     write_pvd(out / "run.pvd", frames)
@@ -124,7 +128,7 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
     scene_store = {"file": loaded.file, "data": loaded.raw}
     if out is not None and resumed_from is None:
         if cfg.vtu:
-            write_frame(out, state, frames)
+            write_frame(out, state, frames, sc)
         checkpoint.write(out, state, scene_store, frames)
 
     totals = {"assembly_s": 0.0, "solve_s": 0.0, "remesh_s": 0.0, "map_s": 0.0}
@@ -145,7 +149,7 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
                     "(the remesher removed elements on it); results past this step are not physical")
             if out is not None:
                 if cfg.vtu and (state.step % cfg.every == 0 or state.stop_reason):
-                    write_frame(out, state, frames)
+                    write_frame(out, state, frames, sc)
                 if state.step % cfg.checkpoint_every == 0 or state.stop_reason:
                     checkpoint.write(out, state, scene_store, frames)
             progress_bar.update(min(state.t, loop.time.t_end) - progress_bar.n)
@@ -161,7 +165,7 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
         history.close()
     if out is not None:
         if cfg.vtu and state.step > 0 and (not frames or frames[-1][1] != f"frame_{state.step:05d}.vtu"):
-            write_frame(out, state, frames)
+            write_frame(out, state, frames, sc)
         checkpoint.write(out, state, scene_store, frames)
         if cfg.plots:
             from pfemkit.app.run_plots import plot_peeq, plot_profile, plot_velocity
@@ -169,6 +173,11 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
             plot_profile(out / "profile.png", state)
             plot_peeq(out / "peeq.png", state)
             plot_velocity(out / "velocity.png", history.columns(), loop.time.stop_velocity)
+            p = node_pore_pressure(sc, state.mesh)
+            if p is not None:
+                from pfemkit.app.plots import plot_pore_pressure
+
+                plot_pore_pressure(out / "pore_pressure.png", state.mesh, p, sc, state.initial_polygon)
 
     wall = time.perf_counter() - wall0
     summary = {

@@ -158,7 +158,7 @@ def _run_command(spec: dict, point_dir: Path, log) -> dict:
     loaded = api.load_scene(spec["scene"], list(spec["overrides"]))
     if spec["command"] == "fos":
         result = api.factor_of_safety(loaded, progress=log)
-        write_outputs(result, point_dir)
+        write_outputs(result, point_dir, loaded.scene)
         return result.summary()
     run = api.run(loaded, out=point_dir, progress=log)
     mesh = run.state.mesh

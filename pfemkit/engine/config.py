@@ -7,6 +7,7 @@ keys (docs/scenes.md): SI, angles in degrees.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 
@@ -18,7 +19,8 @@ class MeshConfig(Protocol):
 class MaterialConfig(Protocol):
     E: float  # Pa
     nu: float
-    rho: float  # kg/m³
+    rho: float  # kg/m³, above the phreatic line
+    rho_sat: float | None  # kg/m³, below it (None: rho)
 
 
 class GravityConfig(Protocol):
@@ -53,15 +55,50 @@ class RemeshConfig(Protocol):
     min_motion: float  # fraction of the element size √max_area
 
 
-class ModelConfig(Protocol):
-    """The sections a static model reads."""
+class WaterConfig(Protocol):
+    phreatic: list[tuple[float, float]]  # m, x strictly increasing
+    rho_w: float  # kg/m³
 
-    @property
-    def mesh(self) -> MeshConfig: ...
+
+class LoadConfig(Protocol):
+    from_: tuple[float, float]  # m, a point on the boundary
+    to: tuple[float, float]
+    q: float | None  # Pa, normal pressure, positive into the ground
+    traction: tuple[float, float] | None  # Pa, global axes
+
+
+class SeismicConfig(Protocol):
+    kh: float  # body force kh·ρ·g along +x
+    kv: float  # body force kv·ρ·g downward
+
+
+class BoundaryConfig(Protocol):
+    sides: str  # "roller" | "fixed"
+    base: str  # "fixed" | "roller"
+
+
+class SiteConfig(Protocol):
+    """What a site adds to the domain: groundwater, loads, seismic force, boundary conditions."""
+
     @property
     def material(self) -> MaterialConfig: ...
     @property
     def gravity(self) -> GravityConfig: ...
+    @property
+    def water(self) -> WaterConfig | None: ...
+    @property
+    def loads(self) -> Sequence[LoadConfig]: ...
+    @property
+    def seismic(self) -> SeismicConfig: ...
+    @property
+    def boundary(self) -> BoundaryConfig: ...
+
+
+class ModelConfig(SiteConfig, Protocol):
+    """The sections a static model reads."""
+
+    @property
+    def mesh(self) -> MeshConfig: ...
     @property
     def reduction(self) -> ReductionConfig: ...
     @property

@@ -6,13 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pfemkit.fem.assembly import Operators, assemble
-from pfemkit.fem.boundary import default_fixed_dofs
+from pfemkit.fem.assembly import Operators
 from pfemkit.plugin.contracts import Increment, MaterialLaw, SolverBackend
 from pfemkit.fem.elasticity import compliance
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
 from pfemkit.engine.config import ModelConfig
+from pfemkit.engine.site_conditions import domain_polygon, site_fixed_dofs, site_law, site_operators
 
 
 @dataclass
@@ -25,6 +25,7 @@ class Model:
     fixed: np.ndarray  # (2n,) bool
     compliance: np.ndarray  # (ns, ns)
     stress_scale: float  # Pa
+    polygon: np.ndarray  # (n, 2) m, the domain with the surface loads' end points as vertices
 
     @property
     def n_stress_nodes(self) -> int:
@@ -61,19 +62,19 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
     return 1.0
 
 
-def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, *,
-                vertices: np.ndarray | None = None, mesh: Mesh | None = None) -> Model:
-    """The model of `config` on `mesh`, or on a new mesh of the polygon `vertices` (n, 2)."""
+def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, vertices: np.ndarray,
+                mesh: Mesh | None = None) -> Model:
+    """The model of `config` on the domain `vertices` (n, 2): on `mesh` when given (a moved mesh of
+    that domain), else on a new mesh of it that has a vertex at the ends of every surface load."""
+    polygon = domain_polygon(vertices, config.loads)
     if mesh is None:
-        if vertices is None:
-            raise ValueError("build_model needs the domain's vertices or a mesh")
         try:
-            mesh = triangulate_polygon(vertices, config.mesh.max_area, config.mesh.min_angle)
+            mesh = triangulate_polygon(polygon, config.mesh.max_area, config.mesh.min_angle)
         except MeshError as exc:
             raise NumericalFailure(f"meshing: {exc}") from None
+    law = site_law(law, config, mesh)
     m = config.material
-    g = config.gravity.g
     D_inv = compliance(m.E, m.nu, law.n_components)
-    ops = assemble(mesh, D_inv, m.rho, g)
-    S = stress_scale(mesh, m.rho, g, law.cohesion, m.E)
-    return Model(config, mesh, ops, law, backend, default_fixed_dofs(mesh), D_inv, S)
+    ops = site_operators(config, mesh, D_inv, polygon)
+    S = stress_scale(mesh, m.rho, config.gravity.g, law.cohesion, m.E)
+    return Model(config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon)

@@ -9,7 +9,8 @@ from pfemkit.app import output_folder
 from pfemkit.app.api import factor_of_safety
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
 from pfemkit.app.results import FactorOfSafety
-from pfemkit.app.scene import load_scene
+from pfemkit.app.plots import plot_pore_pressure
+from pfemkit.app.scene import Scene, load_scene
 from pfemkit.app.vtk_output import write_vtu
 
 
@@ -20,12 +21,13 @@ def add_arguments(p) -> None:
     p.add_argument("--no-files", action="store_true", help="write no mechanism files")
 
 
-def write_outputs(result: FactorOfSafety, out: Path) -> None:
-    """mechanism.vtu, mechanism.png and fos.json in `out`."""
+def write_outputs(result: FactorOfSafety, out: Path, scene: Scene) -> None:
+    """mechanism.vtu, mechanism.png, pore_pressure.png (with [water]) and fos.json in `out`."""
     out.mkdir(parents=True, exist_ok=True)
+    if result.pore_pressure is not None:
+        plot_pore_pressure(out / "pore_pressure.png", result.mesh, result.pore_pressure, scene)
     if result.mechanism is not None:
-        write_vtu(out / "mechanism.vtu", result.mesh,
-                  point_data={"mechanism": result.mechanism, "plastic_strain": result.plastic_strain})
+        write_vtu(out / "mechanism.vtu", result.mesh, point_data=result.fields())
         result.plot(out / "mechanism.png")
     output_folder.write_text_atomic(out / "fos.json",
                                     json.dumps({**result.summary(), "out": str(out)}, default=str, indent=1))
@@ -46,7 +48,7 @@ def _fos(args, loaded, out: Path | None) -> int:
     result = factor_of_safety(loaded, progress=progress)
     summary = result.summary()
     if out is not None:
-        write_outputs(result, out)
+        write_outputs(result, out, loaded.scene)
         summary["out"] = str(out)
     lo, hi = result.bracket
     fos = result.search.fos
