@@ -153,6 +153,10 @@ class StrengthReductionSection(Section):
     associated_bound: bool = Field(
         True, description="non-associated laws: bound the search by the associated counterpart's FOS first"
     )
+    warm_start: bool = Field(
+        True, description="non-associated laws: start a trial's fixed point from the stress of the nearest stable "
+        "trial below it (a failed warm start is confirmed from the associated answer)"
+    )
 
 
 class RemeshSection(PluginSection):

@@ -55,6 +55,40 @@ def _secant_root(checks: dict[float, Stability]):
     return math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
 
 
+def _log_slope(st: Stability, mode: str) -> float | None:
+    """d log λ / d log RF of a limit analysis that reports its slopes (`load_multiplier_slopes`), else None."""
+    slopes, lam = st.info.get("load_multiplier_slopes"), st.info.get("load_multiplier")
+    if slopes is None or lam is None or not (np.isfinite(lam) and lam > 0):
+        return None
+    d = slopes[0] + slopes[1] if mode == "both" else (slopes[0] if mode == "c" else slopes[1])
+    return d / lam if np.isfinite(d) and d < 0 else None
+
+
+def _newton_root(checks: dict[float, Stability], mode: str):
+    """Root of log λ in log RF from the trial nearest λ = 1 that has a slope: a Newton step, made
+    quadratic with the curvature between its slope and the next nearest trial's where there is one
+    (log λ is convex in log RF on the seed cases: d log λ/d log RF = -5.9, -3.3, -3.05 at RF 1.0, 1.3,
+    1.38 on Case 1, so a plain Newton step lands short). (root, curved) or None."""
+    known = []
+    for r, c in checks.items():
+        k = _log_slope(c, mode)
+        if k is not None:
+            known.append((abs(math.log(c.info["load_multiplier"])), math.log(r), math.log(c.info["load_multiplier"]), k))
+    if not known:
+        return None
+    known.sort()
+    _, u0, f0, k0 = known[0]
+    d = -f0 / k0
+    curved = False
+    if len(known) > 1 and known[1][1] != u0:
+        curv = (k0 - known[1][3]) / (u0 - known[1][1])
+        disc = k0 * k0 - 2.0 * curv * f0
+        if curv != 0 and disc >= 0:
+            roots = [(-k0 + sgn * math.sqrt(disc)) / curv for sgn in (1.0, -1.0)]
+            d, curved = min(roots, key=abs), True
+    return math.exp(u0 + d), curved
+
+
 def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
     if mode == "both":
         return rf, rf
@@ -95,11 +129,13 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         sigma0 = grav.sigma if grav.status == "solved" else None
 
     def check(rf: float) -> Stability:
-        # every trial starts from the associated answer at its RF, not from a neighbour's stresses:
-        # near the limit a warm start failed after ~19 passes where the cold start converged in 19
         nonlocal solves
         rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
-        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0))
+        guess = None
+        if not model.law.associated and cfg.warm_start:
+            below = [r for r, c in checks.items() if c.stable and c.sigma is not None and r < rf]
+            guess = checks[max(below)].sigma if below else None
+        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess))
         solves += st.solves
         checks[rf] = st
         trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail})
@@ -115,6 +151,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
     st = check(rf)
     while lo is None or hi is None:
+        newton = _newton_root(checks, cfg.mode)
         if st.stable:
             lo = rf
             # an unbounded load multiplier (λ = ∞: e.g. φ above the slope angle) says only "stable here"
@@ -122,7 +159,13 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             if hi is not None:
                 break
             grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
-            rf = rf * min(max(grow, 1.0 + 2 * tol), 2.0)
+            if informative and newton is not None and newton[0] > rf:
+                # aim past the root by 0.4·tol when the estimate is curved (accurate) so that the next
+                # trial is likely the unstable end; within tol of this one where the root is that near
+                root, curved = newton
+                grow = (min(root + 0.4 * tol, rf + 0.95 * tol) if root - rf < 0.5 * tol
+                        else root + (0.4 * tol if curved else 0.0)) / rf
+            rf = rf * min(max(grow, 1.0 + 0.5 * tol / rf), 2.0)
             if rf > cfg.rf_max:
                 break
         else:
@@ -131,7 +174,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 break
             default = 0.97 if assoc is not None else 0.8
             shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
-            rf = rf * min(max(shrink, 0.5), 1.0 - 2 * tol)
+            if newton is not None and newton[0] < rf:
+                root, curved = newton
+                shrink = (max(root - 0.4 * tol, rf - 0.95 * tol) if rf - root < 0.5 * tol
+                          else root - (0.4 * tol if curved else 0.0)) / rf
+            rf = rf * min(max(shrink, 0.5), 1.0 - 0.5 * tol / rf)
             if rf < 1e-3:
                 break
         if lo is not None and hi is not None:
@@ -158,12 +205,22 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         return "hi"
 
     while hi - lo > tol:
-        root = _secant_root(checks)
-        if root is not None and not lo + 0.1 * tol < root < hi - 0.1 * tol:
-            root = None  # at or beyond an end already tried: says nothing new, bisect
+        newton = _newton_root(checks, cfg.mode)
+        if newton is not None and lo < newton[0] < hi:
+            # a Newton root just inside an end says where in the bracket the root is: keep it
+            root = min(max(newton[0], lo + 0.1 * tol), hi - 0.1 * tol)
+        else:
+            root = _secant_root(checks)
+            if root is not None and not lo + 0.1 * tol < root < hi - 0.1 * tol:
+                root = None  # at or beyond an end already tried: says nothing new, bisect
         if root is not None and repeats < 2:
             clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
-            if hi - lo < 20 * tol:
+            if root - lo < 0.5 * tol:
+                # one trial past the root, within tol of the stable end, closes the bracket
+                end_moved = narrow(clamp(min(root + 0.4 * tol, lo + 0.95 * tol)))
+            elif hi - root < 0.5 * tol:
+                end_moved = narrow(clamp(max(root - 0.4 * tol, hi - 0.95 * tol)))
+            elif hi - lo < 20 * tol:
                 end_moved = narrow(clamp(root - 0.4 * tol))
                 if end_moved == "lo" and hi - lo > tol:
                     end_moved = narrow(clamp(root + 0.4 * tol))

@@ -21,6 +21,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.hookspecs import hookimpl
 
 from . import conic_program
+from .limit_sensitivity import load_multiplier_slopes
 from .nonassociated import iteration_stability, solve_increment, solve_nonassociated
 
 
@@ -224,6 +225,9 @@ class ClarabelBackend(SolverBackend):
         if status not in ("Solved", "AlmostSolved"):
             raise NumericalFailure(f"clarabel ended {status} after {sol.iterations} iterations on the limit problem")
         x = np.asarray(sol.x)
+        if sigma_frozen is None and problem.law.associated:
+            # the Newton signal of the strength-reduction search (limit_sensitivity)
+            info["load_multiplier_slopes"] = load_multiplier_slopes(problem, prog, x, np.asarray(sol.z))
         return conic_program.limit_stability(
             float(x[-1]),
             info,
