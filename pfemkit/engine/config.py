@@ -38,6 +38,7 @@ class SearchConfig(Protocol):
     rf_start: float
     rf_max: float
     associated_bound: bool
+    warm_start: bool  # non-associated trials start from the nearest stable trial below
 
 
 class TimeConfig(Protocol):
