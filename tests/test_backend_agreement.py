@@ -205,7 +205,7 @@ def test_fos_within_bisection_tolerance(backend, fos_reference):
     require(backend)
     m = model(backend, ["material.psi=30.0"], tight=False)
     r = factor_of_safety(m)
-    tol = m.scene.strength_reduction.tolerance
+    tol = m.config.strength_reduction.tolerance
     ref = fos_reference.fos
     assert r.found and fos_reference.found
     if backend == "osqp":
