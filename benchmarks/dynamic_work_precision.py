@@ -15,7 +15,7 @@ Reference per step: Newton at tol 1e-10 / du_tol 1e-9; it is checked against cla
 nonassociated_tol 1e-6 (or gap 1e-10), and the difference is printed (measured ~5e-6 of
 max|Δu| once both solve the same problem, i.e. with the true apex plane in the substitutes).
 Error of a step: max|Δu − Δu_ref| / u and max|σ − σ_ref| / S, u the largest |Δu_ref| of all
-the steps (as in tests/test_backend_agreement.py: a step near rest has a tiny Δu, and the conic
+the steps (as in tests/unit/test_backend_agreement.py: a step near rest has a tiny Δu, and the conic
 backends' Δu, the equilibrium multipliers, an absolute error floor) and S the stress scale.
 Per setting: mean wall per step and the largest error over the steps. "At equal error" is read
 off the ladders: for an error level e, each backend's wall per step interpolated (log-log)

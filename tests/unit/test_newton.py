@@ -14,7 +14,7 @@ from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.strength_reduction import factor_of_safety
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]
 # clarabel well below the comparison tolerance, so that the difference is Newton's own
 TIGHT = ["solver.tol_gap_abs=1e-10", "solver.tol_gap_rel=1e-10", "solver.tol_feas=1e-10",

@@ -13,7 +13,7 @@ from pfemkit.app.cli import main
 from pfemkit.app.history import read as read_history
 from pfemkit_plugins.newton.backend import SUBSTITUTE_FIRST
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 # coarse (71 triangles), weakened so that the body moves; a direct attempt cut at 5 iterations,
 # so that step 1 needs the substitute path and 'auto' starts step 2 there
 SCENE = ["--set", "mesh.max_area=2.0", "--set", "reduction.rfc=3", "--set", "reduction.rff=3",

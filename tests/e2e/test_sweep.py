@@ -11,7 +11,7 @@ from pfemkit.app.cli import main
 from pfemkit.errors import SceneError
 from pfemkit.app.sweep import parse_grid, sweep
 
-CASE2 = str(Path(__file__).resolve().parents[1] / "examples" / "case2.toml")
+CASE2 = str(Path(__file__).resolve().parents[2] / "examples" / "case2.toml")
 # a very coarse Case 2 and a wide FOS bracket: a point is a few coarse solves
 COARSE = ["mesh.max_area=2.0", "strength_reduction.tolerance=0.05"]
 GRID = [("material.c", [4e3, 5e3]), ("material.phi", [25, 30])]

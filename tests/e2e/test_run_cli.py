@@ -11,7 +11,7 @@ from pfemkit.app.cli import main
 from pfemkit.app.history import COLUMNS
 from pfemkit.app.history import read as read_history
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 CONTRACT_KEYS = {"steps", "t", "stopped", "max_displacement", "mean_displacement", "n_triangles", "wall_s",
                  "backend", "out", "area_initial", "area_final"}
 SEED_COLUMNS = ("t", "step", "mean_velocity", "D", "max_displacement", "area", "solver_iterations", "wall_s",

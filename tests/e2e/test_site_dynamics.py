@@ -11,7 +11,7 @@ from pfemkit.engine import dynamics
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.site_conditions import stress_node_pore_pressure
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 BASE = ["mesh.max_area=0.5", "reduction.rfc=1.6", "reduction.rff=1.6"]
 WATER = ["water.phreatic=[[0,5],[5,5],[15,2],[20,2]]", "material.rho_sat=1950.0"]
 

@@ -12,7 +12,7 @@ from pfemkit.errors import SceneError
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.state import mean_displacement, mean_velocity
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]
 
 

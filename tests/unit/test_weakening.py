@@ -9,7 +9,7 @@ import pytest
 from pfemkit.errors import SceneError
 from pfemkit.app.scene import load_scene
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CASE2 = EXAMPLES / "case2.toml"
 
 

@@ -10,7 +10,7 @@ from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit_plugins.newton.tangent_assembly import TangentAssembler, element_blocks
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 
 
 def _model():

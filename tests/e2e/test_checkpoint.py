@@ -12,7 +12,7 @@ from pfemkit.errors import SceneError
 from pfemkit.app.history import read as read_history
 from pfemkit.app.scene import load_scene
 
-CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
+CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 # weakened so that the body moves, remeshing every step: the checkpoint must carry the mesh
 SCENE = ["--set", "mesh.max_area=1.0", "--set", "reduction.rfc=3", "--set", "reduction.rff=3",
          "--set", "output.plots=false", "--set", "output.vtu=false"]
