@@ -87,9 +87,14 @@ def equilibrium_operator(mesh: Mesh, n_components: int) -> tuple[sp.csr_matrix, 
 
 
 def compliance_operator(areas: np.ndarray, compliance: np.ndarray) -> sp.csr_matrix:
-    """Block-diagonal C: one (3·ns × 3·ns) block per element, A_e · LINEAR_MASS ⊗ D⁻¹."""
-    block = np.kron(LINEAR_MASS, compliance)  # (3ns, 3ns)
-    return _block_diag(areas[:, None, None] * block[None])
+    """Block-diagonal C: one (3·ns × 3·ns) block per element, A_e · LINEAR_MASS ⊗ D⁻¹; `compliance`
+    (ns, ns) for one material or (m, ns, ns) per element."""
+    if compliance.ndim == 2:
+        block = np.kron(LINEAR_MASS, compliance)  # (3ns, 3ns)
+        return _block_diag(areas[:, None, None] * block[None])
+    m, ns, _ = compliance.shape
+    blocks = np.einsum("ij,mkl->mikjl", LINEAR_MASS, compliance).reshape(m, 3 * ns, 3 * ns)
+    return _block_diag(areas[:, None, None] * blocks)
 
 
 def _block_diag(blocks: np.ndarray) -> sp.csr_matrix:
@@ -146,7 +151,8 @@ def mass_and_gravity(mesh: Mesh, rho, g: float) -> tuple[sp.csr_matrix, np.ndarr
 
 
 def assemble(mesh: Mesh, compliance: np.ndarray, rho, g: float) -> Operators:
-    ns = compliance.shape[0]
+    """`compliance` (ns, ns) or (m, ns, ns) per element; `rho` (kg/m³) a scalar or (m,) per element."""
+    ns = compliance.shape[-1]
     B, area = equilibrium_operator(mesh, ns)
     C = compliance_operator(area, compliance)
     M, f = mass_and_gravity(mesh, rho, g)

@@ -55,14 +55,36 @@ class Cone:
         )
 
 
-class MaterialLaw(ABC):
-    """A yield set K and its flow rule, in the forms the backends ask for.
+@dataclass(frozen=True)
+class Strength:
+    """A law's reference (unreduced) strength: what strength reduction and softening act on.
 
-    Conic backends use `cones` (K as an intersection of second-order cones at each
-    stress node). Non-associated laws are handled by conic backends as a sequence of
-    associated problems (Krabbenhoft et al. 2012): `cones(..., sigma_frozen=σ̃)` returns
-    the associated substitute whose yield set depends on a frozen stress σ̃; a law with
-    `associated == True` ignores `sigma_frozen`. The Newton backend uses `return_mapping`.
+    Scalars for a law with one set of parameters, (n,) arrays per stress node for a law bound to
+    a mesh (several materials). A law without cohesion or friction gives 0 for it.
+    """
+
+    cohesion: np.ndarray | float  # Pa
+    friction: np.ndarray | float  # friction angle φ, degrees
+
+    @property
+    def tan_friction(self) -> np.ndarray | float:
+        return np.tan(np.radians(self.friction))
+
+
+class MaterialLaw(ABC):
+    """A yield set K and its flow rule, declared as cones at given reduction factors.
+
+    A law declares three things: `yield_cones(rfc, rff)` (K at every stress node as an
+    intersection of second-order cones), `flow_cones(rfc, rff)` (the cones of its plastic
+    potential, paired one to one with the yield cones; None, the default, for associated flow)
+    and `reference_strength()` (cohesion and friction angle before reduction). The kernel
+    derives everything else once, in `pfemkit.derived_cones`: the associated substitute at a
+    frozen stress that conic backends iterate on for non-associated flow (`cones(...,
+    sigma_frozen=σ̃)`, Krabbenhoft et al. 2012), the associated counterpart, the yield function,
+    the projection onto K, and the single cone the Newton backend's return mapping uses.
+
+    `rfc` and `rff` are (n,) arrays, one factor per stress node; a law divides its own c by rfc
+    and tan φ by rff (or whatever its strengths are).
     """
 
     name: ClassVar[str]
@@ -73,66 +95,66 @@ class MaterialLaw(ABC):
     def __init__(self, settings: PluginSettings):
         self.settings = settings
 
-    @property
-    def associated(self) -> bool:
-        return True
+    # ---------------------------------------------------------------- declared by the law
+    @abstractmethod
+    def yield_cones(self, rfc: np.ndarray, rff: np.ndarray) -> list[Cone]:
+        """The yield set at every stress node as a list of cones (each over all nodes)."""
 
-    def associated_counterpart(self) -> "MaterialLaw | None":
-        """The same law with associated flow (ψ = φ), or None if it has no such counterpart."""
-        if self.associated:
-            return self
-        settings = self.settings
-        if hasattr(settings, "psi") and hasattr(settings, "phi"):
-            return type(self)(settings.model_copy(update={"psi": settings.phi}))
+    def flow_cones(self, rfc: np.ndarray, rff: np.ndarray) -> list[Cone] | None:
+        """The plastic potential's cones, one per yield cone with the same dimension (only G is
+        used: the flow direction G_fᵀz), or None for associated flow (the default)."""
+        return None
+
+    @abstractmethod
+    def reference_strength(self) -> Strength:
+        """Cohesion (Pa) and friction angle (degrees) before any reduction."""
+
+    # ---------------------------------------------------------------- derived by the kernel
+    @property
+    def bound_nodes(self) -> int | None:
+        """The number of stress nodes the law's parameters are given for, or None (one set of
+        parameters, evaluated at any number of nodes)."""
         return None
 
     @property
-    def cohesion(self) -> float:
-        """Reference cohesion (Pa), used to scale stresses in solvers."""
-        return float(getattr(self.settings, "c", 0.0))
+    def associated(self) -> bool:
+        from .derived_cones import law_nodes
 
-    @abstractmethod
+        one = np.ones(law_nodes(self))
+        return self.flow_cones(one, one) is None
+
     def cones(self, rfc: np.ndarray, rff: np.ndarray, sigma_frozen: np.ndarray | None = None) -> list[Cone]:
-        """The yield set at every stress node as a list of cones (each over all nodes)."""
+        """The yield cones, or with `sigma_frozen` the associated substitute (for an associated law,
+        the yield cones again)."""
+        from .derived_cones import cones
+
+        return cones(self, rfc, rff, sigma_frozen)
+
+    def associated_counterpart(self) -> "MaterialLaw":
+        """The same yield set with associated flow."""
+        if self.associated:
+            return self
+        from .derived_cones import AssociatedFlow
+
+        return AssociatedFlow(self)
+
+    @property
+    def cohesion(self) -> float:
+        """The largest reference cohesion (Pa), used to scale stresses in solvers."""
+        return float(np.max(self.reference_strength().cohesion))
 
     def yield_function(self, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray) -> np.ndarray:
         """f(σ) (Pa) per node, ≤ 0 inside K: the largest cone violation ‖s[1:]‖ − s[0]."""
-        out = np.full(sigma.shape[0], -np.inf)
-        for cone in self.cones(rfc, rff):
-            s = cone.slack(sigma)
-            out = np.maximum(out, np.linalg.norm(s[:, 1:], axis=1) - s[:, 0])
-        return out
+        from .derived_cones import yield_function
 
-    def project(self, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray) -> np.ndarray:
-        """Return stresses outside K onto it (used after mapping). Default: along the cone axis."""
-        out = sigma.copy()
-        for cone in self.cones(rfc, rff):
-            G = cone.G_per_node(sigma.shape[0])
-            s = cone.slack(out)
-            radius = np.linalg.norm(s[:, 1:], axis=1)
-            bad = radius > s[:, 0]
-            if not np.any(bad):
-                continue
-            # shrink the deviatoric part of the slack to the cone surface at fixed s[0]
-            # (s[0] clipped at 0: the apex), then solve G σ = h − s for the affected nodes
-            target = s[bad].copy()
-            s0 = np.maximum(target[:, 0], 0.0)
-            target[:, 0] = s0
-            target[:, 1:] *= (s0 / np.maximum(radius[bad], 1e-300))[:, None]
-            # minimal-norm correction: components of σ the cone does not see stay as they are
-            out[bad] += np.einsum("nij,nj->ni", np.linalg.pinv(G[bad]), s[bad] - target)
-        return out
+        return yield_function(self, sigma, rfc, rff)
 
-    def return_mapping(self, sigma_trial, compliance, rfc, rff):
-        """Return of trial stresses (n, ns) onto K at every stress node: closest point in the
-        compliance metric for associated flow, along the plastic potential otherwise.
+    def project(self, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray,
+                where: np.ndarray | None = None) -> np.ndarray:
+        """Stresses outside K returned onto it (used after mapping); `where`: only these nodes."""
+        from .derived_cones import project
 
-        Returns (σ (n, ns), consistent tangent dσ/dσ_trial (n, ns, ns), plastic multiplier (n,)).
-        Laws that offer it may also offer `return_cones(rfc, rff) -> (G_y, h, G_f)` (yield cone
-        h − G_y σ ∈ Q and flow directions G_fᵀ z), which the Newton backend uses for the
-        element-coupled return of the T6/3 element.
-        """
-        raise NotImplementedError(f"material {self.name!r} provides no return mapping")
+        return project(self, sigma, rfc, rff, where)
 
 
 # --------------------------------------------------------------------------- solver
@@ -186,6 +208,7 @@ class SolverBackend(ABC):
     name: ClassVar[str]
     Settings: ClassVar[type[PluginSettings]]
     requires: ClassVar[str] = "cone"  # the material form this backend uses
+    uniform_elasticity: ClassVar[bool] = False  # True: needs one E and nu over the model (no per-element C)
 
     def __init__(self, settings: PluginSettings):
         self.settings = settings

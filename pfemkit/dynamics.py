@@ -41,7 +41,8 @@ from .element import EDGES, geometry
 from .errors import NumericalFailure, SceneError
 from .fields import equivalent_strain, plastic_strain
 from .mesh import Mesh
-from .model import Model, build_model
+from .model import Model, build_model, on_mesh
+from .particle_materials import carried, initial_masks, remeshed_materials
 from .scene import LoadedScene
 from .state import RunState, mean_displacement, max_displacement, mean_velocity
 
@@ -87,16 +88,20 @@ def weakening(loaded: LoadedScene, law) -> tuple[Callable, str, float]:
     red = loaded.scene.reduction
     name = loaded.scene.weakening.law
     plugin = loaded.plugin("weakening").instance()  # invalid keys are scene errors, "sudden" included
-    if hasattr(plugin, "bind"):
-        plugin.bind(law)
+    plugin.bind(law)
+    bound = [law]
 
-    def factors(t: float, peeq: np.ndarray):
+    def factors(t: float, peeq: np.ndarray, material=None):
+        # a model with regions has a law per mesh: the weakening law is bound to the current one
+        if material is not None and material is not bound[0]:
+            plugin.bind(material)
+            bound[0] = material
         n = peeq.shape[0]
         rfc, rff = plugin.factors(t, peeq, red.rfc, red.rff)
         return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
                 np.broadcast_to(np.asarray(rff, float), (n,)).copy())
 
-    hold = float(plugin.changes_until()) if hasattr(plugin, "changes_until") else 0.0
+    hold = float(plugin.changes_until())
     return factors, name, hold
 
 
@@ -121,10 +126,15 @@ def fixed_dofs(mesh: Mesh, bounds: np.ndarray) -> np.ndarray:
     return default_fixed_dofs(mesh, x_bounds=(float(bounds[0]), float(bounds[1])), y_min=float(bounds[2]))
 
 
-def operators(loop: Loop, mesh: Mesh, step: int):
+def operators(loop: Loop, mesh: Mesh, step: int, element_material: np.ndarray | None = None):
     m = loop.scene.material
+    materials = loop.model.materials
+    if materials is None:
+        compliance, rho = loop.model.compliance, m.rho
+    else:
+        compliance, rho = materials.compliance(element_material), materials.density(element_material)
     try:
-        return assemble(mesh, loop.model.compliance, m.rho, loop.scene.gravity.g)
+        return assemble(mesh, compliance, rho, loop.scene.gravity.g)
     except ValueError as exc:
         hint = "" if loop.remesher is not None else " (remeshing is off: enable it or use a smaller time.dt)"
         raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
@@ -165,6 +175,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         stress_scale=float(model.stress_scale),
         unconverged=int(res.status != "solved"),
         remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
+        **_initial_materials(model),
     )
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
     f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
@@ -172,6 +183,14 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
     record["substeps"] = 0  # not a step
     record["wall_s"] = time.perf_counter() - t0
     return state, record
+
+
+def _initial_materials(model: Model) -> dict:
+    if model.materials is None:
+        return {}
+    em = model.element_material
+    return {"material": initial_masks(model.mesh.corner_triangles, em, model.mesh.n_corners),
+            "element_material": np.asarray(em, dtype=np.int64).copy()}
 
 
 def _record(state: RunState, res: IncrementResult, times: dict, detached: int, projected: int) -> dict:
@@ -253,13 +272,20 @@ def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, to
     new, keep = compact(new)
     velocity, displacement = velocity[keep], displacement[keep]
     law = loop.model.law
-    rfc, rff = loop.factors(t, peeq)
+    out = {"material": fields["material"], "element_material": fields["element_material"]}
+    if loop.model.materials is not None:
+        masks = carried(mesh.nodes[: mesh.n_corners], fields["material"], result.mesh.nodes[: result.mesh.n_corners])
+        masks = masks[keep[keep < result.mesh.n_corners]]
+        em = remeshed_materials(mesh.nodes, mesh.corner_triangles, fields["element_material"], new.nodes,
+                                new.corner_triangles, masks, len(loop.model.materials.laws))
+        law = loop.model.materials.law(em)
+        out = {"material": masks, "element_material": em}
+    rfc, rff = loop.factors(t, peeq, law)
     outside = law.yield_function(sigma, rfc, rff) > tolerance
     if np.any(outside):
-        sigma = sigma.copy()
-        sigma[outside] = law.project(sigma[outside], rfc[outside], rff[outside])
+        sigma = law.project(sigma, rfc, rff, where=outside)
     t2 = time.perf_counter()
-    out = {"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq}
+    out.update({"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq})
     return new, out, int(len(result.detached)), int(np.count_nonzero(outside)), {"remesh_s": t1 - t0, "map_s": t2 - t1}
 
 
@@ -308,12 +334,13 @@ def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
 def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, dict]:
     tw = time.perf_counter()
     step = s.step + 1
-    ops = operators(loop, s.mesh, step)
+    em = s.element_material if loop.model.materials is not None else None
+    ops = operators(loop, s.mesh, step, em)
     fixed = fixed_dofs(s.mesh, s.bounds)
     times = {"assembly_s": time.perf_counter() - tw}
     t_new = s.t + dt
-    rfc, rff = loop.factors(t_new, s.peeq)
-    model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale)
+    model = replace(on_mesh(loop.model, s.mesh, ops, em), fixed=fixed, stress_scale=s.stress_scale)
+    rfc, rff = loop.factors(t_new, s.peeq, model.law)
     t0 = time.perf_counter()
     res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel()))
     times["solve_s"] = time.perf_counter() - t0
@@ -343,7 +370,8 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     moved, velocity = du.copy(), du / dt
     moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
     velocity[:k][stopped] = 0.0
-    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq}
+    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq,
+              "material": s.material, "element_material": s.element_material}
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     remeshed_at = s.remeshed_at
@@ -354,7 +382,8 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
         remeshed_at = mesh.nodes[: mesh.n_corners].copy()
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
-        peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
+        peeq=fields["peeq"], material=fields["material"], element_material=fields["element_material"], t=t_new,
+        step=step, detached=s.detached + detached, projected=s.projected + projected,
         unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
     )
     mv = mean_velocity(new)

@@ -19,9 +19,12 @@ def strain_at_stress_nodes(ops: Operators, du: np.ndarray) -> np.ndarray:
 
 
 def plastic_strain(ops: Operators, du: np.ndarray, dsigma: np.ndarray | None, compliance: np.ndarray) -> np.ndarray:
-    """Plastic strain increment at the stress nodes: ε(Δu) − D⁻¹Δσ (rigid-plastic if dsigma is None)."""
+    """Plastic strain increment at the stress nodes: ε(Δu) − D⁻¹Δσ (rigid-plastic if dsigma is None);
+    `compliance` (ns, ns) or (m, ns, ns) per element."""
     eps = strain_at_stress_nodes(ops, du)
-    if dsigma is not None:
+    if dsigma is not None and compliance.ndim == 3:
+        eps = eps - np.einsum("nij,nj->ni", np.repeat(compliance, 3, axis=0), dsigma)
+    elif dsigma is not None:
         eps = eps - dsigma @ compliance.T
     return eps
 

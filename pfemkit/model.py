@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -10,7 +10,9 @@ from .assembly import Operators, assemble
 from .boundary import default_fixed_dofs
 from .contracts import Increment, MaterialLaw, SolverBackend
 from .elasticity import compliance
+from .materials import Materials, build_materials
 from .mesh import Mesh, triangulate_polygon
+from .regions import clipped_regions, element_materials, triangulate_regions
 from .scene import LoadedScene
 
 
@@ -22,8 +24,10 @@ class Model:
     law: MaterialLaw
     backend: SolverBackend
     fixed: np.ndarray  # (2n,) bool
-    compliance: np.ndarray  # (ns, ns)
+    compliance: np.ndarray  # (ns, ns), or (m, ns, ns) per element with regions
     stress_scale: float  # Pa
+    materials: Materials | None = None  # with [[regions]]: every material, and
+    element_material: np.ndarray | None = None  # (m,) each element's index into it
 
     @property
     def scene(self):
@@ -65,6 +69,8 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
 
 def build_model(loaded: LoadedScene, mesh: Mesh | None = None) -> Model:
     scene = loaded.scene
+    if scene.regions:
+        return _regions_model(loaded, mesh)
     if mesh is None:
         mesh = triangulate_polygon(scene.geometry.vertices(), scene.mesh.max_area, scene.mesh.min_angle)
     law = loaded.plugin("material").instance()
@@ -74,3 +80,32 @@ def build_model(loaded: LoadedScene, mesh: Mesh | None = None) -> Model:
     ops = assemble(mesh, D_inv, m.rho, scene.gravity.g)
     S = stress_scale(mesh, m.rho, scene.gravity.g, law.cohesion, m.E)
     return Model(loaded, mesh, ops, law, backend, default_fixed_dofs(mesh), D_inv, S)
+
+
+def _regions_model(loaded: LoadedScene, mesh: Mesh | None, element_material: np.ndarray | None = None) -> Model:
+    """A model of several materials: the mesh follows the region edges, each element its material."""
+    scene = loaded.scene
+    materials = build_materials(loaded)
+    if mesh is None or element_material is None:
+        domain = scene.geometry.vertices()
+        clipped = clipped_regions(domain, scene.regions, loaded.file)
+        if mesh is None:
+            mesh, element_material = triangulate_regions(domain, clipped, scene.mesh.max_area, scene.mesh.min_angle)
+        else:
+            element_material = element_materials(mesh, clipped)
+    backend = loaded.plugin("solver").instance()
+    law = materials.law(element_material)
+    D_inv = materials.compliance(element_material)
+    rho = materials.density(element_material)
+    ops = assemble(mesh, D_inv, rho, scene.gravity.g)
+    S = stress_scale(mesh, float(np.max(rho)), scene.gravity.g, law.cohesion, float(materials.E[0]))
+    return Model(loaded, mesh, ops, law, backend, default_fixed_dofs(mesh), D_inv, S, materials, element_material)
+
+
+def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarray | None) -> Model:
+    """The model on another mesh of the same body (a PFEM step): with regions, the law and the
+    compliance follow the elements' materials; the fixed dofs and stress scale are the caller's."""
+    if model.materials is None:
+        return replace(model, mesh=mesh, ops=ops)
+    return replace(model, mesh=mesh, ops=ops, law=model.materials.law(element_material),
+                   compliance=model.materials.compliance(element_material), element_material=element_material)

@@ -16,6 +16,23 @@ def _outline(ax, polygon: np.ndarray) -> None:
     ax.plot(o[:, 0], o[:, 1], "k--", lw=0.8, label="initial profile")
 
 
+def _material_edges(ax, mesh, element_material: np.ndarray) -> None:
+    """The edges between elements of different materials (where the regions meet now)."""
+    from .element import EDGES
+
+    t = mesh.corner_triangles
+    edges = np.sort(t[:, EDGES].reshape(-1, 2), axis=1)
+    owner = np.repeat(element_material, 3)
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    e, o = edges[order], owner[order]
+    same = np.all(e[1:] == e[:-1], axis=1) & (o[1:] != o[:-1])  # an inner edge with two materials
+    seg = mesh.nodes[e[1:][same]]
+    if seg.size:
+        from matplotlib.collections import LineCollection
+
+        ax.add_collection(LineCollection(seg, colors="crimson", linewidths=1.0, label="material boundary"))
+
+
 def plot_profile(path: str | Path, state: RunState, threshold: float = 0.2) -> Path:
     """Final mesh coloured by displacement magnitude over the initial profile; particles that
     moved less than `threshold` (m) in grey, as in the seed's Fig. 3 (0.2 m)."""
@@ -35,6 +52,8 @@ def plot_profile(path: str | Path, state: RunState, threshold: float = 0.2) -> P
     vmin = threshold if vmax > threshold else 0.0
     tc = ax.tripcolor(tri, d, shading="gouraud", cmap=cmap, vmin=vmin, vmax=vmax)
     ax.triplot(tri, color="k", lw=0.1, alpha=0.3)
+    if state.element_material.size and np.ptp(state.element_material) > 0:
+        _material_edges(ax, mesh, state.element_material)
     _outline(ax, state.initial_polygon)
     ax.legend(loc="lower left", fontsize=8)
     ax.set_aspect("equal")

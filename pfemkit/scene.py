@@ -18,6 +18,7 @@ from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError
 
 from .errors import SceneError
 from .geometry import normalize_polygon, seed_slope
+from .regions import RegionSection
 
 
 class Section(BaseModel):
@@ -203,6 +204,7 @@ class Scene(Section):
     weakening: WeakeningSection = WeakeningSection()
     output: OutputSection = OutputSection()
     profiles: ProfilesSection = ProfilesSection()
+    regions: list[RegionSection] = Field(default_factory=list, description="soil regions, a later one wins")
 
 
 # --------------------------------------------------------------------------- loading
@@ -235,10 +237,17 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             raise SceneError(f"--set {item!r}: bad key {key!r}", key=key)
         node = data
         for p in parts[:-1]:
-            nxt = node.setdefault(p, {})
-            if not isinstance(nxt, dict):
+            if isinstance(node, list):  # an array of tables, e.g. regions.0.material.c
+                if not (p.isdigit() and int(p) < len(node)):
+                    raise SceneError(f"--set {key}: {p!r} is not an index of the {len(node)} entries", key=key)
+                nxt = node[int(p)]
+            else:
+                nxt = node.setdefault(p, {})
+            if not isinstance(nxt, (dict, list)) or (isinstance(nxt, list) and not all(isinstance(x, dict) for x in nxt)):
                 raise SceneError(f"--set {key}: {p!r} is not a section", key=key)
             node = nxt
+        if isinstance(node, list):
+            raise SceneError(f"--set {key}: {parts[-2]!r} is a list of sections; name an entry", key=key)
         node[parts[-1]] = parse_value(value.strip())
     return data
 
@@ -371,12 +380,9 @@ def resolve(loaded: LoadedScene, kinds) -> LoadedScene:
         except ValidationError as exc:
             _raise(exc, cls.Settings, loaded.file, prefix=(section_name,))
         loaded.plugins[kind] = ResolvedPlugin(cls, settings)
-    if "material" in loaded.plugins and "solver" in loaded.plugins:
-        law = loaded.plugins["material"].instance()
-        backend = loaded.plugins["solver"].instance()
-        reason = backend.check_material(law)
-        if reason:
-            raise SceneError(f"solver.backend: {reason}", key="solver.backend", file=loaded.file)
+    from .binding import check_bindings
+
+    check_bindings(loaded)
     return loaded
 
 

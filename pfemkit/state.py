@@ -45,6 +45,10 @@ class RunState:
     # particle positions at the last remesh (or the start), to skip remeshing a body at rest;
     # empty: the next due remesh happens
     remeshed_at: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    # with [[regions]]: each particle's material bitmask (n_corners,) and each element's material (m,)
+    # (`particle_materials`); empty: one material
+    material: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    element_material: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def particles(self) -> np.ndarray:

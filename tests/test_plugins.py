@@ -5,11 +5,12 @@ import subprocess
 import sys
 import types
 
+import numpy as np
 import pytest
 
 from conftest import REPO, last_json, run_pfemkit
 from pfemkit import registry
-from pfemkit.contracts import MaterialLaw, PluginSettings, SolverBackend
+from pfemkit.contracts import Cone, MaterialLaw, PluginSettings, SolverBackend, Strength
 from pfemkit.errors import SceneError
 from pfemkit.hookspecs import hookimpl
 from pfemkit.scene import LoadedScene, resolve, validate_data
@@ -79,12 +80,39 @@ class _Settings(PluginSettings):
     c: float
 
 
+_G_TRESCA = np.array([[0.0, 0.0, 0.0], [-1.0, 1.0, 0.0], [0.0, 0.0, -2.0]])
+
+
 class _ConeOnly(MaterialLaw):
     name = "test-cone-only"
     Settings = _Settings
 
-    def cones(self, rfc, rff, sigma_frozen=None):
-        raise AssertionError("not called at validation")
+    def yield_cones(self, rfc, rff):
+        h = np.zeros((np.shape(rfc)[0], 3))
+        h[:, 0] = 2 * self.settings.c / rfc
+        return [Cone(G=_G_TRESCA, h=h)]
+
+    def reference_strength(self):
+        return Strength(cohesion=self.settings.c, friction=0.0)
+
+
+class _NoStrength(MaterialLaw):
+    """Declares its cones but not its strength: cannot be built."""
+
+    name = "test-no-strength"
+    Settings = _Settings
+
+    def yield_cones(self, rfc, rff):
+        return _ConeOnly.yield_cones(self, rfc, rff)
+
+
+class _BadShape(_ConeOnly):
+    """h with one row for any number of nodes: breaks the contract's shapes."""
+
+    name = "test-bad-shape"
+
+    def yield_cones(self, rfc, rff):
+        return [Cone(G=_G_TRESCA, h=np.array([[2 * self.settings.c, 0.0, 0.0, 0.0]]))]
 
 
 class _Settings2(PluginSettings):
@@ -103,12 +131,23 @@ class _NeedsReturnMapping(SolverBackend):
         raise AssertionError
 
 
+_MODULE = None
+
+
+def _by_hand():
+    """Register the test module once per session (pluggy refuses a second registration)."""
+    global _MODULE
+    if _MODULE is None:
+        _MODULE = _module()
+        registry.register(_MODULE, name="test:by-hand")
+
+
 def _module():
     mod = types.ModuleType("test_plugins_by_hand")
 
     @hookimpl
     def pfemkit_material(name):
-        return _ConeOnly if name == _ConeOnly.name else None
+        return {c.name: c for c in (_ConeOnly, _NoStrength, _BadShape)}.get(name)
 
     @hookimpl
     def pfemkit_solver(name):
@@ -119,17 +158,29 @@ def _module():
     return mod
 
 
-def _scene(**material):
+def _scene(law="test-cone-only", backend="test-needs-return-mapping", **material):
     return {
         "geometry": {"polygon": [[0, 0], [1, 0], [1, 1], [0, 1]]},
         "mesh": {"max_area": 0.5},
-        "material": {"law": "test-cone-only", "E": 1e7, "nu": 0.3, "rho": 2000.0, **material},
-        "solver": {"backend": "test-needs-return-mapping"},
+        "material": {"law": law, "E": 1e7, "nu": 0.3, "rho": 2000.0, **material},
+        "solver": {"backend": backend},
     }
 
 
+@pytest.mark.parametrize("law, words", [("test-no-strength", ["cannot be built", "reference_strength"]),
+                                         ("test-bad-shape", ["yield cone 0", "expected h"])])
+def test_a_law_breaking_the_contract_is_refused_at_validation(law, words):
+    _by_hand()
+    data = _scene(law=law, backend="clarabel", c=1e4)
+    with pytest.raises(SceneError) as info:
+        resolve(LoadedScene(validate_data(data, "t.toml"), "t.toml", REPO, data), ["material", "solver"])
+    assert info.value.key == "material.law" and "t.toml" in str(info.value)
+    for w in words:
+        assert w in str(info.value)
+
+
 def test_registered_module_settings_and_form_check():
-    registry.register(_module(), name="test:by-hand")
+    _by_hand()
     data = _scene(c=1e4)
     loaded = LoadedScene(validate_data(data, "t.toml"), "t.toml", REPO, data)
     resolve(loaded, ["material"])

@@ -8,7 +8,8 @@ from pfemkit.assembly import LINEAR_MASS
 from pfemkit.elasticity import compliance
 from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
 from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
-from pfemkit_plugins.solver.return_mapping import return_map
+from pfemkit.derived_cones import return_cones
+from pfemkit_plugins.solver.return_mapping import node_return, return_map
 
 C, PHI, E, NU = 1.0e4, 30.0, 3.0e7, 0.3
 
@@ -42,7 +43,7 @@ def grad_yield(law, sigma, h=1e-3):
 
 def potential_gradient(law, sigma):
     """∇ of the plastic potential (the cone with ψ, resp. β, through σ)."""
-    Gy, h, Gf = law.return_cones(np.ones(sigma.shape[0]), np.ones(sigma.shape[0]))
+    Gy, h, Gf = return_cones(law, np.ones(sigma.shape[0]), np.ones(sigma.shape[0]))
     s = h - np.einsum("nkj,nj->nk", Gf, sigma)
     dev = s[:, 1:] / np.linalg.norm(s[:, 1:], axis=1)[:, None]
     return np.einsum("nkj,nk->nj", Gf[:, 1:], -dev) + Gf[:, 0]
@@ -52,7 +53,7 @@ def potential_gradient(law, sigma):
 @pytest.mark.parametrize("psi", [PHI, 0.0])
 def test_on_surface_with_normal_flow(name, psi):
     law, Dinv, trial, ones = random_trials(name, psi)
-    sigma, _, lam = law.return_mapping(trial, Dinv, ones, ones)
+    sigma, _, lam = node_return(law, trial, Dinv, ones, ones)
     f_trial = law.yield_function(trial, ones, ones)
     f = law.yield_function(sigma, ones, ones)
     assert np.all(f <= 1e-9 * C)
@@ -61,7 +62,7 @@ def test_on_surface_with_normal_flow(name, psi):
     assert np.all(lam[inside] == 0) and np.all(lam[~inside] > 0)
     np.testing.assert_allclose(f[~inside], 0.0, atol=1e-9 * C)
     # plastic strain D⁻¹(σ_trial − σ) along the potential's gradient, off the apex
-    Gy, h, _ = law.return_cones(ones, ones)
+    Gy, h, _ = return_cones(law, ones, ones)
     s = h - np.einsum("nkj,nj->nk", Gy, sigma)
     smooth = ~inside & (s[:, 0] > 1e-3 * C)
     assert smooth.sum() > 50
@@ -80,15 +81,15 @@ def test_on_surface_with_normal_flow(name, psi):
 def test_consistent_tangent_matches_finite_differences(name, psi):
     law, Dinv, trial, ones = random_trials(name, psi, seed=1)
     ns = law.n_components
-    _, T, _ = law.return_mapping(trial, Dinv, ones, ones)
+    _, T, _ = node_return(law, trial, Dinv, ones, ones)
     fd = {}
     for step in (1e-2, 1e-3):  # Pa; two steps tell kinks (FD disagrees with itself) from smooth points
         J = np.zeros_like(T)
         for a in range(ns):
             d = np.zeros(ns)
             d[a] = step
-            sp = law.return_mapping(trial + d, Dinv, ones, ones)[0]
-            sm = law.return_mapping(trial - d, Dinv, ones, ones)[0]
+            sp = node_return(law, trial + d, Dinv, ones, ones)[0]
+            sm = node_return(law, trial - d, Dinv, ones, ones)[0]
             J[:, :, a] = (sp - sm) / (2 * step)
         fd[step] = J
     smooth = np.abs(fd[1e-2] - fd[1e-3]).max(axis=(1, 2)) < 1e-6
@@ -109,7 +110,7 @@ def test_apex_return(name, psi):
         alpha, k, _ = law.parameters(1.0, 1.0)
         apex = k / (3 * alpha) * np.array([1.0, 1.0, 0.0, 1.0])
         trial = np.array([apex + [3 * C, 3 * C, 0.0, 3 * C], apex + [5 * C, 4 * C, 0.1 * C, 4 * C]])
-    sigma, T, lam = law.return_mapping(trial, compliance(E, NU, ns), ones, ones)
+    sigma, T, lam = node_return(law, trial, compliance(E, NU, ns), ones, ones)
     np.testing.assert_allclose(sigma, np.broadcast_to(apex, sigma.shape), atol=1e-9 * C)
     np.testing.assert_allclose(T, 0.0, atol=1e-9)  # the apex does not move with the trial stress
 
@@ -121,7 +122,7 @@ def _element_problem(name, psi, seed):
     m = 200
     trial = trial_stresses(ns, n=3 * m, seed=seed)
     ones = np.ones(3 * m)
-    Gy, h, Gf = law.return_cones(ones, ones)
+    Gy, h, Gf = return_cones(law, ones, ones)
     k = h.shape[1]
     args = (D, np.linalg.inv(LINEAR_MASS), Gy.reshape(m, 3, k, ns), h.reshape(m, 3, k), Gf.reshape(m, 3, k, ns))
     return law, trial.reshape(m, 3, ns), args
@@ -141,10 +142,10 @@ def test_element_return_minimizes_the_element_energy(name):
     grad = np.einsum("ij,mj->mi", metric, (sigma - trial).reshape(m, -1))
     rng = np.random.default_rng(3)
     for _ in range(5):  # admissible σ': returns of random stresses
-        other = law.return_mapping(rng.normal(size=(3 * m, ns)) * 3 * C, np.linalg.inv(D), ones, ones)[0]
+        other = node_return(law, rng.normal(size=(3 * m, ns)) * 3 * C, np.linalg.inv(D), ones, ones)[0]
         slope = np.einsum("mi,mi->m", grad, other.reshape(m, -1) - sigma.reshape(m, -1))
         assert np.all(slope >= -1e-9 * np.abs(grad).max() * C)
-    node = law.return_mapping(trial.reshape(-1, ns), np.linalg.inv(D), ones, ones)[0].reshape(m, 3, ns)
+    node = node_return(law, trial.reshape(-1, ns), np.linalg.inv(D), ones, ones)[0].reshape(m, 3, ns)
     assert np.abs(node - sigma).max() > 1e-2 * C  # the coupling matters
 
 
@@ -157,7 +158,7 @@ def test_element_return_of_a_uniform_state_is_the_node_return(name, psi):
     sigma, T, _, _ = return_map(trial, *args, S=C, apex_flow=psi != PHI)
     ns = trial.shape[2]
     ones = np.ones(trial.size // ns)
-    node, Tn, _ = law.return_mapping(trial.reshape(-1, ns), compliance(E, NU, ns), ones, ones)
+    node, Tn, _ = node_return(law, trial.reshape(-1, ns), compliance(E, NU, ns), ones, ones)
     np.testing.assert_allclose(sigma.reshape(-1, ns), node, atol=1e-9 * C)
 
 
@@ -224,7 +225,7 @@ def _substitute_problem(name, seed):
     m, _, ns = trial.shape
     ones = np.ones(3 * m)
     frozen = trial_stresses(ns, n=3 * m, seed=seed + 100)
-    (G, h, _), plane = substitute_cones(*law.return_cones(ones, ones), frozen)
+    (G, h, _), plane = substitute_cones(*return_cones(law, ones, ones), frozen)
     k = h.shape[1]
     sub = (args[0], args[1], G.reshape(m, 3, k, ns), h.reshape(m, 3, k), G.reshape(m, 3, k, ns))
     half = (plane.G.reshape(m, 3, 1, ns), plane.h.reshape(m, 3, 1))

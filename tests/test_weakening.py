@@ -104,7 +104,12 @@ def test_strain_softening_validation(extra, key):
 
 
 def test_strain_softening_residual_above_peak_is_an_error():
-    _, law = weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.1", "weakening.c_residual=4500.0"])
+    # the scene's own [reduction] peak: refused when the scene is validated (the law is bound there)
+    with pytest.raises(SceneError, match="exceeds the peak") as err:
+        weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.1", "weakening.c_residual=1e9"])
+    assert err.value.key == "weakening.c_residual" and "case2.toml" in str(err.value)
+    _, law = weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.1", "weakening.c_residual=4500.0",
+                        "reduction.rfc=1.0", "reduction.rff=1.0"])
     with pytest.raises(SceneError, match="exceeds the peak") as err:
         law.factors(0.0, np.zeros(2), 1.25, 1.0)  # peak 4000 Pa < 4500 Pa
     assert err.value.key == "weakening.c_residual"

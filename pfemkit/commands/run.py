@@ -64,7 +64,8 @@ def _frame(out: Path, state: RunState, frames: list) -> None:
         "PEEQ": nodal_average(mesh, state.peeq),
         "stress": nodal_average(mesh, state.sigma),
     }
-    write_vtu(out / name, mesh, point_data=point_data)
+    cell_data = {"material": state.element_material} if state.element_material.size else None
+    write_vtu(out / name, mesh, point_data=point_data, cell_data=cell_data)
     frames[:] = [f for f in frames if f[1] != name] + [(state.t, name)]
     write_pvd(out / "run.pvd", frames)
 

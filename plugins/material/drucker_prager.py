@@ -1,6 +1,6 @@
 """Drucker–Prager with σz as a fourth stress unknown, matched to Mohr–Coulomb.
 
-Yield √J2 + α I1 ≤ k with √J2 = ‖((σx−σy)/√6, (σy−σz)/√6, (σz−σx)/√6, τxy)‖, one cone Q⁵
+Yield √J2 + α I1 ≤ k with √J2 = ‖((σx−σy)/2, (σx+σy−2σz)/(2√3), τxy)‖, one cone Q⁴
 per stress node. Plastic potential √J2 + β I1.
 
 `match = "plane-strain"` (default) makes the DP cone collapse exactly like MC (φ, c, ψ)
@@ -11,7 +11,8 @@ in plane strain (εz plastic = 0 at failure). With r = 1/√(1 − 3β²):
 which gives α = tanφ/√(9 + 12 tan²φ), k = 3c/√(9 + 12 tan²φ) for ψ = φ and
 α = sinφ/3, k = c cosφ for ψ = 0 (the pairs of the formulation notes); for φ = 0, k = c r.
 `"compression"` / `"extension"` are the 3-D cones through the MC compression or extension
-meridians. Non-associated flow uses the frozen-stress substitute of Krabbenhoft et al.:
+meridians. The law declares the yield cone and the flow cone (β in place of α); the kernel
+derives the frozen-stress substitute of Krabbenhoft et al. for non-associated flow,
 √J2 + β I1 ≤ k − (α − β) Ĩ1, with the apex plane of the true cone α I1 ≤ k beside it (a
 half-space; see mohr_coulomb.py).
 """
@@ -23,20 +24,11 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from pfemkit.contracts import Cone, MaterialLaw, PluginSettings
+from pfemkit.contracts import Cone, MaterialLaw, PluginSettings, Strength
 from pfemkit.hookspecs import hookimpl
 
 from .strength import reduced_strength
 
-_S6 = 1 / np.sqrt(6.0)
-_G_DEV = np.array(
-    [
-        [-_S6, _S6, 0.0, 0.0],  # −(σx−σy)/√6
-        [0.0, -_S6, 0.0, _S6],  # −(σy−σz)/√6
-        [_S6, 0.0, 0.0, -_S6],  # −(σz−σx)/√6
-        [0.0, 0.0, -1.0, 0.0],  # −τxy
-    ]
-)
 _I1 = np.array([1.0, 1.0, 0.0, 1.0])
 _S12 = 1 / np.sqrt(12.0)
 _G_DEV_SQUARE = np.array(  # −(σx−σy)/2, −(σx+σy−2σz)/(2√3), −τxy: the same √J2 with 3 rows
@@ -90,52 +82,36 @@ class DruckerPrager(MaterialLaw):
     def associated(self) -> bool:
         return self.settings.psi == self.settings.phi
 
+    def reference_strength(self) -> Strength:
+        return Strength(cohesion=self.settings.c, friction=self.settings.phi)
+
     def parameters(self, rfc, rff):
         s = self.settings
         c, phi, psi = reduced_strength(s.c, s.phi, s.psi, rfc, rff)
-        return dp_parameters(c, phi, psi, s.match)
-
-    def cones(self, rfc, rff, sigma_frozen=None):
-        alpha, k, beta = (np.atleast_1d(a) for a in self.parameters(rfc, rff))
-        n = np.broadcast_shapes(alpha.shape, k.shape)
-        alpha, k, beta = (np.broadcast_to(a, n) for a in (alpha, k, beta))
-        if sigma_frozen is None or self.associated:
-            friction, h0 = alpha, k
-        else:
-            frozen_I1 = sigma_frozen @ _I1
-            friction, h0 = beta, np.maximum(k - (alpha - beta) * frozen_I1, 0.0)
-        G = np.zeros(n + (5, 4))
-        G[:, 0, :] = friction[:, None] * _I1
-        G[:, 1:, :] = _G_DEV
-        h = np.zeros(n + (5,))
-        h[:, 0] = h0
-        if sigma_frozen is None or self.associated:
-            return [Cone(G=G, h=h)]
-        apex = (alpha[:, None] * _I1)[:, None, :]
-        return [Cone(G=G, h=h), Cone(G=apex, h=np.asarray(k, float)[:, None])]
-
-    def return_cones(self, rfc, rff):
-        """(G_y (n, 4, 4), h (n, 4), G_f (n, 4, 4)) for return mapping: √J2 + αI1 ≤ k written
-        with an orthonormal deviatoric basis, √J2 = ‖((σx−σy)/2, (σx+σy−2σz)/(2√3), τxy)‖,
-        so that G is square; the flow cone has β in place of α."""
-        alpha, k, beta = (np.atleast_1d(a) for a in self.parameters(rfc, rff))
+        alpha, k, beta = (np.atleast_1d(a) for a in dp_parameters(c, phi, psi, s.match))
         n = np.broadcast_shapes(alpha.shape, k.shape, beta.shape)
-        alpha, k, beta = (np.broadcast_to(a, n) for a in (alpha, k, beta))
-        Gy = np.zeros(n + (4, 4))
-        Gy[:, 0, :] = alpha[:, None] * _I1
-        Gy[:, 1:, :] = _G_DEV_SQUARE
-        Gf = Gy.copy()
-        Gf[:, 0, :] = beta[:, None] * _I1
-        h = np.zeros(n + (4,))
+        return tuple(np.broadcast_to(a, n) for a in (alpha, k, beta))
+
+    @staticmethod
+    def _cone(friction: np.ndarray, k: np.ndarray) -> Cone:
+        # √J2 with an orthonormal deviatoric basis: G square (4 × 4), one cone Q⁴ per node
+        G = np.zeros(friction.shape + (4, 4))
+        G[:, 0, :] = friction[:, None] * _I1
+        G[:, 1:, :] = _G_DEV_SQUARE
+        h = np.zeros(friction.shape + (4,))
         h[:, 0] = k
-        return Gy, h, Gf
+        return Cone(G=G, h=h)
 
-    def return_mapping(self, sigma_trial, compliance, rfc, rff):
-        """Closest point in the D⁻¹ metric (β = α) or along the plastic potential √J2 + βI1,
-        apex included: (σ (n, 4), consistent tangent dσ/dσ_trial (n, 4, 4), multiplier (n,))."""
-        from pfemkit_plugins.solver.return_mapping import node_return
+    def yield_cones(self, rfc, rff):
+        alpha, k, _ = self.parameters(rfc, rff)
+        return [self._cone(alpha, k)]
 
-        return node_return(self, sigma_trial, compliance, rfc, rff)
+    def flow_cones(self, rfc, rff):
+        """The plastic potential √J2 + β I1."""
+        if self.associated:
+            return None
+        _, k, beta = self.parameters(rfc, rff)
+        return [self._cone(beta, k)]
 
 
 @hookimpl

@@ -1,7 +1,9 @@
 """Mohr–Coulomb in plane strain (σz the intermediate principal stress), associated or not.
 
 Yield: sqrt((σx−σy)² + (2τxy)²) ≤ 2c cosφ − (σx+σy) sinφ, one cone Q³ per stress node.
-Non-associated flow (ψ < φ) follows Krabbenhoft et al. (2012): with a frozen stress σ̃,
+The law declares this yield cone and the cone of its plastic potential (friction sinψ in place
+of sinφ); the kernel (`pfemkit.derived_cones`) derives the rest. Non-associated flow (ψ < φ)
+follows Krabbenhoft et al. (2012): with a frozen stress σ̃,
 
     sqrt((σx−σy)² + 4τxy²) + (σx+σy) sinψ ≤ 2c cosφ − (σ̃x+σ̃y)(sinφ − sinψ),
 
@@ -20,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field, model_validator
 
-from pfemkit.contracts import Cone, MaterialLaw, PluginSettings
+from pfemkit.contracts import Cone, MaterialLaw, PluginSettings, Strength
 from pfemkit.hookspecs import hookimpl
 
 from .strength import reduced_strength
@@ -48,51 +50,37 @@ class MohrCoulomb(MaterialLaw):
     def associated(self) -> bool:
         return self.settings.psi == self.settings.phi
 
-    def strength(self, rfc, rff):
-        s = self.settings
-        return reduced_strength(s.c, s.phi, s.psi, rfc, rff)
+    def reference_strength(self) -> Strength:
+        return Strength(cohesion=self.settings.c, friction=self.settings.phi)
 
-    def cones(self, rfc, rff, sigma_frozen=None):
-        c, phi, psi = self.strength(rfc, rff)
+    def _reduced(self, rfc, rff):
+        s = self.settings
+        c, phi, psi = reduced_strength(s.c, s.phi, s.psi, rfc, rff)
         n = np.broadcast_shapes(np.shape(c), np.shape(phi))
-        c, phi, psi = (np.broadcast_to(a, n) for a in (c, phi, psi))
-        if sigma_frozen is None or self.associated:
-            friction = np.sin(phi)
-            h0 = 2 * c * np.cos(phi)
-        else:
-            friction = np.sin(psi)
-            frozen_sum = sigma_frozen[:, 0] + sigma_frozen[:, 1]
-            h0 = np.maximum(2 * c * np.cos(phi) - frozen_sum * (np.sin(phi) - np.sin(psi)), 0.0)
-        G = np.zeros(n + (3, 3))
+        return tuple(np.broadcast_to(a, n) for a in (c, phi, psi))
+
+    @staticmethod
+    def _cone(friction: np.ndarray, h0: np.ndarray) -> Cone:
+        G = np.zeros(friction.shape + (3, 3))
         G[:, 0, 0] = friction
         G[:, 0, 1] = friction
         G[:, 1, 0] = -1.0
         G[:, 1, 1] = 1.0
         G[:, 2, 2] = -2.0
-        h = np.zeros(n + (3,))
+        h = np.zeros(friction.shape + (3,))
         h[:, 0] = h0
-        if sigma_frozen is None or self.associated:
-            return [Cone(G=G, h=h)]
-        apex = np.zeros(n + (1, 3))
-        apex[:, 0, 0] = apex[:, 0, 1] = np.sin(phi)
-        return [Cone(G=G, h=h), Cone(G=apex, h=(2 * c * np.cos(phi))[:, None])]
+        return Cone(G=G, h=h)
 
-    def return_cones(self, rfc, rff):
-        """(G_y (n, 3, 3), h (n, 3), G_f (n, 3, 3)) for return mapping: the yield cone and the cone
-        of the plastic potential sqrt((σx−σy)² + 4τ²) + (σx+σy) sinψ (flow direction G_fᵀ z)."""
-        cone = self.cones(rfc, rff)[0]
-        Gy, h = np.array(cone.G), np.array(cone.h)
-        _, _, psi = self.strength(rfc, rff)
-        Gf = Gy.copy()
-        Gf[:, 0, 0] = Gf[:, 0, 1] = np.broadcast_to(np.sin(psi), Gy.shape[:1])
-        return Gy, h, Gf
+    def yield_cones(self, rfc, rff):
+        c, phi, _ = self._reduced(rfc, rff)
+        return [self._cone(np.sin(phi), 2 * c * np.cos(phi))]
 
-    def return_mapping(self, sigma_trial, compliance, rfc, rff):
-        """Closest point in the D⁻¹ metric (associated) or along the plastic potential (ψ < φ),
-        apex included: (σ (n, 3), consistent tangent dσ/dσ_trial (n, 3, 3), multiplier (n,))."""
-        from pfemkit_plugins.solver.return_mapping import node_return
-
-        return node_return(self, sigma_trial, compliance, rfc, rff)
+    def flow_cones(self, rfc, rff):
+        """The plastic potential sqrt((σx−σy)² + 4τ²) + (σx+σy) sinψ."""
+        if self.associated:
+            return None
+        c, phi, psi = self._reduced(rfc, rff)
+        return [self._cone(np.sin(psi), 2 * c * np.cos(phi))]
 
 
 @hookimpl

@@ -53,7 +53,8 @@ import scipy.sparse as sp
 from pydantic import Field
 
 from pfemkit.assembly import LINEAR_MASS, Operators
-from pfemkit.contracts import Cone, Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.derived_cones import return_cones, return_cones_reason, substitute_cones
 from pfemkit.errors import NumericalFailure
 from pfemkit.fields import strain_at_stress_nodes
 from pfemkit.hookspecs import hookimpl
@@ -184,7 +185,8 @@ class _Setup:
 class NewtonBackend(SolverBackend):
     name = "newton"
     Settings = NewtonSettings
-    requires = "return_mapping"
+    requires = "cone"
+    uniform_elasticity = True  # the local return uses one D, taken from the first element's compliance block
 
     def __init__(self, settings):
         super().__init__(settings)
@@ -195,9 +197,7 @@ class NewtonBackend(SolverBackend):
 
     def check_material(self, law):
         reason = super().check_material(law)
-        if reason is None and not hasattr(law, "return_cones"):
-            return f"backend {self.name!r} needs `return_cones` of material {law.name!r}"
-        return reason
+        return reason if reason is not None else return_cones_reason(law)
 
     # ------------------------------------------------------------------ pieces
     def _get_setup(self, problem: Increment) -> _Setup:
@@ -318,7 +318,7 @@ class NewtonBackend(SolverBackend):
         st = self._get_setup(problem)
         ops = st.ops
         free = st.free
-        Gy, h, Gf = problem.law.return_cones(problem.rfc, problem.rff)
+        Gy, h, Gf = return_cones(problem.law, problem.rfc, problem.rff)
         if frozen is not None:
             cone, apex_plane = substitute_cones(Gy, h, Gf, frozen)
             local_cones = self._local_cones(st, problem, cone, True, apex_plane)
@@ -657,17 +657,6 @@ class NewtonBackend(SolverBackend):
             mechanism=result.du,
             info={k: v for k, v in result.info.items() if k != "detail"},
         )
-
-
-def substitute_cones(Gy, h, Gf, frozen):
-    """Krabbenhoft et al.'s associated substitute of a non-associated cone at frozen stresses σ̃ (n, ns),
-    from the return cones: the flow cone G_f with its apex moved so that it meets the yield cone at
-    σ = σ̃, h₀' = max(h₀ − (G_y,0 − G_f,0)·σ̃, 0), and the yield cone's apex plane G_y,0·σ ≤ h₀ as a
-    half-space (as `MaterialLaw.cones(..., sigma_frozen)`, for any law with `return_cones`).
-    Returns ((G, h', G) associated, `Cone` of dimension 1)."""
-    h_sub = h.copy()
-    h_sub[:, 0] = np.maximum(h[:, 0] - np.einsum("nj,nj->n", Gy[:, 0] - Gf[:, 0], frozen), 0.0)
-    return (Gf, h_sub, Gf), Cone(G=Gy[:, :1].copy(), h=h[:, :1].copy())
 
 
 def _residual_line_search(evaluate, du, d, free, warm, res, ls_max, c, ref, alpha0=1.0):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pfemkit.derived_cones import return_cones
 from pfemkit.errors import NumericalFailure
 
 
@@ -272,7 +273,7 @@ def _return_groups(st, prep: Prepared, S, z0, tol, max_iter, tangent):
 
 
 def node_return(law, sigma_trial, compliance, rfc, rff):
-    """Node-by-node return (p = 1, L = 1) for `MaterialLaw.return_mapping`.
+    """Node-by-node return (p = 1, L = 1) onto a law's cone (`derived_cones.return_cones`).
 
     Returns (σ (n, ns), dσ/dσ_trial (n, ns, ns), plastic multiplier (n,)): the multiplier
     is z[0] of the flow cone in strain units (the length of the plastic strain is
@@ -280,7 +281,7 @@ def node_return(law, sigma_trial, compliance, rfc, rff):
     """
     sigma_trial = np.asarray(sigma_trial, float)
     n, ns = sigma_trial.shape
-    Gy, h, Gf = law.return_cones(np.broadcast_to(rfc, (n,)), np.broadcast_to(rff, (n,)))
+    Gy, h, Gf = return_cones(law, np.broadcast_to(rfc, (n,)), np.broadcast_to(rff, (n,)))
     D = np.linalg.inv(compliance)
     S = max(float(np.max(np.abs(h[:, 0]))), float(np.max(np.abs(sigma_trial))), 1e-300)
     sigma, T, z, _ = return_map(

@@ -58,33 +58,32 @@ class StrainSoftening(WeakeningLaw):
         self._c = self._tan_phi = None  # unreduced material strength, set by bind()
 
     def bind(self, law) -> None:
-        s = law.settings
-        self._c = float(getattr(s, "c"))
-        self._tan_phi = math.tan(math.radians(float(getattr(s, "phi"))))
+        strength = law.reference_strength()
+        self._c = np.asarray(strength.cohesion, dtype=float)
+        self._tan_phi = np.asarray(strength.tan_friction, dtype=float)
 
-    def _residual_ratio(self, kind: str, rf: float) -> float:
-        """r = residual / unreduced strength (c_res / c or tan φ_res / tan φ); None: no softening."""
+    def _residual_ratio(self, kind: str, rf: float):
+        """r = residual / unreduced strength (c_res / c or tan φ_res / tan φ), a scalar or per node
+        (a law with several materials); None: no softening."""
         s = self.settings
         abs_key, rf_key = ("c_residual", "rfc_residual") if kind == "c" else ("phi_residual", "rff_residual")
         if getattr(s, rf_key) is not None:
-            r = 1.0 / getattr(s, rf_key)
+            r = np.asarray(1.0 / getattr(s, rf_key))
         elif getattr(s, abs_key) is not None:
             ref = self._c if kind == "c" else self._tan_phi
             if ref is None:
                 raise SceneError(f"weakening.{abs_key} needs the material strength: the run loop must call "
                                  f"bind(material) (or give weakening.{rf_key})", key=f"weakening.{abs_key}")
             res = s.c_residual if kind == "c" else math.tan(math.radians(s.phi_residual))
-            if ref == 0.0:
-                r = 1.0 if res == 0.0 else math.inf
-            else:
-                r = res / ref
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(ref == 0.0, 1.0 if res == 0.0 else math.inf, res / np.where(ref == 0.0, 1.0, ref))
         else:
             return None
-        if r > 1.0 / rf * (1 + 1e-12):
+        if np.any(r > 1.0 / rf * (1 + 1e-12)):
             peak = "c / rfc" if kind == "c" else "tan(phi) / rff"
-            raise SceneError(f"weakening.{abs_key if getattr(s, abs_key) is not None else rf_key}: the residual "
-                             f"strength exceeds the peak ({peak} with the [reduction] factor {rf:g})",
-                             key=f"weakening.{abs_key if getattr(s, abs_key) is not None else rf_key}")
+            key = f"weakening.{abs_key if getattr(s, abs_key) is not None else rf_key}"
+            raise SceneError(f"{key}: the residual strength exceeds the peak ({peak} with the [reduction] factor "
+                             f"{rf:g})", key=key)
         return r
 
     def _factor(self, s_frac: np.ndarray, kind: str, rf: float) -> np.ndarray:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from pfemkit.contracts import Cone, MaterialLaw, PluginSettings
+from pfemkit.contracts import Cone, MaterialLaw, PluginSettings, Strength
 from pfemkit.hookspecs import hookimpl
 
 # s = h − G σ with σ = (σx, σy, τxy): rows 1 and 2 give (σx − σy, 2τxy) in both cones.
@@ -33,10 +33,13 @@ class TrescaTensionCutoff(MaterialLaw):
     name = "tresca-tension-cutoff"
     Settings = TrescaTensionCutoffSettings
     n_components = 3
-    forms = frozenset({"cone"})  # no return mapping: conic backends only
+    # two cones per node: conic backends only (the Newton backend returns onto a single cone)
 
-    def cones(self, rfc, rff, sigma_frozen=None):
-        # associated flow: sigma_frozen is ignored; rff is irrelevant without friction
+    def reference_strength(self):
+        return Strength(cohesion=self.settings.c, friction=0.0)
+
+    def yield_cones(self, rfc, rff):
+        # associated flow (no flow_cones); rff is irrelevant without friction
         rfc = np.atleast_1d(np.asarray(rfc, dtype=float))
         c = self.settings.c / rfc
         t = self.settings.tension_cutoff / rfc

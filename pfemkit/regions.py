@@ -1,0 +1,115 @@
+"""Soil regions: `[[regions]]` polygons clipped to the domain, and a mesh that follows their edges.
+
+The domain boundary and every clipped region boundary are noded against each other (shapely)
+and given to Triangle as the segments of one planar straight-line graph, so no element crosses
+a region edge. Each element then takes the material of the last region that contains its
+centroid (a later region wins where two overlap), 0 (the `[material]` section) outside all.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from .errors import SceneError
+from .geometry import normalize_polygon
+from .mesh import Mesh, quadratic_mesh
+
+
+class RegionMaterial(BaseModel):
+    """The keys of a region's material that differ from `[material]`; a region with another `law`
+    inherits only E, nu and rho (the other keys belong to the law)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    law: str | None = Field(None, description="material plugin name (default: that of [material])")
+    E: float | None = Field(None, gt=0, description="Young's modulus, Pa")
+    nu: float | None = Field(None, ge=0, lt=0.5, description="Poisson's ratio")
+    rho: float | None = Field(None, gt=0, description="density, kg/m³")
+
+    def plugin_keys(self) -> dict[str, Any]:
+        return dict(self.model_extra or {})
+
+
+class RegionSection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, description="a label for outputs")
+    polygon: list[tuple[float, float]] = Field(description="closed simple polygon, m; clipped to the domain")
+    material: RegionMaterial = Field(default_factory=RegionMaterial, description="keys that differ from [material]")
+
+    @field_validator("polygon")
+    @classmethod
+    def _simple(cls, v):
+        try:
+            normalize_polygon(v)
+        except ValueError as exc:
+            raise ValueError(f"polygon {exc}") from None
+        return v
+
+
+def clipped_regions(domain: np.ndarray, regions: list[RegionSection], file: str | None = None) -> list:
+    """Each region's polygon intersected with the domain (shapely geometries); a region that does
+    not overlap the domain with a positive area is a scene error naming its key."""
+    from shapely.geometry import Polygon
+
+    dom = Polygon(domain)
+    out = []
+    for i, region in enumerate(regions):
+        clip = Polygon(normalize_polygon(region.polygon)).intersection(dom)
+        if clip.area <= 1e-9 * dom.area:
+            raise SceneError(f"regions.{i}.polygon: region {region.name!r} lies outside the domain (no area in "
+                             "common with the geometry)", key=f"regions.{i}.polygon", file=file)
+        out.append(clip)
+    return out
+
+
+def _pslg(domain: np.ndarray, clipped: list) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and segments of the domain boundary and the region boundaries, noded together."""
+    from shapely.geometry import LineString, Polygon
+    from shapely.ops import unary_union
+
+    lines = [Polygon(domain).exterior] + [g.boundary for g in clipped]
+    noded = unary_union(lines)  # splits every line where another crosses or touches it
+    parts = list(getattr(noded, "geoms", [noded]))
+    extent = float(np.ptp(domain, axis=0).max())
+    coords, segments, k = [], [], 0
+    for part in parts:
+        if not isinstance(part, LineString):
+            continue
+        xy = np.asarray(part.coords)
+        coords.append(xy)
+        idx = k + np.arange(len(xy))
+        k += len(xy)
+        segments.append(np.column_stack([idx[:-1], idx[1:]]))
+    xy = np.vstack(coords)
+    # one vertex per position (noding leaves the same point at the ends of several lines)
+    key = np.round(xy / (1e-9 * extent)).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    seg = inverse.ravel()[np.vstack(segments)]
+    seg = np.unique(np.sort(seg[seg[:, 0] != seg[:, 1]], axis=1), axis=0)
+    return xy[first], seg
+
+
+def element_materials(mesh: Mesh, clipped: list) -> np.ndarray:
+    """(m,) material index per element: 1 + the last region containing its centroid, else 0."""
+    import shapely
+
+    centroid = mesh.nodes[mesh.corner_triangles].mean(axis=1)
+    out = np.zeros(mesh.n_triangles, dtype=np.int64)
+    for i, geom in enumerate(clipped):
+        out[shapely.contains_xy(geom, centroid[:, 0], centroid[:, 1])] = i + 1
+    return out
+
+
+def triangulate_regions(domain: np.ndarray, clipped: list, max_area: float,
+                        min_angle: float = 30.0) -> tuple[Mesh, np.ndarray]:
+    """Quality mesh of the domain whose edges follow every region boundary, and its element materials."""
+    import triangle
+
+    vertices, segments = _pslg(domain, clipped)
+    out = triangle.triangulate({"vertices": vertices, "segments": segments}, f"pq{min_angle:g}a{max_area:.12g}Q")
+    mesh = quadratic_mesh(out["vertices"], out["triangles"])
+    return mesh, element_materials(mesh, clipped)
