@@ -50,7 +50,8 @@ def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]], sce
     p = node_pore_pressure(scene, mesh)
     if p is not None:
         point_data["pore_pressure"] = p  # Pa, where the particles are now (the phreatic line is fixed)
-    write_vtu(out / name, mesh, point_data=point_data)
+    cell_data = {"material": state.element_material} if state.element_material.size else None
+    write_vtu(out / name, mesh, point_data=point_data, cell_data=cell_data)
     frames[:] = [f for f in frames if f[1] != name] + [(state.t, name)]
     write_pvd(out / "run.pvd", frames)
 
@@ -114,7 +115,7 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
     cfg = sc.output
     if resumed is not None:
         state, frames = resumed.state, list(resumed.frames)
-        loop = build_loop(loaded, mesh=state.mesh)
+        loop = build_loop(loaded, state.mesh, state.element_material if state.element_material.size else None)
         resumed_from: int | None = state.step
         history = History(None if out is None else out / "history.csv", resume_step=state.step)
     else:

@@ -286,6 +286,33 @@ class BoundarySection(Section):
                                              "or 'roller' (u_y = 0)")
 
 
+class RegionMaterial(PluginSection):
+    """The keys of a region's material that differ from `[material]`; a region with another `law`
+    inherits only E, nu and rho (the other keys belong to the law)."""
+
+    law: str | None = Field(None, description="material plugin name (default: that of [material])")
+    E: float | None = Field(None, gt=0, description="Young's modulus, Pa")
+    nu: float | None = Field(None, ge=0, lt=0.5, description="Poisson's ratio")
+    rho: float | None = Field(None, gt=0, description="density, kg/m³")
+    rho_sat: float | None = Field(None, gt=0, description="density below the phreatic line, kg/m³ (default: "
+                                  "[material]'s where the region keeps its rho, else the region's rho)")
+
+
+class RegionSection(Section):
+    name: str = Field(min_length=1, description="a label for outputs")
+    polygon: list[tuple[float, float]] = Field(description="closed simple polygon, m; clipped to the domain")
+    material: RegionMaterial = Field(default_factory=RegionMaterial, description="keys that differ from [material]")
+
+    @field_validator("polygon")
+    @classmethod
+    def _simple(cls, v):
+        try:
+            normalize_polygon(v)
+        except ValueError as exc:
+            raise ValueError(f"polygon {exc}") from None
+        return v
+
+
 class Scene(Section):
     name: str | None = Field(None, description="a label for outputs and the default output folder "
                              "(./<name>-fos, ./<name>-run): a plain name, no folders")
@@ -302,6 +329,7 @@ class Scene(Section):
     weakening: WeakeningSection = WeakeningSection()
     output: OutputSection = OutputSection()
     profiles: ProfilesSection = ProfilesSection()
+    regions: list[RegionSection] = Field(default_factory=list, description="soil regions, a later one wins")
     water: WaterSection | None = None
     loads: list[LoadSection] = []
     seismic: SeismicSection = SeismicSection()
@@ -343,10 +371,17 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             raise SceneError(f"--set {item!r}: bad key {key!r}", key=key)
         node = data
         for p in parts[:-1]:
-            nxt = node.setdefault(p, {})
-            if not isinstance(nxt, dict):
+            if isinstance(node, list):  # an array of tables, e.g. regions.0.material.c
+                if not (p.isdigit() and int(p) < len(node)):
+                    raise SceneError(f"--set {key}: {p!r} is not an index of the {len(node)} entries", key=key)
+                nxt = node[int(p)]
+            else:
+                nxt = node.setdefault(p, {})
+            if not isinstance(nxt, (dict, list)) or (isinstance(nxt, list) and not all(isinstance(x, dict) for x in nxt)):
                 raise SceneError(f"--set {key}: {p!r} is not a section", key=key)
             node = nxt
+        if isinstance(node, list):
+            raise SceneError(f"--set {key}: {parts[-2]!r} is a list of sections; name an entry", key=key)
         node[parts[-1]] = parse_value(value.strip())
     return data
 
@@ -518,12 +553,9 @@ def resolve(loaded: LoadedScene, kinds) -> LoadedScene:
         except ValidationError as exc:
             _raise(exc, cls.Settings, loaded.file, prefix=(section_name,))
         loaded.plugins[kind] = ResolvedPlugin(cls, settings)
-    if "material" in loaded.plugins and "solver" in loaded.plugins:
-        law = loaded.plugins["material"].instance()
-        backend = loaded.plugins["solver"].instance()
-        reason = backend.check_material(law)
-        if reason:
-            raise SceneError(f"solver.backend: {reason}", key="solver.backend", file=loaded.file)
+    from pfemkit.app.binding import check_bindings
+
+    check_bindings(loaded)
     return loaded
 
 

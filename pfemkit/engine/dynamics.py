@@ -42,7 +42,8 @@ from pfemkit.fem.fields import equivalent_strain, plastic_strain
 from pfemkit.fem.mesh import Mesh
 from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, SiteConfig, TimeConfig
-from pfemkit.engine.model import Model
+from pfemkit.engine.model import Model, material_arrays, on_mesh
+from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_materials
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
 from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
 
@@ -89,8 +90,13 @@ def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tupl
     except (ValueError, AttributeError, TypeError) as exc:
         raise SceneError(f"weakening.law: {plugin.name!r} cannot be used with material {law.name!r} ({exc})",
                          key="weakening.law") from None
+    bound = [law]
 
-    def factors(t: float, peeq: np.ndarray):
+    def factors(t: float, peeq: np.ndarray, material=None):
+        # a model with regions has a law per mesh: the weakening law is bound to the current one
+        if material is not None and material is not bound[0]:
+            plugin.bind(material)
+            bound[0] = material
         n = peeq.shape[0]
         rfc, rff = plugin.factors(t, peeq, red.rfc, red.rff)
         return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
@@ -120,12 +126,14 @@ def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None):
     """Operators on the current mesh with the whole external load (`site_conditions.site_operators`):
     the walls are those of the initial mesh, and surface loads stay on the particles that started
     on their stretch (where a particle started: its position less its displacement)."""
-    bounds = initial = None
+    bounds = initial = element_material = None
     if state is not None:
         bounds = state.bounds
         initial = mesh.nodes[: mesh.n_corners] - state.displacement[: mesh.n_corners]
+        element_material = state.element_material
+    compliance, rho, rho_sat = material_arrays(loop.model, element_material)
     try:
-        return site_operators(loop.config, mesh, loop.model.compliance, loop.model.polygon, bounds, initial)
+        return site_operators(loop.config, mesh, compliance, loop.model.polygon, bounds, initial, rho, rho_sat)
     except ValueError as exc:
         hint = "" if loop.remesher is not None else " (remeshing is off: enable it or use a smaller time.dt)"
         raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
@@ -171,6 +179,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         unconverged=int(res.status != "solved"),
         remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
         backend_state=dict(res.backend_state),
+        **_initial_materials(model),
     )
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
     f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
@@ -178,6 +187,14 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
     record["substeps"] = 0  # not a step
     record["wall_s"] = time.perf_counter() - t0
     return state, record
+
+
+def _initial_materials(model: Model) -> dict:
+    if model.materials is None:
+        return {}
+    em = model.element_material
+    return {"material": initial_masks(model.mesh.corner_triangles, em, model.mesh.n_corners),
+            "element_material": np.asarray(em, dtype=np.int64).copy()}
 
 
 def _record(state: RunState, res: IncrementResult, times: dict, detached: int, projected: int) -> dict:
@@ -258,15 +275,22 @@ def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, to
     peeq = np.maximum(mp.map_stress_nodes(mesh, new, fields["peeq"]), 0.0)
     new, keep = compact(new)
     velocity, displacement = velocity[keep], displacement[keep]
-    law = site_law(loop.model.law, loop.config, new)  # the pore pressure where the new stress nodes are
-    rfc, rff = loop.factors(t, peeq)
+    out = {"material": fields["material"], "element_material": fields["element_material"]}
+    law = loop.model.law
+    if loop.model.materials is not None:
+        masks = carried(mesh.nodes[: mesh.n_corners], fields["material"], result.mesh.nodes[: result.mesh.n_corners])
+        masks = masks[keep[keep < result.mesh.n_corners]]
+        em = remeshed_materials(mesh.nodes, mesh.corner_triangles, fields["element_material"], new.nodes,
+                                new.corner_triangles, masks, len(loop.model.materials.laws))
+        law = loop.model.materials.law(em)
+        out = {"material": masks, "element_material": em}
+    law = site_law(law, loop.config, new)  # the pore pressure where the new stress nodes are
+    rfc, rff = loop.factors(t, peeq, law)
     outside = law.yield_function(sigma, rfc, rff) > tolerance
     if np.any(outside):
-        sigma = sigma.copy()
-        part = law.subset(outside) if hasattr(law, "subset") else law
-        sigma[outside] = part.project(sigma[outside], rfc[outside], rff[outside])
+        sigma = law.project(sigma, rfc, rff, where=outside)
     t2 = time.perf_counter()
-    out = {"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq}
+    out.update({"velocity": velocity, "displacement": displacement, "sigma": sigma, "peeq": peeq})
     return new, out, int(len(result.detached)), int(np.count_nonzero(outside)), {"remesh_s": t1 - t0, "map_s": t2 - t1}
 
 
@@ -319,9 +343,9 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     fixed = fixed_dofs(s.mesh, s.bounds, loop.config)
     times = {"assembly_s": time.perf_counter() - tw}
     t_new = s.t + dt
-    rfc, rff = loop.factors(t_new, s.peeq)
-    model = replace(loop.model, mesh=s.mesh, ops=ops, fixed=fixed, stress_scale=s.stress_scale,
-                    law=site_law(loop.model.law, loop.config, s.mesh))
+    em = s.element_material if loop.model.materials is not None else None
+    model = replace(on_mesh(loop.model, s.mesh, ops, em), fixed=fixed, stress_scale=s.stress_scale)
+    rfc, rff = loop.factors(t_new, s.peeq, model.law)
     t0 = time.perf_counter()
     res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel(),
                                               backend_state=s.backend_state))
@@ -353,7 +377,8 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     moved, velocity = du.copy(), du / dt
     moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
     velocity[:k][stopped] = 0.0
-    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq}
+    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq,
+              "material": s.material, "element_material": s.element_material}
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     remeshed_at = s.remeshed_at
@@ -366,7 +391,8 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
         after = "the remesh and mapping"
     new = replace(
         s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
-        peeq=fields["peeq"], t=t_new, step=step, detached=s.detached + detached, projected=s.projected + projected,
+        peeq=fields["peeq"], material=fields["material"], element_material=fields["element_material"], t=t_new,
+        step=step, detached=s.detached + detached, projected=s.projected + projected,
         unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
         backend_state=dict(res.backend_state),
     )

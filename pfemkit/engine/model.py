@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -11,7 +11,9 @@ from pfemkit.plugin.contracts import Increment, MaterialLaw, SolverBackend
 from pfemkit.fem.elasticity import compliance
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
+from pfemkit.fem.regions import element_materials, triangulate_regions
 from pfemkit.engine.config import ModelConfig
+from pfemkit.engine.materials import Materials
 from pfemkit.engine.site_conditions import domain_polygon, site_fixed_dofs, site_law, site_operators
 
 
@@ -26,6 +28,8 @@ class Model:
     compliance: np.ndarray  # (ns, ns)
     stress_scale: float  # Pa
     polygon: np.ndarray  # (n, 2) m, the domain with the surface loads' end points as vertices
+    materials: Materials | None = None  # with [[regions]]: every material, and
+    element_material: np.ndarray | None = None  # (m,) each element's index into it
 
     @property
     def n_stress_nodes(self) -> int:
@@ -63,18 +67,57 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
 
 
 def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, vertices: np.ndarray,
-                mesh: Mesh | None = None) -> Model:
+                mesh: Mesh | None = None, *, materials: Materials | None = None, regions: list | None = None,
+                element_material: np.ndarray | None = None) -> Model:
     """The model of `config` on the domain `vertices` (n, 2): on `mesh` when given (a moved mesh of
-    that domain), else on a new mesh of it that has a vertex at the ends of every surface load."""
+    that domain), else on a new mesh of it that has a vertex at the ends of every surface load.
+
+    With `materials` (several materials: `law` is then the first's) and `regions` (their polygons
+    clipped to the domain, `fem.regions.clipped_regions`) the mesh follows the region edges and each
+    element takes its region's material (or `element_material`, (m,), for a given mesh).
+    """
     polygon = domain_polygon(vertices, config.loads)
-    if mesh is None:
-        try:
+    try:
+        if materials is not None:
+            if mesh is None:
+                mesh, element_material = triangulate_regions(polygon, regions or [], config.mesh.max_area,
+                                                             config.mesh.min_angle)
+            elif element_material is None:
+                element_material = element_materials(mesh, regions or [])
+            law = materials.law(element_material)
+        elif mesh is None:
             mesh = triangulate_polygon(polygon, config.mesh.max_area, config.mesh.min_angle)
-        except MeshError as exc:
-            raise NumericalFailure(f"meshing: {exc}") from None
-    law = site_law(law, config, mesh)
+    except MeshError as exc:
+        raise NumericalFailure(f"meshing: {exc}") from None
     m = config.material
-    D_inv = compliance(m.E, m.nu, law.n_components)
-    ops = site_operators(config, mesh, D_inv, polygon)
-    S = stress_scale(mesh, m.rho, config.gravity.g, law.cohesion, m.E)
-    return Model(config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon)
+    if materials is None:
+        D_inv, rho, rho_sat, E = compliance(m.E, m.nu, law.n_components), m.rho, m.rho_sat, m.E
+    else:
+        D_inv, rho, rho_sat = materials.elements(element_material)
+        E = float(materials.E[0])
+    ops = site_operators(config, mesh, D_inv, polygon, rho=rho, rho_sat=rho_sat)
+    law = site_law(law, config, mesh)
+    S = stress_scale(mesh, float(np.max(rho)), config.gravity.g, law.cohesion, E)
+    return Model(config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon, materials,
+                 element_material)
+
+
+def material_arrays(model: Model, element_material: np.ndarray | None = None):
+    """(compliance, density, saturated density) of the model's elements: (ns, ns) and scalars for one
+    material, (m, ns, ns) and (m,) arrays per element with regions (`element_material`: the current
+    mesh's, default the model's)."""
+    if model.materials is None:
+        m = model.config.material
+        return model.compliance, m.rho, m.rho_sat
+    return model.materials.elements(model.element_material if element_material is None else element_material)
+
+
+def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarray | None) -> Model:
+    """The model on another mesh of the same body (a PFEM step): the law on that mesh's pore pressure
+    and, with regions, the law and the compliance of the elements' materials; the fixed dofs and the
+    stress scale are the caller's."""
+    if model.materials is None:
+        return replace(model, mesh=mesh, ops=ops, law=site_law(model.law, model.config, mesh))
+    law = site_law(model.materials.law(element_material), model.config, mesh)
+    return replace(model, mesh=mesh, ops=ops, law=law, compliance=model.materials.compliance(element_material),
+                   element_material=element_material)

@@ -64,17 +64,20 @@ def site_fixed_dofs(scene: SiteConfig, mesh: Mesh, bounds: np.ndarray | None = N
 
 
 def site_operators(scene: SiteConfig, mesh: Mesh, compliance: np.ndarray, polygon: np.ndarray,
-                   bounds: np.ndarray | None = None, initial_corners: np.ndarray | None = None) -> Operators:
+                   bounds: np.ndarray | None = None, initial_corners: np.ndarray | None = None,
+                   rho: float | np.ndarray | None = None, rho_sat: float | np.ndarray | None = None) -> Operators:
     """`assemble` with the per-element density, and `f` the whole external load: gravity, the seismic
     body force, the surface loads and the free water on the submerged surface (N).
     `polygon`: the domain (`domain_polygon`), along whose boundary the loads' stretches run;
     `bounds` (x_min, x_max, y_min): where the walls and base are (default: the mesh's extent);
-    `initial_corners`: the particles' positions at t = 0 (default: where they are)."""
+    `initial_corners`: the particles' positions at t = 0 (default: where they are); `rho`, `rho_sat`
+    (kg/m³, scalars or per element): the densities above and below the phreatic line (default:
+    `[material]`'s)."""
     w = scene.water
     phreatic = None if w is None else np.asarray(w.phreatic, float)
     m = scene.material
     g = scene.gravity.g
-    rho = element_density(mesh, m.rho, m.rho_sat, phreatic)
+    rho = element_density(mesh, m.rho if rho is None else rho, m.rho_sat if rho is None else rho_sat, phreatic)
     ops = assemble(mesh, compliance, rho, g)
     f = ops.f.copy()
     s = scene.seismic

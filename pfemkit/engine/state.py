@@ -49,6 +49,10 @@ class RunState:
     # what the solver backend carries from one increment to the next (`Increment.backend_state`),
     # e.g. which path Newton starts on: part of the state, or a resumed run could take another path
     backend_state: dict = field(default_factory=dict)
+    # with [[regions]]: each particle's material bitmask (n_corners,) and each element's material (m,)
+    # (`particle_materials`); empty: one material
+    material: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    element_material: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def particles(self) -> np.ndarray:

@@ -79,12 +79,17 @@ def submerged_fraction(mesh: Mesh, phreatic: np.ndarray) -> np.ndarray:
     return below.mean(axis=1)
 
 
-def element_density(mesh: Mesh, rho: float, rho_sat: float | None, phreatic: np.ndarray | None) -> np.ndarray:
-    """Density per element (m,), kg/m³: ρ, or the area mean of ρ and ρ_sat about the phreatic line."""
-    out = np.full(mesh.n_triangles, float(rho))
-    if phreatic is None or rho_sat is None or rho_sat == rho:
+def element_density(mesh: Mesh, rho: float | np.ndarray, rho_sat: float | np.ndarray | None,
+                    phreatic: np.ndarray | None) -> np.ndarray:
+    """Density per element (m,), kg/m³: ρ, or the area mean of ρ and ρ_sat about the phreatic line
+    (`rho`, `rho_sat`: scalars, or one per element for several materials; `rho_sat` None: ρ)."""
+    out = np.broadcast_to(np.asarray(rho, dtype=float), (mesh.n_triangles,)).copy()
+    if phreatic is None or rho_sat is None:
         return out
-    return out + (float(rho_sat) - float(rho)) * submerged_fraction(mesh, phreatic)
+    sat = np.broadcast_to(np.asarray(rho_sat, dtype=float), (mesh.n_triangles,))
+    if np.array_equal(sat, out):
+        return out
+    return out + (sat - out) * submerged_fraction(mesh, phreatic)
 
 
 def free_water_load(mesh: Mesh, phreatic: np.ndarray, rho_w: float, g: float, bounds: np.ndarray) -> np.ndarray:
