@@ -138,14 +138,17 @@ def test_wrapper_is_the_law_at_effective_stress(law):
     proj = law_eff.project(sigma, rfc, rff)
     np.testing.assert_allclose(proj + p[:, None] * mean_vector(ns), inner.project(eff, rfc, rff), atol=1e-6)
     assert np.max(law_eff.yield_function(proj, rfc, rff)) < 1e-6 * 1e5
-    Gy, h, _ = law_eff.return_cones(rfc, rff)
-    np.testing.assert_allclose(Cone(Gy, h).slack(sigma), Cone(*inner.return_cones(rfc, rff)[:2]).slack(eff),
+    from pfemkit.plugin.derived_cones import return_cones
+
+    Gy, h, _ = return_cones(law_eff, rfc, rff)
+    np.testing.assert_allclose(Cone(Gy, h).slack(sigma), Cone(*return_cones(inner, rfc, rff)[:2]).slack(eff),
                                atol=1e-6)
     from pfemkit.fem.elasticity import compliance
+    from pfemkit_plugins.newton.return_mapping import node_return
 
     D_inv = compliance(1e7, 0.3, ns)
-    s1, T1, l1 = law_eff.return_mapping(sigma, D_inv, rfc, rff)
-    s2, T2, l2 = inner.return_mapping(eff, D_inv, rfc, rff)
+    s1, T1, l1 = node_return(law_eff, sigma, D_inv, rfc, rff)
+    s2, T2, l2 = node_return(inner, eff, D_inv, rfc, rff)
     np.testing.assert_allclose(s1 + p[:, None] * mean_vector(ns), s2, atol=1e-6)
     np.testing.assert_allclose(T1, T2)
     # a subset of the nodes carries its own pore pressures

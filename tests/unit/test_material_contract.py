@@ -20,7 +20,7 @@ from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone
 from pfemkit.plugin.derived_cones import AssociatedFlow, return_cones, substitute
 from pfemkit.engine.material_field import MaterialField
-from pfemkit.app.scene import LoadedScene, resolve, validate_data
+from pfemkit.app.scene import load_data
 from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
 from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
 
@@ -65,7 +65,7 @@ def test_tresca_is_one_class_of_about_thirty_lines():
 
 @pytest.mark.parametrize("backend", ["clarabel", "newton"])
 def test_third_party_tresca_fos_equals_mohr_coulomb_phi0(backend):
-    from pfemkit.engine.model import build_model
+    from pfemkit.app.build import build_model
     from pfemkit.engine.strength_reduction import factor_of_safety
 
     results = [factor_of_safety(build_model(_loaded(law, backend))) for law in (TRESCA_LAW, MC_PHI0)]
@@ -77,7 +77,8 @@ def test_third_party_tresca_fos_equals_mohr_coulomb_phi0(backend):
 
 @pytest.mark.parametrize("backend", ["clarabel", "newton"])
 def test_third_party_tresca_runs_with_strain_softening_like_mohr_coulomb(backend):
-    from pfemkit.engine.dynamics import gravity_balance, run, setup
+    from pfemkit.app.build import build_loop
+    from pfemkit.engine.dynamics import gravity_balance, run
 
     extra = {
         "reduction": {"rfc": 1.4, "rff": 1.0},
@@ -86,7 +87,7 @@ def test_third_party_tresca_runs_with_strain_softening_like_mohr_coulomb(backend
     }
     finals = []
     for law in (TRESCA_LAW, MC_PHI0):
-        loop = setup(_loaded(law, backend, **extra))
+        loop = build_loop(_loaded(law, backend, **extra))
         state, _ = gravity_balance(loop)
         finals.append([r for _, r in run(loop, state)])
     tresca, mc = finals

@@ -12,7 +12,7 @@ from conftest import REPO, run_pfemkit, write_scene
 from pfemkit.errors import SceneError
 from pfemkit.fem.geometry import normalize_polygon, seed_slope
 from pfemkit.plugin.registry import KINDS
-from pfemkit.app.scene import LoadedScene, resolve, validate_data
+from pfemkit.app.scene import load_data
 
 CASE2_SLOPE = {"La": 7.0, "Lb": 20.0, "Lc": 2.0, "Ld": 5.0, "Le": 5.0}
 
@@ -34,7 +34,7 @@ def _loaded(data):
 
 
 def _model(data):
-    from pfemkit.engine.model import build_model
+    from pfemkit.app.build import build_model
 
     return build_model(_loaded(data))
 
@@ -104,7 +104,7 @@ def test_per_element_compliance_and_density_reach_the_operators():
 def test_a_region_covering_the_domain_scales_an_undrained_fos_exactly():
     """φ = 0: FOS ∝ c at fixed weight. A region over the whole domain (clipped to it: the same mesh as
     without regions) with twice the cohesion doubles the homogeneous FOS."""
-    from pfemkit.engine.model import build_model
+    from pfemkit.app.build import build_model
     from pfemkit.engine.strength_reduction import factor_of_safety
 
     undrained = {"c": 1.0e4, "phi": 0.0, "psi": 0.0}
@@ -124,7 +124,7 @@ def test_a_region_covering_the_domain_scales_an_undrained_fos_exactly():
 def test_two_region_fos_lies_between_the_homogeneous_ones():
     """A weak foundation under the Case 2 slope (c/2, φ 20°): the FOS falls below the homogeneous
     one and stays above that of the slope made entirely of the weak soil."""
-    from pfemkit.engine.model import build_model
+    from pfemkit.app.build import build_model
     from pfemkit.engine.strength_reduction import factor_of_safety
 
     weak = {"c": 2.5e3, "phi": 20.0, "psi": 20.0}
@@ -223,9 +223,10 @@ def test_set_reaches_a_region_entry_by_index():
 
 
 def _run(data, steps=None):
-    from pfemkit.engine.dynamics import gravity_balance, run, setup
+    from pfemkit.app.build import build_loop
+    from pfemkit.engine.dynamics import gravity_balance, run
 
-    loop = setup(_loaded(data))
+    loop = build_loop(_loaded(data))
     state, _ = gravity_balance(loop)
     states = [state]
     for state, _ in run(loop, state):
