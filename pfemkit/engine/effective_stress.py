@@ -11,7 +11,8 @@ program. Only the yield cones are shifted: the flow cones give directions (their
 the kernel derives from the declared cones (`pfemkit.plugin.derived_cones`: the non-associated
 substitute at a frozen stress, the projection, the yield function, Newton's return cones) is
 then the wrapped law's in effective stress. For the substitute, with the yield cone's h shifted
-by −p·G_y m, h₀ − (G_y,0 − G_f,0)·σ̃ is the effective-stress substitute seen in total stress.
+by −p·G_y m, h₀ − (G_y,0 − G_f,0)·σ̃ is the effective-stress substitute seen in total stress,
+and `stress_offset` (p·m) keeps its apex clip where the effective strength ends.
 
 The pore pressure is one value per stress node of one mesh: a law for another mesh (a
 dynamic step, a remesh) is `with_pore_pressure(law, p)` with that mesh's p.
@@ -69,6 +70,11 @@ class EffectiveStress(MaterialLaw):
 
     def reference_strength(self) -> Strength:
         return self.inner.reference_strength()
+
+    def stress_offset(self) -> np.ndarray:
+        inner = self.inner.stress_offset()
+        own = self.p[:, None] * self._m
+        return own if inner is None else own + inner
 
 
 def with_pore_pressure(law: MaterialLaw, p: np.ndarray | None) -> MaterialLaw:

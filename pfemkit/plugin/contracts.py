@@ -111,6 +111,12 @@ class MaterialLaw(ABC):
     def reference_strength(self) -> Strength:
         """Cohesion (Pa) and friction angle (degrees) before any reduction."""
 
+    def stress_offset(self) -> np.ndarray | None:
+        """(n, ns) s when the cones are declared for the stress σ + s rather than σ (a law on
+        effective stress: s = p·m), else None (the default). The kernel then takes the
+        non-associated substitute's apex clip in that frame, where the law's strength ends."""
+        return None
+
     # ---------------------------------------------------------------- derived by the kernel
     @property
     def bound_nodes(self) -> int | None:

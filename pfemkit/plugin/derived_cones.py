@@ -27,9 +27,11 @@ def _per_node(cone: Cone, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(cone.G_per_node(n)), np.array(np.broadcast_to(cone.h, (n, cone.dim)))
 
 
-def substitute(yield_cones: list[Cone], flow_cones: list[Cone], sigma_frozen: np.ndarray) -> list[Cone]:
+def substitute(yield_cones: list[Cone], flow_cones: list[Cone], sigma_frozen: np.ndarray,
+               offset: np.ndarray | None = None) -> list[Cone]:
     """The associated substitute at frozen stresses σ̃ (n, ns): for each (yield, flow) pair the
-    shifted flow cone, then each yield cone's apex plane (a `Cone` of dimension 1)."""
+    shifted flow cone, then each yield cone's apex plane (a `Cone` of dimension 1). With the
+    cones declared at σ + `offset` (n, ns) the apex clip is taken in that frame."""
     if len(yield_cones) != len(flow_cones) or any(y.dim != f.dim for y, f in zip(yield_cones, flow_cones)):
         raise ValueError("flow_cones must pair with yield_cones (same number, same dimensions)")
     n = sigma_frozen.shape[0]
@@ -38,16 +40,18 @@ def substitute(yield_cones: list[Cone], flow_cones: list[Cone], sigma_frozen: np
         Gy, h = _per_node(y, n)
         Gf = np.array(f.G_per_node(n))
         h_sub = h.copy()
-        h_sub[:, 0] = np.maximum(h[:, 0] - np.einsum("nj,nj->n", Gy[:, 0] - Gf[:, 0], sigma_frozen), 0.0)
+        floor = 0.0 if offset is None else -np.einsum("nj,nj->n", Gf[:, 0], offset)
+        h_sub[:, 0] = np.maximum(h[:, 0] - np.einsum("nj,nj->n", Gy[:, 0] - Gf[:, 0], sigma_frozen), floor)
         shifted.append(Cone(G=Gf, h=h_sub))
         if y.dim > 1:
             planes.append(Cone(G=Gy[:, :1].copy(), h=h[:, :1].copy()))
     return shifted + planes
 
 
-def substitute_cones(Gy: np.ndarray, h: np.ndarray, Gf: np.ndarray, frozen: np.ndarray):
+def substitute_cones(Gy: np.ndarray, h: np.ndarray, Gf: np.ndarray, frozen: np.ndarray,
+                     offset: np.ndarray | None = None):
     """`substitute` in the Newton backend's form: ((G_f, h', G_f) associated, apex plane `Cone`)."""
-    shifted, plane = substitute([Cone(G=Gy, h=h)], [Cone(G=Gf, h=h)], frozen)
+    shifted, plane = substitute([Cone(G=Gy, h=h)], [Cone(G=Gf, h=h)], frozen, offset)
     return (shifted.G, shifted.h, shifted.G), plane
 
 
@@ -59,7 +63,7 @@ def cones(law: MaterialLaw, rfc: np.ndarray, rff: np.ndarray, sigma_frozen: np.n
     flow = law.flow_cones(rfc, rff)
     if flow is None:
         return yield_cones
-    return substitute(yield_cones, flow, np.asarray(sigma_frozen, dtype=float))
+    return substitute(yield_cones, flow, np.asarray(sigma_frozen, dtype=float), law.stress_offset())
 
 
 def yield_function(law: MaterialLaw, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray) -> np.ndarray:

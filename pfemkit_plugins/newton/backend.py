@@ -351,7 +351,7 @@ class NewtonBackend(SolverBackend):
         free = st.free
         Gy, h, Gf = return_cones(problem.law, problem.rfc, problem.rff)
         if frozen is not None:
-            cone, apex_plane = substitute_cones(Gy, h, Gf, frozen)
+            cone, apex_plane = substitute_cones(Gy, h, Gf, frozen, problem.law.stress_offset())
             local_cones = self._local_cones(st, problem, cone, True, apex_plane)
             associated = True
         else:

@@ -13,7 +13,7 @@ from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, SolverBackend, Strength
 from pfemkit.errors import SceneError
 from pfemkit.plugin.hookspecs import hookimpl
-from pfemkit.app.scene import load_data
+from pfemkit.app.scene import LoadedScene, load_data, resolve, validate_data
 
 BUILT_IN = {
     "material": {"mohr-coulomb", "drucker-prager"},

@@ -30,7 +30,7 @@ def _data(regions, backend="clarabel", max_area=0.5, **material):
 
 
 def _loaded(data):
-    return resolve(LoadedScene(validate_data(data, "<test>"), "<test>", Path.cwd(), data), KINDS)
+    return load_data(data, "<test>", Path.cwd(), kinds=KINDS)
 
 
 def _model(data):

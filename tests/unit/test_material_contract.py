@@ -20,7 +20,7 @@ from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone
 from pfemkit.plugin.derived_cones import AssociatedFlow, return_cones, substitute
 from pfemkit.engine.material_field import MaterialField
-from pfemkit.app.scene import load_data
+from pfemkit.app.scene import LoadedScene, load_data
 from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
 from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
 
@@ -49,7 +49,7 @@ def _loaded(law: dict, backend: str = "clarabel", **extra) -> LoadedScene:
         "strength_reduction": {"tolerance": 0.01},
         **extra,
     }
-    return resolve(LoadedScene(validate_data(data, "<test>"), "<test>", Path.cwd(), data), registry.KINDS)
+    return load_data(data, "<test>", Path.cwd(), kinds=registry.KINDS)
 
 
 TRESCA_LAW = {"law": "tresca", "c": C}

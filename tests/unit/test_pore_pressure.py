@@ -150,7 +150,8 @@ def test_wrapper_is_the_law_at_effective_stress(law):
     s1, T1, l1 = node_return(law_eff, sigma, D_inv, rfc, rff)
     s2, T2, l2 = node_return(inner, eff, D_inv, rfc, rff)
     np.testing.assert_allclose(s1 + p[:, None] * mean_vector(ns), s2, atol=1e-6)
-    np.testing.assert_allclose(T1, T2)
+    # the same return on the shifted cones: equal tangents up to round-off of the dimensionless O(1) entries
+    np.testing.assert_allclose(T1, T2, rtol=1e-9, atol=1e-11)
     # a subset of the nodes carries its own pore pressures
     sub = law_eff.subset(slice(5, 9))
     np.testing.assert_allclose(sub.yield_function(sigma[5:9], rfc[5:9], rff[5:9]),
