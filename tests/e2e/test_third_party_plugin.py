@@ -2,6 +2,8 @@
 distribution: discovered through its entry point and used by `pfemkit fos`."""
 
 import importlib
+import os
+import shutil
 import subprocess
 import sys
 
@@ -18,27 +20,47 @@ RHO, G, H = 2000.0, 9.81, 5.0  # the example scene's cut
 N_CUT = 3.776
 
 
-def _pip(*extra):
-    cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-input", "--disable-pip-version-check", *extra, str(PACKAGE)]
+def _pip(source, target, *extra):
+    cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-input", "--disable-pip-version-check",
+           "--target", str(target), *extra, str(source)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
 
 
 @pytest.fixture(scope="module")
-def installed():
-    """Install the example package into this environment unless it is importable already."""
-    try:
-        importlib.import_module("pfemkit_tresca.tresca_cutoff")
-        return
-    except ImportError:
-        pass
-    proc = _pip("--no-build-isolation")
+def installed(tmp_path_factory):
+    """The example package installed into a temporary folder put on the path of this process and of
+    the commands it starts, built from a copy of its source: the source tree and the environment
+    running the tests are left as they were."""
+    before = _environment()
+    source = tmp_path_factory.mktemp("tresca-src") / "pfemkit-tresca"
+    shutil.copytree(PACKAGE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
+    site = tmp_path_factory.mktemp("tresca-site")
+    proc = _pip(source, site, "--no-build-isolation")
     if proc.returncode != 0:
         # setuptools < 70.1 builds wheels only with the `wheel` package, which a bare venv lacks;
         # then let pip provide the build requirements (from the configured, possibly local, index)
-        retry = _pip()
+        retry = _pip(source, site)
         assert retry.returncode == 0, proc.stderr[-2000:] + "\n---\n" + retry.stderr[-2000:]
-    importlib.invalidate_caches()
+    patch = pytest.MonkeyPatch()
+    patch.syspath_prepend(str(site))
+    patch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(site), os.environ.get("PYTHONPATH", "")])))
     importlib.import_module("pfemkit_tresca.tresca_cutoff")
+    yield before
+    patch.undo()
+
+
+def _environment() -> str:
+    """The distributions of the environment running the tests (not counting PYTHONPATH)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run([sys.executable, "-m", "pip", "list", "--format=freeze", "--disable-pip-version-check"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_the_install_leaves_the_source_tree_and_the_environment_alone(installed):
+    assert not (PACKAGE / "build").exists() and not list(PACKAGE.glob("*.egg-info"))
+    assert _environment() == installed
 
 
 def fos(scene, *overrides):
