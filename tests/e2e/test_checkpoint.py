@@ -40,6 +40,7 @@ def straight(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_resume_equals_uninterrupted(straight, tmp_path, capsys):
     assert run_cli("--set", "time.t_end=1.0", "--out", str(tmp_path)) == 0
     state, _, _ = checkpoint.read(tmp_path)
@@ -55,6 +56,7 @@ def test_resume_equals_uninterrupted(straight, tmp_path, capsys):
     np.testing.assert_allclose(b["mean_velocity"], a["mean_velocity"], rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_ctrl_c_writes_checkpoint_then_resume_matches(straight, tmp_path, monkeypatch, capsys):
     real = dynamics.advance
     calls = {"n": 0}

@@ -88,6 +88,7 @@ def test_second_order_area_change_is_the_exact_area_change_beyond_the_trace():
     assert dynamics.second_order_area_change(mesh, stretch) == pytest.approx(0.01 * mesh.area(), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_steps_that_add_area_are_split_and_conserve_it_better():
     """RF = 3: the fast steps are redone as half steps; the recorded steps stay at multiples of Δt."""
     common = ["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false"]
@@ -170,6 +171,7 @@ def test_contained_stops_particles_on_the_walls_and_the_base():
     assert stopped.tolist() == [[True, False], [True, False], [False, True], [False, False], [True, True]]
 
 
+@pytest.mark.slow
 def test_a_slide_that_reaches_the_side_wall_piles_up_against_it():
     # Case 2 at RFC = RFF = 3 reaches the right wall (x = 20 m, 2 m high): before the walls held
     # at every height its front flowed past x = 20 and fell below the base, and the run blew up
@@ -183,6 +185,7 @@ def test_a_slide_that_reaches_the_side_wall_piles_up_against_it():
     assert last.stop_reason == "velocity"
 
 
+@pytest.mark.slow
 def test_a_body_at_rest_is_not_remeshed_until_it_has_moved():
     """RF = 1 (stable): the particles move by ~1e-7 of the element size, so no remesh is due with
     `remesh.min_motion` and the mesh is the initial one; with min_motion = 0 it is remeshed every step."""

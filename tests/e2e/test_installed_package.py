@@ -6,6 +6,7 @@ checkout the tests run in.
 
 from __future__ import annotations
 
+import pytest
 import json
 import pkgutil
 import subprocess
@@ -19,6 +20,7 @@ def _run(args, cwd):
     return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_every_module_imports_from_the_installed_package(tmp_path):
     names = [m.name for m in pkgutil.walk_packages([str(REPO / "pfemkit")], prefix="pfemkit.")]
     names += [m.name for m in pkgutil.walk_packages([str(REPO / "pfemkit_plugins")], prefix="pfemkit_plugins.")]
@@ -29,6 +31,7 @@ def test_every_module_imports_from_the_installed_package(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_cli_runs_the_embedded_default_scene_from_elsewhere(tmp_path):
     res = _run(["-m", "pfemkit", "validate", "--json", str(REPO / "examples" / "case2.toml")], tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]

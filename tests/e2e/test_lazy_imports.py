@@ -35,12 +35,14 @@ def loaded_after_solve(backend: str, modules: list[str]) -> list[str]:
     return answer["loaded"]
 
 
+@pytest.mark.slow
 def test_clarabel_loads_no_other_solver_or_plugin():
     modules = ["cvxpy", "osqp", "pfemkit_plugins.conic.cvxpy_backend", "pfemkit_plugins.conic.osqp_backend",
                *UNUSED_PLUGINS]
     assert loaded_after_solve("clarabel", modules) == []
 
 
+@pytest.mark.slow
 def test_newton_loads_no_conic_solver():
     if importlib.util.find_spec("pfemkit_plugins.newton.backend") is None:
         pytest.skip("pfemkit_plugins/newton/backend.py does not exist yet")
@@ -48,6 +50,7 @@ def test_newton_loads_no_conic_solver():
     assert loaded_after_solve("newton", modules) == []
 
 
+@pytest.mark.slow
 def test_cvxpy_loads_no_other_backend():
     pytest.importorskip("cvxpy")
     # not "osqp" itself: `import cvxpy` imports every installed solver package (cvxpy's
@@ -56,6 +59,7 @@ def test_cvxpy_loads_no_other_backend():
     assert loaded_after_solve("cvxpy", modules) == []
 
 
+@pytest.mark.slow
 def test_kernel_imports_no_solver_library():
     """Every kernel module (commands included) imports without clarabel, cvxpy or osqp."""
     code = """

@@ -24,6 +24,7 @@ BUILT_IN = {
 }
 
 
+@pytest.mark.slow
 def test_plugins_json_lists_five_kinds_with_the_built_ins():
     proc = run_pfemkit("plugins", "--json")
     assert proc.returncode == 0, proc.stderr
@@ -43,6 +44,7 @@ def python_modules_after(code: str) -> set[str]:
     return set(json.loads(proc.stdout.strip().splitlines()[-1]))
 
 
+@pytest.mark.slow
 def test_loading_one_material_imports_only_its_module():
     mods = python_modules_after("from pfemkit.plugin import registry\nregistry.load('material', 'mohr-coulomb')")
     assert "pfemkit_plugins.material.mohr_coulomb" in mods
@@ -50,6 +52,7 @@ def test_loading_one_material_imports_only_its_module():
     assert not any(m.startswith(("pfemkit_plugins.conic", "pfemkit_plugins.newton")) for m in mods)
 
 
+@pytest.mark.slow
 def test_static_fos_imports_no_remesher_mapper_or_other_backend():
     code = (
         "from pfemkit.app import cli\n"

@@ -28,6 +28,7 @@ def weakened_run(tmp_path_factory):
     return out, proc
 
 
+@pytest.mark.slow
 def test_json_summary_is_the_last_stdout_line(weakened_run):
     out, proc = weakened_run
     assert proc.returncode == 0, proc.stderr

@@ -68,6 +68,7 @@ def test_not_toml(tmp_path, capsys):
     assert str(path) in err and "not valid TOML" in err
 
 
+@pytest.mark.slow
 def test_subprocess_exit_status_and_clean_stderr(tmp_path):
     """The real entry point (`python -m pfemkit`) maps SceneError to exit 2 without a traceback."""
     path = scene_file(tmp_path)

@@ -46,6 +46,7 @@ def serial(tmp_path_factory):
     return by_values(read_csv(out))
 
 
+@pytest.mark.slow
 def test_serial_points_are_the_fos_of_each_scene(serial):
     from pfemkit.app.build import build_model
     from pfemkit.app.scene import load_scene
@@ -58,6 +59,7 @@ def test_serial_points_are_the_fos_of_each_scene(serial):
     assert fos[(4e3, 25.0)] < fos[(5e3, 25.0)] < fos[(5e3, 30.0)] and fos[(4e3, 25.0)] < fos[(4e3, 30.0)]
 
 
+@pytest.mark.slow
 def test_two_workers_equal_serial_and_rerun_skips(serial, tmp_path, capsys):
     out = tmp_path / "sw"
     argv = ["sweep", CASE2, "--command", "fos", *sum((["--set", s] for s in COARSE), []), *ARGS,
@@ -87,6 +89,7 @@ def test_two_workers_equal_serial_and_rerun_skips(serial, tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["skipped"] == 0
 
 
+@pytest.mark.slow
 def test_failed_point_is_recorded_and_the_others_finish(tmp_path):
     res = sweep(CASE2, [("material.phi", [30, 95])], tmp_path, overrides=COARSE, command="fos", workers=2,
                 progress=False)
@@ -107,6 +110,7 @@ def test_bad_scene_or_grid_exits_2(tmp_path, capsys):
     assert "STOP >= START" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_serial_results(serial, tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     cluster = None

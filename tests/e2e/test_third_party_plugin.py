@@ -74,6 +74,7 @@ def fos(scene, *overrides):
     return out
 
 
+@pytest.mark.slow
 def test_listed_with_its_distribution(installed):
     proc = run_pfemkit("plugins", "--json")
     assert proc.returncode == 0, proc.stderr
@@ -106,6 +107,7 @@ def test_cones_are_tresca_and_the_cutoff(installed):
     np.testing.assert_array_equal(law.yield_function(on_tresca, rfs, 3 * rfs), law.yield_function(on_tresca, rfs, rfs))
 
 
+@pytest.mark.slow
 def test_vertical_cut_against_limit_analysis(installed):
     """Without a cut-off (T ≫ c) the cut fails at γH/c near 3.776; at max_area 0.25 the mixed
     element is 3.8 % above it (3.99 at 0.5, 3.90 at 0.1: converging from above)."""
@@ -119,6 +121,7 @@ def test_vertical_cut_against_limit_analysis(installed):
     assert shipped["bracket"][1] < out["bracket"][0] * 0.8
 
 
+@pytest.mark.slow
 def test_case2_slope_matches_mohr_coulomb_at_phi_zero(installed, tmp_path):
     """Tresca with an inactive cut-off is Mohr–Coulomb at φ = 0: the same FOS to the bisection tolerance."""
     base = {

@@ -119,6 +119,7 @@ def static_reference():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("rf", [1.0, 1.5])
 def test_plastic_static_associated(backend, rf, static_reference):
@@ -132,6 +133,7 @@ def test_plastic_static_associated(backend, rf, static_reference):
     assert_same(backend, m, res.sigma, res.du, ref.sigma, ref.du)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_plastic_static_nonassociated(backend, static_reference):
     """ψ = 0: the conic backends iterate associated substitutes to a relative stress change of
@@ -173,6 +175,7 @@ def steps_reference():
     return steps(model("clarabel", ["material.psi=30.0"]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_dynamic_steps(backend, steps_reference):
     """Three backward-Euler steps of Δt = 0.5 s at RF 1.5 from the gravity balance (fixed mesh)."""
@@ -200,6 +203,7 @@ def fos_reference():
     return factor_of_safety(model("clarabel", ["material.psi=30.0"], tight=False))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_fos_within_bisection_tolerance(backend, fos_reference):
     require(backend)
@@ -222,6 +226,7 @@ def nonassociated_steps_reference():
     return sigma0, steps(model("clarabel", ["material.psi=0.0"]), n=2, rf=2.5, sigma0=sigma0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["cvxpy", "newton"])
 def test_dynamic_steps_nonassociated(backend, nonassociated_steps_reference):
     """ψ = 0 past failure (RF 2.5): the slope flows and surface stress nodes reach the cone apex,

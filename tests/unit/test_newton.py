@@ -60,6 +60,7 @@ def test_elastic_equals_clarabel():
     np.testing.assert_allclose(rn.du, rc.du, rtol=0, atol=1e-8 * np.abs(rc.du).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", ["mohr-coulomb", "drucker-prager"])
 @pytest.mark.parametrize("psi", [30.0, 0.0])
 def test_plastic_static_equals_clarabel(law, psi):
@@ -76,6 +77,7 @@ def test_plastic_static_equals_clarabel(law, psi):
     assert np.abs(rl.sigma - rc.sigma).max() > 100 * TOL * np.abs(rc.sigma).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("psi", [30.0, 0.0])
 def test_two_dynamic_steps_equal_clarabel(psi):
     conic, newton = pair(psi)
@@ -94,6 +96,7 @@ def test_two_dynamic_steps_equal_clarabel(psi):
     assert np.abs(v).max() > 1e-3  # the slope moves: plastic flow, not an elastic step
 
 
+@pytest.mark.slow
 def test_fos_equals_clarabel():
     conic, newton = pair(30.0)
     fc = factor_of_safety(conic)
@@ -110,6 +113,7 @@ def first_weakened_step(extra=()):
     return m, m.increment(1.953, 1.953, sigma0=g.sigma, dt=0.5, v0=np.zeros(2 * m.mesh.n_nodes))
 
 
+@pytest.mark.slow
 def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
     """The first weakened step converges directly in more than `direct_max_iter` = 20 iterations
     (its residual keeps falling); cut at 20 (dynamic_max_iter = 20) it needs a fallback (the
@@ -128,6 +132,7 @@ def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
         np.testing.assert_allclose(cut.du, direct.du, atol=1e-6 * np.abs(direct.du).max())
 
 
+@pytest.mark.slow
 def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeypatch):
     """The first weakened step through the flow-rule continuation (after a direct attempt cut at
     20 iterations; `solve` itself tries the strength path first on dynamic increments): substeps
@@ -153,6 +158,7 @@ def test_diverging_continuation_substeps_stop_early_with_the_same_answer(monkeyp
     np.testing.assert_allclose(fast.sigma, full.sigma, rtol=0, atol=1e-9 * np.abs(full.sigma).max())
 
 
+@pytest.mark.slow
 def test_a_substitute_solve_equals_clarabels():
     """Newton on one associated substitute (`frozen`: Krabbenhoft's cone at σ̃ = σ₀ with the apex
     plane as a half-space of the return) solves the problem clarabel solves for that σ̃."""
@@ -164,6 +170,7 @@ def test_a_substitute_solve_equals_clarabels():
     assert_same(rc, rn)
 
 
+@pytest.mark.slow
 def test_the_substitute_path_gives_the_direct_answer():
     """`dynamic_nonassociated = "substitute"`: passes over associated substitutes, then the direct
     Newton from their answer: the true non-associated answer to Newton's tolerance, as the direct
@@ -179,6 +186,7 @@ def test_the_substitute_path_gives_the_direct_answer():
     np.testing.assert_allclose(sub.sigma, direct.sigma, rtol=0, atol=1e-6 * np.abs(direct.sigma).max())
 
 
+@pytest.mark.slow
 def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
     """'auto' (the default): a direct attempt cut short (dynamic_max_iter = 5) is followed by the
     substitute path, before any continuation, and ends at the direct answer."""
@@ -194,6 +202,7 @@ def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
         off[0].backend.solve(off[1])
 
 
+@pytest.mark.slow
 def test_auto_starts_on_the_substitute_path_after_needing_it(monkeypatch):
     """'auto' says in its `backend_state` that the last increment needed the substitute path, and
     the next increment given that state starts there (same answer), until one settles in

@@ -90,6 +90,7 @@ def test_plastic_static_is_admissible(pair):
     assert np.linalg.norm(residual) < 10 * s.eps_rel * np.linalg.norm(ref.ops.f[free])
 
 
+@pytest.mark.slow
 def test_statuses(pair):
     _, qp = pair
     assert qp.backend.solve(qp.increment(3.0, 3.0)).status == "unstable"
@@ -100,6 +101,7 @@ def test_statuses(pair):
     assert st.stable and st.margin == np.inf
 
 
+@pytest.mark.slow
 def test_limit_lp_matches_polygon_optimum():
     cp = pytest.importorskip("cvxpy")
     from pfemkit_plugins.conic import conic_program
@@ -121,6 +123,7 @@ def test_limit_lp_matches_polygon_optimum():
     assert abs(got.info["load_multiplier"] / exact - 1) < 2e-3
 
 
+@pytest.mark.slow
 def test_fos_rises_with_sides_below_clarabel():
     # a coarse mesh: strength reduction here runs static feasibility checks (`stability = "static"`)
     extra = ASSOCIATED + ["strength_reduction.tolerance=0.02"]

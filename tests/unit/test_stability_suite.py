@@ -263,6 +263,7 @@ KNOWN_STRENGTH = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("case", list(STRENGTH))
 @clean_exit_is_a_pass
@@ -299,6 +300,7 @@ def run_collapse(m, n=3, rf=10.0, dt=0.5):
     return m, out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 @clean_exit_is_a_pass
 def test_far_past_failure(backend, collapse_reference):
@@ -319,6 +321,7 @@ def test_far_past_failure(backend, collapse_reference):
 # --------------------------------------------------------------------------- FOS against E and ν
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 @clean_exit_is_a_pass
 def test_fos_independent_of_E_and_nu(backend):
