@@ -16,7 +16,7 @@ agrees with the observation, and MI = 0.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,8 +33,6 @@ class Misfit:
     x_range: tuple[float, float]  # m
     base_y: float  # m
 
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def common_range(*profiles: np.ndarray) -> tuple[float, float]:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pfemkit.errors import SceneError
+from pfemkit.fem.mesh import corner_boundary_edges
 
 
 class ProfileError(ValueError):
@@ -99,14 +100,6 @@ def polygon_under(xy: np.ndarray, base_y: float, x_range: tuple[float, float] | 
 # --------------------------------------------------------------------------- ground surface of a mesh
 
 
-def boundary_edges(corner_triangles: np.ndarray) -> np.ndarray:
-    """(k, 2) node pairs of the edges used by exactly one triangle."""
-    t = np.asarray(corner_triangles)
-    e = np.sort(np.vstack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    uniq, counts = np.unique(e, axis=0, return_counts=True)
-    return uniq[counts == 1]
-
-
 def upper_envelope(points: np.ndarray, edges: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
     """The top of a set of segments: for each x, the largest y of the segments spanning it.
 
@@ -135,7 +128,7 @@ def upper_envelope(points: np.ndarray, edges: np.ndarray, x: np.ndarray | None =
 def ground_surface(nodes: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """The ground surface (upper envelope of the boundary) of a triangle or T6 mesh, x increasing."""
     corners = np.asarray(triangles)[:, :3]
-    return upper_envelope(np.asarray(nodes, dtype=float)[:, :2], boundary_edges(corners))
+    return upper_envelope(np.asarray(nodes, dtype=float)[:, :2], corner_boundary_edges(corners))
 
 
 # --------------------------------------------------------------------------- run output

@@ -484,8 +484,21 @@ def validate_data(data: dict, file: str | None = None, base_dir: str | Path | No
         scene = Scene.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
         _raise(exc, Scene, file)
+    _check_mesh_size(scene, file)
     check_against_domain(scene, file)
     return scene
+
+
+def _check_mesh_size(scene: Scene, file: str | None) -> None:
+    """Refuse, before meshing, a mesh estimated above mesh.max_triangles."""
+    from pfemkit.fem.mesh import estimated_triangles
+
+    m = scene.mesh
+    estimate = estimated_triangles(scene.geometry.vertices(), m.max_area)
+    if estimate > m.max_triangles:
+        raise SceneError(f"mesh.max_area = {m.max_area:g} m² gives at least {estimate:.3g} triangles for this "
+                         f"geometry, more than mesh.max_triangles = {m.max_triangles} (raise max_area, or "
+                         "max_triangles if the machine has the memory)", key="mesh.max_area", file=file)
 
 
 def check_against_domain(scene: Scene, file: str | None = None) -> None:

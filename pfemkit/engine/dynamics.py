@@ -39,10 +39,10 @@ from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.fem.element import EDGES, geometry
 from pfemkit.errors import NumericalFailure, SceneError
 from pfemkit.fem.fields import equivalent_strain, plastic_strain
-from pfemkit.fem.mesh import Mesh
+from pfemkit.fem.mesh import Mesh, compact, straight_sided
 from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, SiteConfig, TimeConfig
-from pfemkit.engine.model import Model, material_arrays, on_mesh
+from pfemkit.engine.model import Model, checked_answer, gravity_answer, material_arrays, on_mesh
 from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_materials
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
 from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
@@ -139,28 +139,17 @@ def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None):
         raise NumericalFailure(f"step {step}: the moved mesh is tangled: {exc}{hint}") from None
 
 
-def _checked(res: IncrementResult, what: str) -> IncrementResult:
-    if res.sigma is None or res.du is None or not (np.all(np.isfinite(res.sigma)) and np.all(np.isfinite(res.du))):
-        detail = res.info.get("detail", res.status)
-        raise NumericalFailure(f"{what}: the solver returned no usable answer ({detail})")
-    if not res.certified:
-        # the next steps would be built on it: stop, saying what the backend tried
-        raise NumericalFailure(f"{what}: the solver's answer misses its own criterion: "
-                               f"{res.certificate or res.info.get('detail', res.status)}")
-    return res
-
-
 def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
     """Step 0: the static stresses under gravity at the unreduced strength, from zero stress."""
     model = loop.model
     t0 = time.perf_counter()
-    res = model.backend.solve(model.increment(1.0, 1.0))
+    answer = gravity_answer(model)
     solve_s = time.perf_counter() - t0
-    if res.status != "solved" and res.sigma is None:
+    if answer is None:
         raise NumericalFailure("gravity balance: the static problem at the unreduced strength (rfc = rff = 1) "
-                               f"has no solution ({res.info.get('detail', res.status)}): the slope does not stand "
-                               "under its own weight, so there is no initial state to weaken")
-    res = _checked(res, "gravity balance")
+                               "has no solution: the slope does not stand under its own weight, so there is no "
+                               "initial state to weaken")
+    res = answer
     mesh = model.mesh
     n = mesh.n_nodes
     x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
@@ -221,16 +210,6 @@ def _record(state: RunState, res: IncrementResult, times: dict, detached: int, p
     }
 
 
-def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:
-    """The mesh with its corners at `corners` (n_corners, 2) and mid-side nodes halfway between them."""
-    nodes = mesh.nodes.copy()
-    nodes[: mesh.n_corners] = corners
-    t = mesh.triangles
-    for k, (i, j) in enumerate(EDGES):
-        nodes[t[:, 3 + k]] = 0.5 * (corners[t[:, i]] + corners[t[:, j]])
-    return Mesh(nodes=nodes, triangles=t, n_corners=mesh.n_corners)
-
-
 def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Particles kept inside the walls and above the base of the initial mesh, (xmin, xmax, ymin):
     the sides carry no horizontal displacement at any height, so a slide that reaches one piles
@@ -241,19 +220,6 @@ def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.nd
     hi = np.array([bounds[1], np.inf])
     kept = np.clip(points, lo, hi)
     return kept, kept != points
-
-
-def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
-    """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
-    used = np.zeros(mesh.n_nodes, dtype=bool)
-    used[mesh.triangles.ravel()] = True
-    if used.all():
-        return mesh, np.arange(mesh.n_nodes)
-    keep = np.flatnonzero(used)  # ascending: corners stay first
-    new_index = np.full(mesh.n_nodes, -1, dtype=np.int64)
-    new_index[keep] = np.arange(keep.size)
-    n_corners = int(np.count_nonzero(used[: mesh.n_corners]))
-    return Mesh(nodes=mesh.nodes[keep], triangles=new_index[mesh.triangles], n_corners=n_corners), keep
 
 
 def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, tolerance: float):
@@ -350,7 +316,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel(),
                                               backend_state=s.backend_state))
     times["solve_s"] = time.perf_counter() - t0
-    res = _checked(res, f"step {step} (t = {t_new:g} s)")
+    res = checked_answer(res, f"step {step} (t = {t_new:g} s)")
     du = res.du.reshape(-1, 2)
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     k = s.mesh.n_corners

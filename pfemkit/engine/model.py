@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pfemkit.fem.assembly import Operators
-from pfemkit.plugin.contracts import Increment, MaterialLaw, SolverBackend
+from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, SolverBackend
 from pfemkit.fem.elasticity import compliance
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
@@ -121,3 +121,25 @@ def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarr
     law = site_law(model.materials.law(element_material), model.config, mesh)
     return replace(model, mesh=mesh, ops=ops, law=law, compliance=model.materials.compliance(element_material),
                    element_material=element_material)
+
+
+def checked_answer(res: IncrementResult, what: str) -> IncrementResult:
+    """`res` if it is a finite answer that meets the backend's own criterion, else a NumericalFailure
+    naming `what` and what the backend said."""
+    if res.sigma is None or res.du is None or not (np.all(np.isfinite(res.sigma)) and np.all(np.isfinite(res.du))):
+        detail = res.info.get("detail", res.status)
+        raise NumericalFailure(f"{what}: the solver returned no usable answer ({detail})")
+    if not res.certified:
+        # what follows would be built on it: stop, saying what the backend tried
+        raise NumericalFailure(f"{what}: the solver's answer misses its own criterion: "
+                               f"{res.certificate or res.info.get('detail', res.status)}")
+    return res
+
+
+def gravity_answer(model: Model) -> IncrementResult | None:
+    """The static stresses under the model's loads at the unreduced strength (rfc = rff = 1), from
+    zero stress: the checked answer, or None when the slope does not stand under them."""
+    res = model.backend.solve(model.increment(1.0, 1.0))
+    if res.status != "solved" and res.sigma is None:
+        return None
+    return checked_answer(res, "gravity balance")

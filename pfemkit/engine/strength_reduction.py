@@ -24,7 +24,7 @@ import numpy as np
 
 from pfemkit.plugin.contracts import Stability
 from pfemkit.errors import NumericalFailure
-from pfemkit.engine.model import Model
+from pfemkit.engine.model import Model, gravity_answer
 
 
 @dataclass
@@ -141,10 +141,12 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     backend_state: dict = {}  # what the backend hands from one trial to the next (`Increment.backend_state`)
     if not model.law.associated:
         # non-associated: reduce from the gravity-balanced state with the unreduced strength
-        grav = model.backend.solve(model.increment(1.0, 1.0))
-        solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
-        sigma0 = grav.sigma if grav.status == "solved" else None
-        backend_state = dict(grav.backend_state)
+        # (a slope that does not stand even so is reduced from zero stress: its FOS is below 1)
+        grav = gravity_answer(model)
+        if grav is not None:
+            solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
+            sigma0 = grav.sigma
+            backend_state = dict(grav.backend_state)
 
     def check(rf: float) -> Stability:
         nonlocal solves, backend_state

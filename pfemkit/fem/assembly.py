@@ -157,15 +157,3 @@ def assemble(mesh: Mesh, compliance: np.ndarray, rho, g: float) -> Operators:
     C = compliance_operator(area, compliance)
     M, f = mass_and_gravity(mesh, rho, g)
     return Operators(B=B, C=C, M=M, f=f, mass_root=mass_root(mesh, rho), areas=area, n_components=ns)
-
-
-def stress_at_nodes(mesh: Mesh, sigma: np.ndarray) -> np.ndarray:
-    """Average the discontinuous stress (m, 3, ns) to the corner nodes (n_corners, ns) for output."""
-    ns = sigma.shape[-1]
-    acc = np.zeros((mesh.n_nodes, ns))
-    cnt = np.zeros(mesh.n_nodes)
-    idx = mesh.corner_triangles.ravel()
-    np.add.at(acc, idx, sigma.reshape(-1, ns))
-    np.add.at(cnt, idx, 1.0)
-    out = acc[: mesh.n_corners] / np.maximum(cnt[: mesh.n_corners], 1.0)[:, None]
-    return out

@@ -23,8 +23,3 @@ def compliance(E: float, nu: float, n_components: int) -> np.ndarray:
         o = -nu / E
         return np.array([[d, o, 0, o], [o, d, 0, o], [0, 0, 1 / G, 0], [o, o, 0, d]], dtype=float)
     raise ValueError(f"n_components must be 3 or 4, got {n_components}")
-
-
-def stiffness(E: float, nu: float, n_components: int) -> np.ndarray:
-    """Plane-strain stiffness D (σ = Dε) in the same components; for 4 it maps (εx, εy, γ, εz)."""
-    return np.linalg.inv(compliance(E, nu, n_components))

@@ -142,3 +142,36 @@ def triangulate_polygon(polygon: np.ndarray, max_area: float, min_angle: float =
                         f"(Triangle switches {switches!r})")
     return Mesh(nodes=mesh_local.nodes * length + origin, triangles=mesh_local.triangles,
                 n_corners=mesh_local.n_corners)
+
+
+def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:
+    """The mesh with its corners at `corners` (n_corners, 2) and mid-side nodes halfway between them."""
+    nodes = mesh.nodes.copy()
+    nodes[: mesh.n_corners] = corners
+    t = mesh.triangles
+    for k, (i, j) in enumerate(EDGES):
+        nodes[t[:, 3 + k]] = 0.5 * (corners[t[:, i]] + corners[t[:, j]])
+    return Mesh(nodes=nodes, triangles=t, n_corners=mesh.n_corners)
+
+
+def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
+    """Drop nodes that no triangle uses (detached particles); returns the mesh and the kept old indices."""
+    used = np.zeros(mesh.n_nodes, dtype=bool)
+    used[mesh.triangles.ravel()] = True
+    if used.all():
+        return mesh, np.arange(mesh.n_nodes)
+    keep = np.flatnonzero(used)  # ascending: corners stay first
+    new_index = np.full(mesh.n_nodes, -1, dtype=np.int64)
+    new_index[keep] = np.arange(keep.size)
+    n_corners = int(np.count_nonzero(used[: mesh.n_corners]))
+    return Mesh(nodes=mesh.nodes[keep], triangles=new_index[mesh.triangles], n_corners=n_corners), keep
+
+
+def corner_boundary_edges(corner_triangles: np.ndarray) -> np.ndarray:
+    """(k, 2) sorted corner pairs of the edges used by exactly one triangle (any orientation)."""
+    t = np.asarray(corner_triangles)[:, :3]
+    if len(t) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    e = np.sort(np.vstack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    uniq, counts = np.unique(e, axis=0, return_counts=True)
+    return uniq[counts == 1]

@@ -55,7 +55,7 @@ from pfemkit.plugin.contracts import PluginSettings, Remesher, RemeshResult
 from pfemkit.fem.element import EDGES
 from pfemkit.errors import NumericalFailure
 from pfemkit.plugin.hookspecs import hookimpl
-from pfemkit.fem.mesh import Mesh, quadratic_mesh
+from pfemkit.fem.mesh import Mesh, corner_boundary_edges, quadratic_mesh
 from pfemkit.fem.point_location import locate_in
 
 # Particles closer than this fraction of h are one point: all but one are dropped (detached).
@@ -90,14 +90,6 @@ def unique_edges(triangles: np.ndarray):
     return np.column_stack([keys // base, keys % base]), counts
 
 
-def boundary_edges(triangles: np.ndarray) -> np.ndarray:
-    """Edges (b, 2) that belong to exactly one triangle."""
-    if len(triangles) == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    edges, counts = unique_edges(triangles)
-    return edges[counts == 1]
-
-
 def nodal_spacing(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Mean length of the edges at each point (n,); NaN at points in no triangle."""
     edges, _ = unique_edges(triangles)
@@ -127,35 +119,6 @@ def mean_spacing(points: np.ndarray, triangles: np.ndarray) -> float:
     area = _area(c)
     total = area.sum()
     return float((area * mean_edge).sum() / total) if total > 0 else float(mean_edge.mean())
-
-
-def moved_mesh(mesh: Mesh, particles: np.ndarray) -> Mesh:
-    """The mesh in its current configuration: corners at `particles`, mid-side nodes halfway.
-
-    This is the `old` mesh the mapper wants after a step (elements are straight-sided).
-    """
-    x = np.asarray(particles, dtype=float)
-    nodes = mesh.nodes.copy()
-    nodes[: mesh.n_corners] = x
-    tri = mesh.triangles
-    for k, (i, j) in enumerate(EDGES):  # three edge slots, each over all elements at once
-        nodes[tri[:, 3 + k]] = 0.5 * (x[tri[:, i]] + x[tri[:, j]])
-    return Mesh(nodes=nodes, triangles=tri, n_corners=mesh.n_corners)
-
-
-def compact(mesh: Mesh) -> tuple[Mesh, np.ndarray]:
-    """Drop the corner nodes no triangle uses (detached particles), keeping the order.
-
-    Returns the new mesh and `index` (n_kept,): kept node k was node `index[k]`, so
-    per-node data follows as `data[index]`.
-    """
-    used = np.zeros(mesh.n_nodes, dtype=bool)
-    used[mesh.triangles.ravel()] = True
-    index = np.flatnonzero(used)
-    renumber = np.full(mesh.n_nodes, -1, dtype=np.int64)
-    renumber[index] = np.arange(index.size)
-    n_corners = int(used[: mesh.n_corners].sum())
-    return Mesh(nodes=mesh.nodes[index], triangles=renumber[mesh.triangles], n_corners=n_corners), index
 
 
 def coarsened(x: np.ndarray, candidates: np.ndarray, movable: np.ndarray, distance: float) -> np.ndarray:
@@ -390,7 +353,7 @@ class AlphaShapeRemesher(Remesher):
             # old boundary: corners of old boundary edges, plus particles in no old element
             on_boundary = np.ones(n, dtype=bool)
             on_boundary[old_tri.ravel()] = False
-            on_boundary[boundary_edges(old_tri).ravel()] = True
+            on_boundary[corner_boundary_edges(old_tri).ravel()] = True
             suspect = np.flatnonzero(keep & on_boundary[simplices].all(axis=1))
             if suspect.size:
                 _, _, inside = locate_in(x, old_tri, corners[suspect].mean(axis=1))
@@ -415,7 +378,7 @@ class AlphaShapeRemesher(Remesher):
             n_restored = int(first.sum())
 
         kept = simplices[keep]
-        segments = boundary_edges(kept)
+        segments = corner_boundary_edges(kept)
         dropped = np.zeros(0, dtype=np.int64)
         if s.refine and len(kept):
             if s.coarsen:

@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 
 from pfemkit.app.build import build_loop
 from pfemkit.engine import dynamics
+from pfemkit.fem.mesh import compact
 from pfemkit.errors import SceneError
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.state import mean_displacement, mean_velocity
@@ -146,7 +147,7 @@ def test_compact_drops_unused_nodes_keeping_corners_first():
 
     pts = np.array([[0, 0], [1, 0], [0, 1], [5, 5], [1, 1]], float)  # point 3 is in no triangle
     mesh = quadratic_mesh(pts, np.array([[0, 1, 2], [1, 4, 2]]))
-    new, keep = dynamics.compact(mesh)
+    new, keep = compact(mesh)
     assert new.n_corners == 4 and new.n_nodes == mesh.n_nodes - 1
     np.testing.assert_array_equal(new.nodes, mesh.nodes[keep])
     np.testing.assert_array_equal(new.nodes[new.triangles], mesh.nodes[mesh.triangles])

@@ -173,10 +173,10 @@ def test_inf_nan_and_booleans_are_refused_naming_the_key(tmp_path, capsys, overr
 
 @pytest.mark.parametrize("make", ["file", "under a file"])
 def test_unusable_out_is_refused_before_the_search(tmp_path, capsys, monkeypatch, make):
-    from pfemkit.app.commands import fos
+    from pfemkit.app import api
 
     called = []
-    monkeypatch.setattr(fos, "build_model", lambda *a, **k: called.append(1))
+    monkeypatch.setattr(api, "build_model", lambda *a, **k: called.append(1))
     blocker = tmp_path / "taken"
     blocker.write_text("a file")
     out = blocker if make == "file" else blocker / "sub"
@@ -363,7 +363,7 @@ def test_profile_errors_do_not_echo_the_file(tmp_path, capsys):
 
 
 def test_json_line_when_a_run_is_interrupted(tmp_path, capsys, monkeypatch):
-    from pfemkit.app.commands import run as run_cmd
+    from pfemkit.app import runner as run_cmd
 
     real = run_cmd.run
 
@@ -383,10 +383,10 @@ def test_sweep_exits_3_when_every_point_failed(tmp_path, capsys, monkeypatch):
     from pfemkit.app import sweep as sweep_mod
     from pfemkit.errors import NumericalFailure
 
-    def fail(argv, log):
+    def fail(spec, point_dir, log):
         raise NumericalFailure("solver broke down (test)")
 
-    monkeypatch.setattr(sweep_mod, "_call_command", fail)
+    monkeypatch.setattr(sweep_mod, "_run_command", fail)
     argv = ["sweep", str(CASE2), "--grid", "reduction.rfc=1.5,2", "--out", str(tmp_path / "sw"), "--workers", "1",
             "--no-plots"]
     assert cli.main(argv) == 3

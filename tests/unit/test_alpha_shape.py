@@ -7,17 +7,10 @@ from pydantic import ValidationError
 
 from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.fem.geometry import seed_slope
-from pfemkit.fem.mesh import quadratic_mesh, triangulate_polygon
+from pfemkit.fem.mesh import compact, corner_boundary_edges, quadratic_mesh, straight_sided, triangulate_polygon
 from pfemkit.fem.point_location import locate
 from pfemkit_plugins.mapper.element_mapper import ElementMapper
-from pfemkit_plugins.remesher.alpha_shape import (
-    AlphaShapeRemesher,
-    boundary_edges,
-    circumradius,
-    compact,
-    element_spacing,
-    moved_mesh,
-)
+from pfemkit_plugins.remesher.alpha_shape import AlphaShapeRemesher, circumradius, element_spacing
 
 SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 L_SHAPE = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]])
@@ -63,7 +56,7 @@ def test_unchanged_mesh_keeps_domain_and_every_particle(polygon, size, refine, c
     dropped = result.info["dropped"]
     assert np.array_equal(np.flatnonzero(~used[: len(x)]), dropped)
     np.testing.assert_array_equal(result.info["kept"], np.flatnonzero(used[: len(x)]))
-    assert not np.isin(dropped, boundary_edges(old.corner_triangles)).any()
+    assert not np.isin(dropped, corner_boundary_edges(old.corner_triangles)).any()
     assert not fixed.reshape(-1, 2)[dropped].any()
     if not coarsen:
         assert used.all()
@@ -138,7 +131,7 @@ def test_local_spacing_opens_a_gap_in_the_fine_part():
     old = graded_mesh()
     x = particles(old)
     x[x[:, 0] > 2.01, 0] += 0.3  # 6 fine spacings, a fifth of a coarse one
-    stretched = moved_mesh(old, x).area()
+    stretched = straight_sided(old, x).area()
     probe = np.array([[2.17, 0.01]])  # in the gap, among the fine base triangles
     bridged = remesher(spacing="mean", refine=False).remesh(x, old, 1.0, None).mesh
     assert abs(bridged.area() - stretched) <= 1e-9 * stretched
@@ -168,7 +161,7 @@ def test_case2_area_is_conserved_over_ten_cycles_and_uniform_fields_survive():
         assert result.detached.size == 0
         check_valid(result.mesh, x)
         # the remesh itself neither adds nor loses area: the alpha shape is the moved old domain
-        old = moved_mesh(mesh, x)
+        old = straight_sided(mesh, x)
         moved_area = old.area()
         assert abs(result.mesh.area() - moved_area) <= 1e-9 * moved_area
         # a uniform state is carried over unchanged
@@ -246,13 +239,13 @@ def test_interior_void_stays_open(refine):
     assert result.detached.size == 0
     check_valid(result.mesh, particles(old))
     # no Steiner point on any boundary, the void's included
-    assert boundary_edges(result.mesh.corner_triangles).max() < old.n_corners
+    assert corner_boundary_edges(result.mesh.corner_triangles).max() < old.n_corners
 
 
-def test_moved_mesh_puts_mid_nodes_halfway():
+def test_straight_sided_puts_mid_nodes_halfway():
     old = triangulate_polygon(SQUARE, 0.05)
     x = particles(old) * [2.0, 1.0] + [0.0, 0.1] * particles(old)[:, :1]
-    current = moved_mesh(old, x)
+    current = straight_sided(old, x)
     np.testing.assert_array_equal(current.nodes[: old.n_corners], x)
     check_valid(current, x)
     np.testing.assert_allclose(current.area(), 2.0, rtol=1e-12)  # a shear does not change the area
@@ -264,7 +257,7 @@ def test_sheared_boundary_elements_are_kept():
     old = triangulate_polygon(SQUARE, 0.01)
     x = particles(old)
     x[:, 0] += 0.6 * x[:, 1] ** 4
-    current = moved_mesh(old, x)
+    current = straight_sided(old, x)
     assert np.all(current.areas() > 0)
     result = remesher().remesh(x, current, 0.01, default_fixed_dofs(old))
     assert result.detached.size == 0 and result.info["body_kept"] > 0
@@ -280,12 +273,12 @@ def test_stretched_boundary_segments_are_split():
     # split_length spacings; new points on them keep the domain (area exact) and the quality
     old = triangulate_polygon(SQUARE, 0.01)
     x = particles(old) * [2.0, 1.0]
-    current = moved_mesh(old, x)
+    current = straight_sided(old, x)
     result = remesher().remesh(x, current, 0.01, default_fixed_dofs(old))
     assert result.detached.size == 0
     assert abs(result.mesh.area() - 2.0) <= 1e-9 * 2.0
     check_valid(result.mesh, x)
-    b = boundary_edges(result.mesh.corner_triangles)
+    b = corner_boundary_edges(result.mesh.corner_triangles)
     length = np.linalg.norm(result.mesh.nodes[b[:, 0]] - result.mesh.nodes[b[:, 1]], axis=1)
     spacing = element_spacing(0.01)
     assert length.max() <= 1.6 * spacing
@@ -293,7 +286,7 @@ def test_stretched_boundary_segments_are_split():
     assert result.mesh.min_angle_deg() >= 20.0
     # Triangle may not split them itself (YY): without the split the long segments stay
     unsplit = remesher(split_length=100.0).remesh(x, current, 0.01, default_fixed_dofs(old)).mesh
-    b = boundary_edges(unsplit.corner_triangles)
+    b = corner_boundary_edges(unsplit.corner_triangles)
     assert np.linalg.norm(unsplit.nodes[b[:, 0]] - unsplit.nodes[b[:, 1]], axis=1).max() > 1.6 * spacing
 
 
@@ -303,7 +296,7 @@ def test_interior_particle_at_a_boundary_segment_is_dropped():
     old = triangulate_polygon(SQUARE, 0.01)
     x = particles(old)
     fixed = default_fixed_dofs(old)
-    b = boundary_edges(old.corner_triangles)
+    b = corner_boundary_edges(old.corner_triangles)
     base = b[np.all(np.abs(x[b, 1]) < 1e-12, axis=1)][3]
     mid = x[base].mean(axis=0)
     interior = np.setdiff1d(np.arange(len(x)), b.ravel())
@@ -335,7 +328,7 @@ def slide_motion(x, rng, kind):
 def fresh_triangles(mesh, size, min_angle):
     """Triangles of a fresh mesh of the same domain: Triangle on its boundary alone, with the
     remesher's flags."""
-    seg = boundary_edges(mesh.corner_triangles)
+    seg = corner_boundary_edges(mesh.corner_triangles)
     points = np.unique(seg)
     local = np.full(mesh.n_nodes, -1)
     local[points] = np.arange(points.size)
@@ -353,7 +346,7 @@ def test_coarsening_keeps_count_and_quality_over_30_cycles(kind):
         fixed = default_fixed_dofs(mesh, x_bounds=(0.0, 20.0), y_min=0.0)
         pinned = fixed.reshape(-1, 2)[: mesh.n_corners]
         x = particles(mesh) + np.where(pinned, 0.0, slide_motion(particles(mesh), rng, kind))
-        old = moved_mesh(mesh, x)
+        old = straight_sided(mesh, x)
         result = rem.remesh(x, old, size, fixed)
         assert result.detached.size == 0
         check_valid(result.mesh, x)
@@ -362,7 +355,7 @@ def test_coarsening_keeps_count_and_quality_over_30_cycles(kind):
         # dropped: interior and free particles only; old and new boundaries are intact
         dropped = result.info["dropped"]
         assert not pinned[dropped].any()
-        assert not np.isin(dropped, boundary_edges(old.corner_triangles)).any()
+        assert not np.isin(dropped, corner_boundary_edges(old.corner_triangles)).any()
         assert not np.isin(dropped, result.mesh.corner_triangles).any()
         mesh, _ = compact(result.mesh)
         n_fresh = fresh_triangles(mesh, size, rem.settings.min_angle)

@@ -6,6 +6,7 @@ import pytest
 from pfemkit.fem.assembly import assemble
 from pfemkit.fem.elasticity import compliance
 from pfemkit.fem.fields import strain_at_stress_nodes
+from pfemkit.fem.loads import boundary_edges
 from pfemkit.fem.mesh import triangulate_polygon
 
 POLYGON = np.array([[0, 0], [6, 0], [6, 2], [4, 2], [1.5, 4], [0, 4]], dtype=float)
@@ -19,15 +20,6 @@ def mesh():
 
 def ops_for(mesh, ns=3):
     return assemble(mesh, compliance(2e7, 0.25, ns), RHO, G)
-
-
-def boundary_edges(mesh):
-    """(corner i, corner j, mid node) of each edge used by one element, in its CCW direction."""
-    t = mesh.triangles
-    edges = np.concatenate([np.column_stack([t[:, i], t[:, j], t[:, 3 + m]]) for m, (i, j) in enumerate([(0, 1), (1, 2), (2, 0)])])
-    count = np.unique(edges[:, 2], return_counts=True)
-    once = set(count[0][count[1] == 1])
-    return edges[[e in once for e in edges[:, 2]]]
 
 
 def test_mesh_mid_nodes_and_orientation(mesh):
