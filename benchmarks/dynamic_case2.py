@@ -2,21 +2,19 @@
 
     python benchmarks/dynamic_case2.py [--case 2|1|both] [--out DIR] [--set KEY=VALUE]...
 
-Runs `pfemkit run` on `examples/case{1,2}.toml` (Δt = 0.5 s, remeshing every step with the
+Runs `pfemkit.run` on `examples/case{1,2}.toml` (Δt = 0.5 s, remeshing every step with the
 scene's defaults) and prints steps, time to stop, max displacement, D, area change and the
-wall time per step split into assembly / solve / remesh / map, from the run's `run.json`
-and `history.csv`. Minutes per case on 2 cores; not part of the test suite.
+wall time per step split into assembly / solve / remesh / map, from the run's summary and
+history. Minutes per case on 2 cores; not part of the test suite.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from pathlib import Path
 
-from pfemkit.app.cli import main as pfemkit
-from pfemkit.app.history import read as read_history
+import pfemkit
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CASES = {"2": ("case2.toml", 1.953), "1": ("case1.toml", 1.40)}
@@ -25,20 +23,15 @@ CASES = {"2": ("case2.toml", 1.953), "1": ("case1.toml", 1.40)}
 def run_case(case: str, out: Path, extra: list[str]) -> dict:
     scene, rf = CASES[case]
     target = out / f"case{case}"
-    args = ["run", str(EXAMPLES / scene), "--set", f"reduction.rfc={rf}", "--set", f"reduction.rff={rf}",
-            "--set", "time.dt=0.5", "--out", str(target), "--json"]
-    for item in extra:
-        args += ["--set", item]
-    code = pfemkit(args)
-    if code != 0:
-        raise SystemExit(f"case {case}: pfemkit run exited {code}")
-    summary = json.loads((target / "run.json").read_text())
-    h = read_history(target / "history.csv")
-    steps = slice(1, None)  # row 0 is the gravity balance
-    per_step = {k: statistics.fmean(h[k][steps]) if len(h[k]) > 1 else 0.0
+    overrides = [f"reduction.rfc={rf}", f"reduction.rff={rf}", "time.dt=0.5", *extra]
+    result = pfemkit.run(EXAMPLES / scene, overrides, out=target)
+    summary, h = result.summary, result.history
+    steps = h[1:]  # record 0 is the gravity balance
+    per_step = {k: statistics.fmean(r[k] for r in steps) if steps else 0.0
                 for k in ("wall_s", "assembly_s", "solve_s", "remesh_s", "map_s")}
-    return {"case": case, "rf": rf, "command": "pfemkit " + " ".join(args), **summary,
-            "gravity_s": h["wall_s"][0], "per_step_s": per_step,
+    command = f"pfemkit run {EXAMPLES / scene} " + " ".join(f"--set {o}" for o in overrides) + f" --out {target}"
+    return {"case": case, "rf": rf, "command": command, **summary,
+            "gravity_s": h[0]["wall_s"], "per_step_s": per_step,
             "area_change": summary["area_final"] - summary["area_initial"]}
 
 

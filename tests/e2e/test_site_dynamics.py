@@ -37,7 +37,7 @@ def test_run_with_a_water_table_stops_and_conserves_area_like_the_dry_one():
     loss_dry = abs(dry[-1][0].mesh.area() - s_dry.area_initial) / s_dry.area_initial
     assert loss_wet < 1e-3 and loss_dry < 1e-3
     # the phreatic line stays in space: p is that of the particles' current positions
-    p = stress_node_pore_pressure(loop.scene, final.mesh)
+    p = stress_node_pore_pressure(loop.config, final.mesh)
     y = final.mesh.stress_node_coordinates()
     yw = np.interp(y[:, 0], [0, 5, 15, 20], [5, 5, 2, 2])
     np.testing.assert_allclose(p, 1000.0 * 9.81 * np.maximum(yw - y[:, 1], 0.0))
