@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pfemkit.engine import checkpoint
 from pfemkit.app.cli import main as pfemkit
-from pfemkit.fem.fields import nodal_average
 from pfemkit.app.history import read as read_history
+from pfemkit.engine import checkpoint
+from pfemkit.fem.fields import nodal_average
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "case2.toml"

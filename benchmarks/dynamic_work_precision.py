@@ -58,15 +58,15 @@ class Recorder:
 
 def record(area: float, psi: float, t_end: float):
     from pfemkit.app.build import build_loop
-    from pfemkit.engine import dynamics
     from pfemkit.app.scene import load_scene
+    from pfemkit.engine import dynamics
 
     overrides = [f"mesh.max_area={area:g}", f"material.psi={psi:g}", f"time.t_end={t_end:g}"]
     loop = build_loop(load_scene(str(REPO / "examples" / "case2.toml"), overrides))
     rec = Recorder(loop.model.backend)
     loop.model.backend = rec
     state, _ = dynamics.gravity_balance(loop)
-    for state, _ in dynamics.run(loop, state):
+    for state, _ in dynamics.run(loop, state):  # noqa: B007, B020 - runs to the end; the first state seeds it
         pass
     return [p for p in rec.increments if p.dt is not None], loop.model.law.associated
 

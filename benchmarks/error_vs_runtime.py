@@ -43,10 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pfemkit.app.commands.compare import loaded_for_backend
-from pfemkit.errors import NumericalFailure, SceneError
 from pfemkit.app.build import build_model
+from pfemkit.app.commands.compare import loaded_for_backend
 from pfemkit.engine.strength_reduction import factor_of_safety
+from pfemkit.errors import NumericalFailure, SceneError
 
 REPO = Path(__file__).resolve().parents[1]
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]

@@ -38,10 +38,10 @@ RF = 1.5
 def worker(backend: str, max_area: float) -> dict:
     import tomllib
 
-    from pfemkit.app.commands.compare import loaded_for_backend
-    from pfemkit.errors import NumericalFailure
     from pfemkit.app.build import build_model
+    from pfemkit.app.commands.compare import loaded_for_backend
     from pfemkit.app.scene import apply_overrides
+    from pfemkit.errors import NumericalFailure
 
     data = tomllib.loads((REPO / "examples" / "case2.toml").read_text())
     data = apply_overrides(data, ["material.psi=30.0", f"mesh.max_area={max_area:g}"])

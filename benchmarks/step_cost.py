@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from case2_sensitivity import FULL_AREA, RF_CRIT, run_point, copy_figures  # noqa: E402
+from case2_sensitivity import FULL_AREA, RF_CRIT, copy_figures, run_point  # noqa: E402
 
 VARIANTS = {"iterated": (), "one-pass": ("solver.dynamic_passes=1",), "associated": ("material.psi=30",)}
 PARTS = ("assembly_s", "solve_s", "remesh_s", "map_s")

@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from case2_sensitivity import RF_CRIT, run_point, copy_figures  # noqa: E402
+from case2_sensitivity import RF_CRIT, copy_figures, run_point  # noqa: E402
 
 QUANTITIES = (("mean_displacement", "D (m)"), ("max_displacement", "max displacement (m)"), ("t", "time to stop (s)"))
 

@@ -76,8 +76,8 @@ def require_backend(backend: str) -> None:
     if backend in BACKEND_LIBRARIES:
         lib = BACKEND_LIBRARIES[backend]
         pytest.importorskip(lib, reason=f"backend {backend!r} needs the {lib} package")
-    from pfemkit.plugin import registry
     from pfemkit.errors import SceneError
+    from pfemkit.plugin import registry
 
     try:
         registry.load("solver", backend)

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfemkit.plugin.contracts import MaterialLaw
-from pfemkit.plugin.derived_cones import contract_reason, law_nodes
-from pfemkit.errors import SceneError
+from pfemkit.app.materials import build_materials
 from pfemkit.engine.dynamics import weakening
 from pfemkit.engine.material_field import MaterialField
-from pfemkit.app.materials import build_materials
+from pfemkit.errors import SceneError
 from pfemkit.fem.regions import clipped_regions
+from pfemkit.plugin.contracts import MaterialLaw
+from pfemkit.plugin.derived_cones import contract_reason, law_nodes
 
 
 def material_instance(loaded) -> MaterialLaw:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.engine.strength_reduction import FosResult
 from pfemkit.fem.fields import nodal_average
 from pfemkit.fem.mesh import Mesh
@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     import meshio
 
 
-def _meshio(mesh: Mesh, point_data: dict[str, np.ndarray]) -> "meshio.Mesh":
+def _meshio(mesh: Mesh, point_data: dict[str, np.ndarray]) -> meshio.Mesh:
     import meshio
 
     points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
@@ -69,7 +69,7 @@ class FactorOfSafety:
             out["detail"] = self.search.detail
         return out
 
-    def to_meshio(self) -> "meshio.Mesh":
+    def to_meshio(self) -> meshio.Mesh:
         """The mesh with the mechanism fields as point data (empty when there is no mechanism)."""
         return _meshio(self.mesh, self.fields())
 
@@ -137,7 +137,7 @@ class RunResult:
         return {"displacement": s.displacement, "velocity": s.velocity, "PEEQ": nodal_average(s.mesh, s.peeq),
                 "stress": nodal_average(s.mesh, s.sigma)}
 
-    def to_meshio(self) -> "meshio.Mesh":
+    def to_meshio(self) -> meshio.Mesh:
         return _meshio(self.state.mesh, self.fields())
 
     def plot_profile(self, path: str | Path) -> Path:

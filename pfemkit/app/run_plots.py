@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pfemkit.fem.fields import nodal_average
 from pfemkit.app.plots import _pyplot, plot_field
 from pfemkit.engine.state import RunState
+from pfemkit.fem.fields import nodal_average
 
 
 def _outline(ax, polygon: np.ndarray) -> None:

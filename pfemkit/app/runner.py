@@ -24,7 +24,7 @@ from pfemkit.app.vtk_output import write_pvd, write_vtu
 from pfemkit.engine import checkpoint
 from pfemkit.engine.dynamics import Loop, gravity_balance, run
 from pfemkit.engine.site_conditions import node_pore_pressure
-from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.fem.fields import nodal_average
 
 Progress = Callable[[str], None]

@@ -22,8 +22,8 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pfemkit.errors import NumericalFailure, SceneError
 from pfemkit.app.scene import apply_overrides, parse_value, read_scene_data
+from pfemkit.errors import NumericalFailure, SceneError
 
 COMMAND_FIGURES = {  # columns taken from each command's JSON summary
     "run": ("max_displacement", "mean_displacement", "stopped", "steps", "t", "n_triangles", "area_initial",

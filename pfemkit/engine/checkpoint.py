@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pfemkit.errors import SceneError
 from pfemkit.engine.state import RunState
+from pfemkit.errors import SceneError
 
 FILE = "checkpoint.npz"
 FORMAT = 1

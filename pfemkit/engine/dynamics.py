@@ -29,23 +29,23 @@ observe the loop through the (state, record) pairs that `run` yields.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
-from typing import Callable, Iterator
 
 import numpy as np
 
-from pfemkit.plugin.contracts import IncrementResult, Mapper, MaterialLaw, Remesher, WeakeningLaw
-from pfemkit.fem.boundary import default_fixed_dofs
-from pfemkit.fem.element import EDGES, geometry
-from pfemkit.errors import NumericalFailure, SceneError
-from pfemkit.fem.fields import equivalent_strain, plastic_strain
-from pfemkit.fem.mesh import Mesh, compact, straight_sided
 from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, SiteConfig, TimeConfig
 from pfemkit.engine.model import Model, checked_answer, gravity_answer, material_arrays, on_mesh
 from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_materials
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
-from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
+from pfemkit.errors import NumericalFailure, SceneError
+from pfemkit.fem.boundary import default_fixed_dofs
+from pfemkit.fem.element import geometry
+from pfemkit.fem.fields import equivalent_strain, plastic_strain
+from pfemkit.fem.mesh import Mesh, compact, straight_sided
+from pfemkit.plugin.contracts import IncrementResult, Mapper, MaterialLaw, Remesher, WeakeningLaw
 
 # A mapped stress counts as outside the yield set when its violation exceeds both this
 # (relative to the stress scale) and the largest violation of the solver's own answer in

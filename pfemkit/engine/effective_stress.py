@@ -49,7 +49,7 @@ class EffectiveStress(MaterialLaw):
     def bound_nodes(self) -> int:
         return self.p.shape[0]
 
-    def subset(self, index) -> "EffectiveStress":
+    def subset(self, index) -> EffectiveStress:
         """The law at a subset of the stress nodes (an index or a boolean mask)."""
         return EffectiveStress(self.inner, self.p[index])
 

@@ -6,15 +6,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pfemkit.fem.assembly import Operators
-from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, SolverBackend
-from pfemkit.fem.elasticity import compliance
-from pfemkit.errors import NumericalFailure
-from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
-from pfemkit.fem.regions import element_materials, triangulate_regions
 from pfemkit.engine.config import ModelConfig
 from pfemkit.engine.materials import Materials
 from pfemkit.engine.site_conditions import domain_polygon, site_fixed_dofs, site_law, site_operators
+from pfemkit.errors import NumericalFailure
+from pfemkit.fem.assembly import Operators
+from pfemkit.fem.elasticity import compliance
+from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
+from pfemkit.fem.regions import element_materials, triangulate_regions
+from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, SolverBackend
 
 
 @dataclass

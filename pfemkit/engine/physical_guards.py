@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfemkit.errors import NumericalFailure
 from pfemkit.engine.state import RunState
+from pfemkit.errors import NumericalFailure
 
 
 def _where(step: int, t: float) -> str:

@@ -14,14 +14,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from pfemkit.fem.assembly import Operators, assemble
-from pfemkit.fem.boundary import fixed_dofs
-from pfemkit.plugin.contracts import MaterialLaw
 from pfemkit.engine.config import LoadConfig, SiteConfig
 from pfemkit.engine.effective_stress import with_pore_pressure
+from pfemkit.fem.assembly import Operators, assemble
+from pfemkit.fem.boundary import fixed_dofs
 from pfemkit.fem.loads import polygon_with_points, seismic_load, surface_load
 from pfemkit.fem.mesh import Mesh
 from pfemkit.fem.pore_pressure import element_density, free_water_load, pore_pressure
+from pfemkit.plugin.contracts import MaterialLaw
 
 
 def domain_polygon(vertices: np.ndarray, loads: Sequence[LoadConfig]) -> np.ndarray:

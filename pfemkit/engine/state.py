@@ -69,7 +69,7 @@ class RunState:
         return out
 
     @classmethod
-    def from_arrays(cls, data) -> "RunState":
+    def from_arrays(cls, data) -> RunState:
         mesh = Mesh(nodes=np.array(data["nodes"], dtype=float), triangles=np.array(data["triangles"], dtype=np.int64),
                     n_corners=int(data["n_corners"]))
         kw = {}

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pfemkit.plugin.contracts import Stability
-from pfemkit.errors import NumericalFailure
 from pfemkit.engine.model import Model, gravity_answer
+from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import Stability
 
 
 @dataclass
@@ -38,7 +38,7 @@ class FosResult:
     critical_rf: float | None = None
     found: bool = True
     detail: str = ""
-    associated: "FosResult | None" = None  # the associated counterpart's search, when run
+    associated: FosResult | None = None  # the associated counterpart's search, when run
     sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
 
 

@@ -21,7 +21,7 @@ of gravity and the seismic force leans from the vertical by atan(kh / (1 + kv)).
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -138,7 +138,7 @@ class MaterialLaw(ABC):
 
         return cones(self, rfc, rff, sigma_frozen)
 
-    def associated_counterpart(self) -> "MaterialLaw":
+    def associated_counterpart(self) -> MaterialLaw:
         """The same yield set with associated flow."""
         if self.associated:
             return self
@@ -302,7 +302,7 @@ class WeakeningLaw(ABC):
         should not stop on low velocity before it. Default 0: the factors depend on t only at 0."""
         return 0.0
 
-    def bind(self, law: MaterialLaw) -> None:
+    def bind(self, law: MaterialLaw) -> None:  # noqa: B027 - optional hook, a no-op by default
         """Called by the run loop with the material before the first `factors` (a law whose
         settings are absolute strengths, e.g. a residual cohesion in Pa, needs it). Default: nothing."""
 

@@ -7,8 +7,8 @@ from importlib.metadata import entry_points
 
 import pluggy
 
-from pfemkit.plugin import hookspecs
 from pfemkit.errors import SceneError
+from pfemkit.plugin import hookspecs
 
 KINDS = ("material", "solver", "remesher", "mapper", "weakening")
 

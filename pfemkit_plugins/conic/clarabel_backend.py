@@ -16,13 +16,12 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
 from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
 from pfemkit.plugin.hookspecs import hookimpl
-
 from pfemkit_plugins.conic import conic_program
 from pfemkit_plugins.conic.limit_sensitivity import load_multiplier_slopes
-from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
 
 
 class ClarabelSettings(PluginSettings):
@@ -131,7 +130,7 @@ class ClarabelBackend(SolverBackend):
             st.static_regularization_constant = 1e-7
         return st
 
-    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: "_Reuse | None" = None,
+    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: _Reuse | None = None,
              max_iter: int | None = None, gap: float | None = None):
         import clarabel
 
@@ -156,7 +155,7 @@ class ClarabelBackend(SolverBackend):
         return sol, _status_name(sol.status), wall
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None, reuse: "_Reuse | None" = None,
+    def _solve_associated(self, problem: Increment, sigma_frozen=None, reuse: _Reuse | None = None,
                           gap: float | None = None) -> IncrementResult:
         law = problem.law
         cones = law.cones(problem.rfc, problem.rff, sigma_frozen)

@@ -24,12 +24,11 @@ import numpy as np
 import scipy.sparse as sp
 from pydantic import Field, field_validator
 
-from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
-from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.hookspecs import hookimpl
-
-from pfemkit_plugins.conic import conic_program
 from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
+from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.hookspecs import hookimpl
+from pfemkit_plugins.conic import conic_program
 
 # options the backend sets unless the scene gives its own (`solver_options`)
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {

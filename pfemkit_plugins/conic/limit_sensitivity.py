@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from pfemkit.plugin.contracts import Increment
-
 from pfemkit_plugins.conic import conic_program
 
 # relative step of the finite difference in the cone data: the cones are smooth in RF, and 1e-6

@@ -22,19 +22,17 @@ from __future__ import annotations
 
 import hashlib
 import time
+from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
-from typing import Literal
-
 from pydantic import Field
 
-from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, PluginSettings, SolverBackend, Stability
-from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.hookspecs import hookimpl
-
-from pfemkit_plugins.conic import conic_program
 from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
+from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.hookspecs import hookimpl
+from pfemkit_plugins.conic import conic_program
 from pfemkit_plugins.conic.polygonal_cone import polygon_rows
 
 

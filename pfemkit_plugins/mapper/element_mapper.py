@@ -26,11 +26,11 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from pfemkit.plugin.contracts import Mapper, PluginSettings
 from pfemkit.fem.element import EDGES, p2_shape
-from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit.fem.mesh import Mesh
 from pfemkit.fem.point_location import barycentric, locate
+from pfemkit.plugin.contracts import Mapper, PluginSettings
+from pfemkit.plugin.hookspecs import hookimpl
 
 # Stress nodes sit on element corners shared by several old elements; searching from a
 # point this fraction of the way towards the new element's centroid picks the old element

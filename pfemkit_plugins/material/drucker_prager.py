@@ -26,7 +26,6 @@ from pydantic import Field, model_validator
 
 from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, Strength
 from pfemkit.plugin.hookspecs import hookimpl
-
 from pfemkit_plugins.material.strength import reduced_strength
 
 _I1 = np.array([1.0, 1.0, 0.0, 1.0])

@@ -52,14 +52,13 @@ import numpy as np
 import scipy.sparse as sp
 from pydantic import Field
 
+from pfemkit.engine.nonassociated import solve_nonassociated
+from pfemkit.errors import NumericalFailure
 from pfemkit.fem.assembly import LINEAR_MASS, Operators
+from pfemkit.fem.fields import strain_at_stress_nodes
 from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
 from pfemkit.plugin.derived_cones import return_cones, return_cones_reason, substitute_cones
-from pfemkit.errors import NumericalFailure
-from pfemkit.fem.fields import strain_at_stress_nodes
 from pfemkit.plugin.hookspecs import hookimpl
-
-from pfemkit.engine.nonassociated import solve_nonassociated
 from pfemkit_plugins.newton.return_mapping import prepare, return_map
 from pfemkit_plugins.newton.tangent_assembly import Factorization, TangentAssembler, minimum_degree_lu
 

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfemkit.plugin.derived_cones import return_cones
 from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.derived_cones import return_cones
 
 
 def soc_projection(w: np.ndarray):
@@ -145,7 +145,7 @@ class Prepared:
     def __init__(self, Gy, hh, A, H, k_cone):
         self.Gy, self.hh, self.A, self.H, self.k_cone = Gy, hh, A, H, k_cone
 
-    def subset(self, idx) -> "Prepared":
+    def subset(self, idx) -> Prepared:
         return Prepared(self.Gy[idx], self.hh[idx], self.A[idx], self.H[idx], self.k_cone)
 
 

@@ -16,7 +16,6 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-
 # Threshold partial pivoting (the tangent is non-symmetric for ψ < φ but diagonally strong), and
 # small supernodes: SuperLU's default relaxation cost 4x on these 2-D tangents (Case 2 elastic
 # tangent in the fill-reducing order: 8.6 -> 5.5 ms at 3,596 dofs, 72 -> 40 ms at 14,130 and
@@ -96,7 +95,7 @@ class TangentAssembler:
             data += np.bincount(self._mass_target, weights=mass_factor * self.M_ff.data, minlength=self.nnz)
         return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
 
-    def factor(self, G: np.ndarray, mass_factor: float | None = None) -> "Factorization":
+    def factor(self, G: np.ndarray, mass_factor: float | None = None) -> Factorization:
         K = self.matrix(G, mass_factor)
         if self._ordered:
             return Factorization(spla.splu(K, permc_spec="NATURAL", **SUPERLU_OPTIONS), self.position)

@@ -51,12 +51,12 @@ import numpy as np
 from pydantic import Field
 from scipy.spatial import Delaunay
 
-from pfemkit.plugin.contracts import PluginSettings, Remesher, RemeshResult
-from pfemkit.fem.element import EDGES
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.hookspecs import hookimpl
+from pfemkit.fem.element import EDGES
 from pfemkit.fem.mesh import Mesh, corner_boundary_edges, quadratic_mesh
 from pfemkit.fem.point_location import locate_in
+from pfemkit.plugin.contracts import PluginSettings, Remesher, RemeshResult
+from pfemkit.plugin.hookspecs import hookimpl
 
 # Particles closer than this fraction of h are one point: all but one are dropped (detached).
 MERGE_DISTANCE = 1e-6

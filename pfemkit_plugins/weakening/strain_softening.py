@@ -22,8 +22,8 @@ import math
 import numpy as np
 from pydantic import Field, model_validator
 
-from pfemkit.plugin.contracts import PluginSettings, WeakeningLaw
 from pfemkit.errors import SceneError
+from pfemkit.plugin.contracts import PluginSettings, WeakeningLaw
 from pfemkit.plugin.hookspecs import hookimpl
 
 

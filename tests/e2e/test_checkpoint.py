@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from pfemkit.app.build import build_loop
-from pfemkit.engine import checkpoint, dynamics
 from pfemkit.app.cli import main
-from pfemkit.errors import SceneError
 from pfemkit.app.history import read as read_history
 from pfemkit.app.scene import load_scene
+from pfemkit.engine import checkpoint, dynamics
+from pfemkit.errors import SceneError
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 # weakened so that the body moves, remeshing every step: the checkpoint must carry the mesh

@@ -8,7 +8,6 @@ not only of the table's shape.
 import json
 
 import pytest
-
 from conftest import REPO
 
 from pfemkit.app.cli import main

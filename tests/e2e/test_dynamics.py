@@ -7,11 +7,11 @@ import pytest
 from scipy.spatial import cKDTree
 
 from pfemkit.app.build import build_loop
-from pfemkit.engine import dynamics
-from pfemkit.fem.mesh import compact
-from pfemkit.errors import SceneError
 from pfemkit.app.scene import load_scene
+from pfemkit.engine import dynamics
 from pfemkit.engine.state import mean_displacement, mean_velocity
+from pfemkit.errors import SceneError
+from pfemkit.fem.mesh import compact
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]

@@ -6,12 +6,13 @@ checkout the tests run in.
 
 from __future__ import annotations
 
-import pytest
 import json
 import pkgutil
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfemkit.engine import checkpoint
 from pfemkit.app.cli import main
 from pfemkit.app.history import read as read_history
+from pfemkit.engine import checkpoint
 from pfemkit_plugins.newton.backend import SUBSTITUTE_FIRST
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"

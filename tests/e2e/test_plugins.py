@@ -7,13 +7,13 @@ import types
 
 import numpy as np
 import pytest
-
 from conftest import REPO, last_json, run_pfemkit
+
+from pfemkit.app.scene import LoadedScene, resolve, validate_data
+from pfemkit.errors import SceneError
 from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, SolverBackend, Strength
-from pfemkit.errors import SceneError
 from pfemkit.plugin.hookspecs import hookimpl
-from pfemkit.app.scene import LoadedScene, load_data, resolve, validate_data
 
 BUILT_IN = {
     "material": {"mohr-coulomb", "drucker-prager"},

@@ -6,13 +6,21 @@ import numpy as np
 import pytest
 
 from pfemkit.app.cli import main
+from pfemkit.app.profiles import (
+    ProfileError,
+    ground_surface,
+    plot_profiles,
+    polygon_under,
+    read_profile,
+    run_surface,
+    scene_profiles,
+    write_profile,
+)
+from pfemkit.app.scene import load_scene
+from pfemkit.app.vtk_output import write_pvd, write_vtu
 from pfemkit.errors import SceneError
 from pfemkit.fem.geometry import seed_slope
 from pfemkit.fem.mesh import Mesh, triangulate_polygon
-from pfemkit.app.profiles import (ProfileError, ground_surface, plot_profiles, polygon_under, read_profile, run_surface,
-                              scene_profiles, write_profile)
-from pfemkit.app.scene import load_scene
-from pfemkit.app.vtk_output import write_pvd, write_vtu
 
 
 def test_roundtrip(tmp_path):

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, run_pfemkit, write_scene
+
+from pfemkit.app.scene import load_data
 from pfemkit.errors import SceneError
 from pfemkit.fem.geometry import normalize_polygon, seed_slope
 from pfemkit.plugin.registry import KINDS
-from pfemkit.app.scene import load_data
 
 CASE2_SLOPE = {"La": 7.0, "Lb": 20.0, "Lc": 2.0, "Ld": 5.0, "Le": 5.0}
 
@@ -229,7 +229,7 @@ def _run(data, steps=None):
     loop = build_loop(_loaded(data))
     state, _ = gravity_balance(loop)
     states = [state]
-    for state, _ in run(loop, state):
+    for state, _ in run(loop, state):  # noqa: B020 - the gravity state seeds the run
         states.append(state)
         if steps and len(states) > steps:
             break

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, write_scene
+
 from pfemkit.app import cli
 from pfemkit.fem.geometry import normalize_polygon, seed_slope
-from pfemkit.fem.mesh import polygon_area, triangulate_polygon
+from pfemkit.fem.mesh import triangulate_polygon
 from pfemkit.fem.triangle_switches import fixed_point
 
 CASE2 = REPO / "examples" / "case2.toml"
@@ -122,9 +122,9 @@ def test_very_soft_material_stops_with_exit_3_naming_the_step(tmp_path, capsys):
 
 def test_guards_name_non_finite_fields_and_jumps():
     from pfemkit.engine import physical_guards as guards
+    from pfemkit.engine.state import RunState
     from pfemkit.errors import NumericalFailure
     from pfemkit.fem.mesh import triangulate_polygon
-    from pfemkit.engine.state import RunState
 
     mesh = triangulate_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), 0.5)
     ns = 3 * mesh.n_triangles
@@ -298,8 +298,8 @@ def test_mesh_estimated_above_max_triangles_is_refused_before_meshing(tmp_path, 
                                      "ca_mengoni_synthetic/dynamic.toml", "ca_mengoni_synthetic/ramp.toml",
                                      "ca_mengoni_synthetic/static.toml"])
 def test_every_example_is_within_the_default_max_triangles(example):
-    from pfemkit.fem.mesh import estimated_triangles
     from pfemkit.app.scene import MeshSection, load_scene
+    from pfemkit.fem.mesh import estimated_triangles
 
     sc = load_scene(REPO / "examples" / example, kinds=()).scene
     default = MeshSection.model_fields["max_triangles"].default

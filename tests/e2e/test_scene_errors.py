@@ -3,8 +3,8 @@
 import tomllib
 
 import pytest
-
 from conftest import REPO, run_pfemkit, write_scene
+
 from pfemkit.app import cli
 
 CASE2 = tomllib.loads((REPO / "examples" / "case2.toml").read_text())

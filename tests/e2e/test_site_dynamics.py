@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from pfemkit.app.build import build_loop
-
-from pfemkit.engine import dynamics
 from pfemkit.app.scene import load_scene
+from pfemkit.engine import dynamics
 from pfemkit.engine.site_conditions import stress_node_pore_pressure
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"

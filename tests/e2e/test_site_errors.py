@@ -3,8 +3,8 @@
 import tomllib
 
 import pytest
-
 from conftest import REPO, write_scene
+
 from pfemkit.app import cli
 
 CASE1 = tomllib.loads((REPO / "examples" / "case1.toml").read_text())

@@ -4,12 +4,11 @@ import csv
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pfemkit.app.cli import main
-from pfemkit.errors import SceneError
 from pfemkit.app.sweep import parse_grid, sweep
+from pfemkit.errors import SceneError
 
 CASE2 = str(Path(__file__).resolve().parents[2] / "examples" / "case2.toml")
 # a very coarse Case 2 and a wide FOS bracket: a point is a few coarse solves
@@ -146,9 +145,9 @@ def test_run_sweep_rows_carry_the_misfit_index(tmp_path):
     # at full strength the slope stands: tiny motion, the numerical change misses the observed strip
     assert float(rows["1.0"]["mi"]) > 0.95
     # the row's MI is that of the point's final profile against the scene's profiles
-    from pfemkit.fem.geometry import seed_slope
     from pfemkit.app.misfit import misfit_index
     from pfemkit.app.profiles import polygon_top, read_profile
+    from pfemkit.fem.geometry import seed_slope
 
     r = rows["2.5"]
     final = read_profile(tmp_path / "sw" / "points" / r["point"] / "final_profile.csv")

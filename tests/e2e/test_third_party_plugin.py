@@ -9,7 +9,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import REPO, last_json, run_pfemkit, write_scene
 
 PACKAGE = REPO / "examples" / "plugins" / "pfemkit-tresca"

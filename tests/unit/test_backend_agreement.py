@@ -31,12 +31,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import REPO, ngon_bound
 from conftest import require_backend as require
 
-from pfemkit.app.commands.compare import loaded_for_backend, scene_data
 from pfemkit.app.build import build_model
+from pfemkit.app.commands.compare import loaded_for_backend, scene_data
 from pfemkit.engine.strength_reduction import factor_of_safety
 
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]

@@ -5,9 +5,9 @@ import pytest
 
 pytest.importorskip("cvxpy")
 
-from pfemkit.errors import NumericalFailure, SceneError  # noqa: E402
 from pfemkit.app.build import build_model  # noqa: E402
 from pfemkit.app.scene import load_scene  # noqa: E402
+from pfemkit.errors import NumericalFailure, SceneError  # noqa: E402
 
 COARSE = ["mesh.max_area=1.0"]
 ASSOCIATED = ["material.psi=30"]  # case 2 has phi = 30

@@ -7,7 +7,6 @@ both lie in the element's spaces and the discrete answer equals them to round-of
 
 import numpy as np
 import pytest
-
 from conftest import model_from
 
 RHO, G, H, NU, E = 2000.0, 9.81, 10.0, 0.3, 1.0e7

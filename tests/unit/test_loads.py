@@ -6,8 +6,8 @@ import tomllib
 
 import numpy as np
 import pytest
-
 from conftest import REPO, model_from
+
 from pfemkit.fem.boundary import fixed_dofs
 from pfemkit.fem.loads import boundary_edges, stretch
 from pfemkit.fem.mesh import triangulate_polygon

@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+
+from pfemkit.app.scene import LoadedScene, load_data
+from pfemkit.engine.material_field import MaterialField
 from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone
 from pfemkit.plugin.derived_cones import AssociatedFlow, return_cones, substitute
-from pfemkit.engine.material_field import MaterialField
-from pfemkit.app.scene import LoadedScene, load_data
 from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
 from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
 

@@ -51,8 +51,8 @@ def test_dp_collapses_like_mc_in_plane_strain(phi_deg, psi_deg):
         planar = in_plane_mc_states(C, phi, np.array([-5e4, -1e4, 0.0, 0.5 * C]), np.linspace(0, np.pi, 7), scale)
         for sx, sy, txy in planar:
             def flow_z(sz):
-                s = np.array([sx, sy, txy, sz])
-                return (2 * sz - sx - sy) / 3 + 2 * beta * sqrt_j2(s)
+                s = np.array([sx, sy, txy, sz])  # noqa: B023 - brentq calls it in this iteration
+                return (2 * sz - sx - sy) / 3 + 2 * beta * sqrt_j2(s)  # noqa: B023 - likewise
 
             span = 20 * (abs(sx) + abs(sy) + abs(txy) + C)
             sz = brentq(flow_z, -span, span, xtol=1e-12 * span)

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import model_from
-from pfemkit.errors import NumericalFailure
+
 from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.strength_reduction import factor_of_safety
+from pfemkit.errors import NumericalFailure
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]

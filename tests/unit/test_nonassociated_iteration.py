@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from pfemkit.plugin.contracts import IncrementResult, Stability
 from pfemkit.engine.nonassociated import PLAIN_RELAXATION, iteration_stability, solve_nonassociated
+from pfemkit.plugin.contracts import IncrementResult, Stability
 
 C = np.array([[2.0, -1.0, 0.5], [1.0, 3.0, -0.25]])  # the fixed point of the maps below is C / 2
 
@@ -193,7 +193,7 @@ def test_a_stalled_static_iteration_is_judged_by_the_substitute_load_multiplier(
         seen = []
 
         def limit(frozen, lam=lam):
-            seen.append(frozen)
+            seen.append(frozen)  # noqa: B023 - called within this iteration
             return Stability(lam >= 1, margin=lam - 1, info={"load_multiplier": lam})
 
         st = iteration_stability(result, history, "converged", substitute_limit=limit)

@@ -9,11 +9,11 @@ import pytest
 
 pytest.importorskip("osqp")
 
-from pfemkit.plugin.contracts import Cone  # noqa: E402
-from pfemkit.errors import SceneError  # noqa: E402
 from pfemkit.app.build import build_model  # noqa: E402
 from pfemkit.app.scene import load_scene  # noqa: E402
 from pfemkit.engine.strength_reduction import factor_of_safety  # noqa: E402
+from pfemkit.errors import SceneError  # noqa: E402
+from pfemkit.plugin.contracts import Cone  # noqa: E402
 from pfemkit_plugins.conic.polygonal_cone import polygon_rows  # noqa: E402
 
 ASSOCIATED = ["material.psi=30"]  # case 2 has phi = 30

@@ -9,10 +9,10 @@ element: the T6/3 answer equals the closed form to round-off.
 import numpy as np
 import pytest
 
-from pfemkit.plugin.contracts import Cone
 from pfemkit.engine.effective_stress import EffectiveStress, mean_vector, with_pore_pressure
 from pfemkit.fem.mesh import quadratic_mesh
 from pfemkit.fem.pore_pressure import element_density, pore_pressure, submerged_fraction
+from pfemkit.plugin.contracts import Cone
 
 RHO, RHO_SAT, RHO_W, G, H = 2000.0, 2100.0, 1000.0, 9.81, 10.0
 TOL = 1e-6

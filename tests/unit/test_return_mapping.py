@@ -6,9 +6,9 @@ import pytest
 
 from pfemkit.fem.assembly import LINEAR_MASS
 from pfemkit.fem.elasticity import compliance
+from pfemkit.plugin.derived_cones import return_cones
 from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
 from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
-from pfemkit.plugin.derived_cones import return_cones
 from pfemkit_plugins.newton.return_mapping import node_return, return_map
 
 C, PHI, E, NU = 1.0e4, 30.0, 3.0e7, 0.3

@@ -28,16 +28,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import REPO, model_from, ngon_bound
 from conftest import require_backend as require
 
-from pfemkit.app.commands.compare import loaded_for_backend, scene_data
-from pfemkit.errors import NumericalFailure
-from pfemkit.fem.mesh import quadratic_mesh
 from pfemkit.app.build import build_model
+from pfemkit.app.commands.compare import loaded_for_backend, scene_data
 from pfemkit.app.scene import load_data
 from pfemkit.engine.strength_reduction import factor_of_safety
+from pfemkit.errors import NumericalFailure
+from pfemkit.fem.mesh import quadratic_mesh
 
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]
 RHO, G, H = 2000.0, 9.81, 10.0

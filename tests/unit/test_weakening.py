@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pfemkit.errors import SceneError
 from pfemkit.app.scene import load_scene
+from pfemkit.errors import SceneError
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CASE2 = EXAMPLES / "case2.toml"

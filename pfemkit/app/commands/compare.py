@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pfemkit.app.cli import add_scene_arguments, emit_json, progress
-from pfemkit.errors import NumericalFailure, SceneError
 from pfemkit.app.build import build_model
-from pfemkit.engine.model import Model
+from pfemkit.app.cli import add_scene_arguments, emit_json, progress
 from pfemkit.app.scene import LoadedScene, apply_overrides, default_scene_data, load_data, read_scene_data
+from pfemkit.engine.model import Model
+from pfemkit.errors import NumericalFailure, SceneError
 
 MODES = ("fos", "static", "steps")
 

@@ -8,8 +8,8 @@ from pathlib import Path
 from pfemkit.app import output_folder
 from pfemkit.app.api import factor_of_safety
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
-from pfemkit.app.results import FactorOfSafety
 from pfemkit.app.plots import plot_pore_pressure
+from pfemkit.app.results import FactorOfSafety
 from pfemkit.app.scene import Scene, load_scene
 from pfemkit.app.vtk_output import write_vtu
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from pfemkit.app.cli import emit_json
-from pfemkit.errors import SceneError
 from pfemkit.app.misfit import misfit_index
 from pfemkit.app.profiles import ProfileError, read_profile
+from pfemkit.errors import SceneError
 
 
 def add_arguments(p) -> None:

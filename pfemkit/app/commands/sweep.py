@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from pfemkit.app import output_folder
 from pfemkit.app.cli import emit_json, progress
-from pfemkit.errors import SceneError
 from pfemkit.app.sweep import parse_grid, sweep
+from pfemkit.errors import SceneError
 
 
 def add_arguments(p) -> None:

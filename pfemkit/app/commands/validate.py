@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
-from pfemkit.plugin.registry import KINDS
 from pfemkit.app.scene import load_scene
+from pfemkit.plugin.registry import KINDS
 
 
 def add_arguments(p) -> None:
