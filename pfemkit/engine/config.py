@@ -8,7 +8,10 @@ keys (docs/scenes.md): SI, angles in degrees.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
+from typing import Literal, Protocol
+
+ReductionMode = Literal["both", "c", "phi"]  # which strengths a trial RF divides
+Support = Literal["roller", "fixed"]  # a boundary's condition: u_n = 0 or u = 0
 
 
 class MeshConfig(Protocol):
@@ -34,7 +37,7 @@ class ReductionConfig(Protocol):
 
 class SearchConfig(Protocol):
     tolerance: float  # width of the final RF bracket
-    mode: str  # "both" | "c" | "phi"
+    mode: ReductionMode
     rf_start: float
     rf_max: float
     associated_bound: bool
@@ -74,8 +77,8 @@ class SeismicConfig(Protocol):
 
 
 class BoundaryConfig(Protocol):
-    sides: str  # "roller" | "fixed"
-    base: str  # "fixed" | "roller"
+    sides: Support
+    base: Support
 
 
 class SiteConfig(Protocol):

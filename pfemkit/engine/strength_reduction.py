@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pfemkit.engine.config import ReductionMode
 from pfemkit.engine.model import Model, gravity_answer
 from pfemkit.errors import NumericalFailure
 from pfemkit.plugin.contracts import Stability
@@ -71,7 +72,7 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
             f"mesh, or the backend's iteration budget")
 
 
-def _log_slope(st: Stability, mode: str) -> float | None:
+def _log_slope(st: Stability, mode: ReductionMode) -> float | None:
     """d log λ / d log RF of a limit analysis that reports its slopes (`load_multiplier_slopes`), else None."""
     slopes, lam = st.info.get("load_multiplier_slopes"), st.info.get("load_multiplier")
     if slopes is None or lam is None or not (np.isfinite(lam) and lam > 0):
@@ -80,7 +81,7 @@ def _log_slope(st: Stability, mode: str) -> float | None:
     return d / lam if np.isfinite(d) and d < 0 else None
 
 
-def _newton_root(checks: dict[float, Stability], mode: str):
+def _newton_root(checks: dict[float, Stability], mode: ReductionMode) -> tuple[float, bool] | None:
     """Root of log λ in log RF from the trial nearest λ = 1 that has a slope: a Newton step, made
     quadratic with the curvature between its slope and the next nearest trial's where there is one
     (log λ is convex in log RF on the seed cases: d log λ/d log RF = -5.9, -3.3, -3.05 at RF 1.0, 1.3,
@@ -105,7 +106,7 @@ def _newton_root(checks: dict[float, Stability], mode: str):
     return math.exp(u0 + d), curved
 
 
-def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
+def factors(mode: ReductionMode, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
     if mode == "both":
         return rf, rf
     if mode == "c":

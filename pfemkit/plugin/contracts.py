@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import ConfigDict
@@ -26,6 +26,10 @@ class PluginSettings(StrictNumbers):
     are finite and never booleans (`StrictNumbers`)."""
 
     model_config = ConfigDict(extra="forbid")
+
+
+Form = Literal["cone", "return_mapping"]  # the material forms a backend may require
+Status = Literal["solved", "unstable"]  # an increment's outcome (a breakdown raises NumericalFailure)
 
 
 # --------------------------------------------------------------------------- material
@@ -89,10 +93,12 @@ class MaterialLaw(ABC):
     and tan φ by rff (or whatever its strengths are).
     """
 
-    name: ClassVar[str]
+    # class attributes of a plugin; not ClassVar, because the kernel's wrappers (AssociatedFlow,
+    # EffectiveStress, MaterialField) take them per instance from the laws they wrap
+    name: str
     Settings: ClassVar[type[PluginSettings]]
-    n_components: ClassVar[int] = 3  # 3: (σx, σy, τxy) plane strain; 4: + σz
-    forms: ClassVar[frozenset[str]] = frozenset({"cone"})
+    n_components: int = 3  # 3: (σx, σy, τxy) plane strain; 4: + σz
+    forms: frozenset[Form] = frozenset({"cone"})
 
     def __init__(self, settings: PluginSettings):
         self.settings = settings
@@ -197,7 +203,7 @@ class Increment:
 
 @dataclass
 class IncrementResult:
-    status: str  # "solved" | "unstable"
+    status: Status
     sigma: np.ndarray | None = None  # (n_stress_nodes, ns)
     du: np.ndarray | None = None  # (2n,)
     iterations: int = 0
@@ -231,7 +237,7 @@ class Stability:
 class SolverBackend(ABC):
     name: ClassVar[str]
     Settings: ClassVar[type[PluginSettings]]
-    requires: ClassVar[str] = "cone"  # the material form this backend uses
+    requires: ClassVar[Form] = "cone"  # the material form this backend uses
     uniform_elasticity: ClassVar[bool] = False  # True: needs one E and nu over the model (no per-element C)
 
     def __init__(self, settings: PluginSettings):
