@@ -29,8 +29,9 @@ observe the loop through the (state, record) pairs that `run` yields.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -57,13 +58,20 @@ from pfemkit.plugin.contracts import IncrementResult, Mapper, MaterialLaw, Remes
 PROJECT_TOL = 1e-6
 
 
+class Factors(Protocol):
+    """factors(t, peeq, material=None) -> (rfc, rff) per stress node (`weakening`)."""
+
+    def __call__(self, t: float, peeq: np.ndarray,
+                 material: MaterialLaw | None = None) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 @dataclass
 class Loop:
     """What the steps of one run share: settings and plugins (no state)."""
 
     config: RunConfig
     model: Model  # law, backend and compliance; its mesh is replaced at every step
-    factors: Callable[[float, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    factors: Factors
     remesher: Remesher | None
     mapper: Mapper | None
     weakening_name: str
@@ -81,7 +89,7 @@ class Loop:
         return self.config.mesh.max_area
 
 
-def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tuple[Callable, float]:
+def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tuple[Factors, float]:
     """factors(t, peeq) -> (rfc, rff) per stress node from the weakening law at the scene's
     `[reduction]` factors, and the time until which its factors change (no velocity stop before it)."""
     red = config.reduction
@@ -92,7 +100,7 @@ def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tupl
                          key="weakening.law") from None
     bound = [law]
 
-    def factors(t: float, peeq: np.ndarray, material=None):
+    def factors(t: float, peeq: np.ndarray, material: MaterialLaw | None = None) -> tuple[np.ndarray, np.ndarray]:
         # a model with regions has a law per mesh: the weakening law is bound to the current one
         if material is not None and material is not bound[0]:
             plugin.bind(material)
@@ -150,6 +158,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
                                "has no solution: the slope does not stand under its own weight, so there is no "
                                "initial state to weaken")
     res = answer
+    assert res.sigma is not None  # checked_answer
     mesh = model.mesh
     n = mesh.n_nodes
     x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
@@ -182,6 +191,7 @@ def _initial_materials(model: Model) -> dict:
     if model.materials is None:
         return {}
     em = model.element_material
+    assert em is not None  # a model with materials has its elements' (build_model)
     return {"material": initial_masks(model.mesh.corner_triangles, em, model.mesh.n_corners),
             "element_material": np.asarray(em, dtype=np.int64).copy()}
 
@@ -225,6 +235,8 @@ def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.nd
 def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, tolerance: float):
     """New mesh of the particles with the fields mapped onto it; returns (mesh, fields, detached, projected, times)."""
     t0 = time.perf_counter()
+    # called for a loop with a remesher (advance), which build_loop gives a mapper with
+    assert loop.remesher is not None and loop.mapper is not None
     result = loop.remesher.remesh(mesh.nodes[: mesh.n_corners], mesh, loop.element_size, fixed)
     new = result.mesh
     t1 = time.perf_counter()
@@ -317,6 +329,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
                                               backend_state=s.backend_state))
     times["solve_s"] = time.perf_counter() - t0
     res = checked_answer(res, f"step {step} (t = {t_new:g} s)")
+    assert res.sigma is not None and res.du is not None  # checked_answer
     du = res.du.reshape(-1, 2)
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     k = s.mesh.n_corners

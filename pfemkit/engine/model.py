@@ -90,9 +90,12 @@ def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, v
     except MeshError as exc:
         raise NumericalFailure(f"meshing: {exc}") from None
     m = config.material
+    rho: float | np.ndarray  # one density, or one per element with regions
+    rho_sat: float | np.ndarray | None
     if materials is None:
         D_inv, rho, rho_sat, E = compliance(m.E, m.nu, law.n_components), m.rho, m.rho_sat, m.E
     else:
+        assert element_material is not None  # meshed with the regions or given with the mesh, above
         D_inv, rho, rho_sat = materials.elements(element_material)
         E = float(materials.E[0])
     ops = site_operators(config, mesh, D_inv, polygon, rho=rho, rho_sat=rho_sat)
@@ -102,14 +105,18 @@ def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, v
                  element_material)
 
 
-def material_arrays(model: Model, element_material: np.ndarray | None = None):
+def material_arrays(model: Model, element_material: np.ndarray | None = None) -> tuple[
+        np.ndarray, float | np.ndarray, float | np.ndarray | None]:
     """(compliance, density, saturated density) of the model's elements: (ns, ns) and scalars for one
     material, (m, ns, ns) and (m,) arrays per element with regions (`element_material`: the current
     mesh's, default the model's)."""
     if model.materials is None:
         m = model.config.material
         return model.compliance, m.rho, m.rho_sat
-    return model.materials.elements(model.element_material if element_material is None else element_material)
+    if element_material is None:
+        element_material = model.element_material
+    assert element_material is not None  # a model with materials has its elements' (build_model)
+    return model.materials.elements(element_material)
 
 
 def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarray | None) -> Model:
@@ -118,6 +125,7 @@ def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarr
     stress scale are the caller's."""
     if model.materials is None:
         return replace(model, mesh=mesh, ops=ops, law=site_law(model.law, model.config, mesh))
+    assert element_material is not None  # with materials the caller passes the new mesh's
     law = site_law(model.materials.law(element_material), model.config, mesh)
     return replace(model, mesh=mesh, ops=ops, law=law, compliance=model.materials.compliance(element_material),
                    element_material=element_material)

@@ -36,15 +36,20 @@ A change above the ceiling at the end, or an infeasible substitute, is unstable 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
 from pfemkit.plugin.contracts import Increment, IncrementResult, Stability
 
+# solve_associated(problem, sigma_frozen[, gap=...]) -> the increment at the associated substitute
+AssociatedSolve = Callable[..., IncrementResult]
 
-def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int = 5,
-                        dynamic_passes: int = 0, inexact: bool = False):
+
+def solve_nonassociated(problem: Increment, solve_associated: AssociatedSolve, tol: float, max_iter: int,
+                        anderson: int = 5, dynamic_passes: int = 0,
+                        inexact: bool = False) -> tuple[IncrementResult, list[float]]:
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
     A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first. A static iteration
@@ -97,7 +102,8 @@ def pass_gap(change: float | None) -> float:
     return LOOSE_GAP if change is None else min(LOOSE_GAP, 0.1 * change**2)
 
 
-def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, anderson: int, inexact: bool = False):
+def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, max_iter: int, anderson: int,
+             inexact: bool = False) -> tuple[IncrementResult, list[float]]:
     history: list[float] = []
     total_iterations = 0
 
@@ -105,7 +111,7 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
 
     full = [False]  # the next pass at the backend's own tolerance (see below)
 
-    def solve(frozen):
+    def solve(frozen: np.ndarray | None) -> IncrementResult:
         if not inexact or full[0]:
             used[0] = 0.0
             return solve_associated(problem, frozen)
@@ -126,11 +132,12 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             )
             return first, history
         frozen = first.sigma
+        assert frozen is not None  # a solved increment has its stress
     shape = frozen.shape
     x = frozen.ravel()
     F_hist: list[np.ndarray] = []
     R_hist: list[np.ndarray] = []
-    result = None
+    result: IncrementResult | None = None
     converged = False
     last_plain = None  # the last un-extrapolated iterate, to fall back on
     for k in range(1, max_iter + 1):
@@ -150,9 +157,10 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             )
             result.iterations = total_iterations
             return result, history
+        assert result.sigma is not None  # a solved increment has its stress
         F = result.sigma.ravel()
         residual = F - x
-        change = float(np.linalg.norm(residual) / max(np.linalg.norm(F), 1e-300))
+        change = float(np.linalg.norm(residual) / max(float(np.linalg.norm(F)), 1e-300))
         history.append(change)
         # a pass solved at a gap whose stress error (about √gap/10, see LOOSE_GAP) exceeds tol is
         # not the answer yet, even if its change is below tol: one more pass (the first pass of a
@@ -179,6 +187,7 @@ def _iterate(problem: Increment, solve_associated, tol: float, max_iter: int, an
             x, last_plain = F - dF @ gamma, F
         else:
             x, last_plain = (F if anderson > 0 else x + PLAIN_RELAXATION * residual), None
+    assert result is not None  # max_iter >= 1 (the backends' settings: ge=1)
     if not converged and problem.dt is not None:
         result.info["nonassociated_converged"] = False
         # the passes' last answer: not the fixed point to `tol` (a step built on it exits 3)
