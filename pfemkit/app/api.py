@@ -109,7 +109,7 @@ def factor_of_safety(scene: SceneSource = None, overrides: Overrides = None, *,
     cfg = loaded.scene.strength_reduction
     assoc = result.associated
     return FactorOfSafety(
-        fos=result.fos if result.found else None, bracket=tuple(result.bracket), solves=result.solves,
+        fos=result.fos if result.found else None, bracket=(result.bracket[0], result.bracket[1]), solves=result.solves,
         wall_s=result.wall_s, n_triangles=model.mesh.n_triangles, backend=model.backend.name,
         material=model.law.name, associated=model.law.associated, mode=cfg.mode, tolerance=cfg.tolerance,
         found=result.found, trials=result.trials, mesh=model.mesh, search=result,

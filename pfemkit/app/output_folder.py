@@ -22,7 +22,7 @@ from pfemkit.errors import SceneError
 LOCK_FILE = ".pfemkit.lock"
 
 
-def prepare(path: str | Path, key: str = "--out") -> Path:
+def prepare(path: str | os.PathLike[str], key: str = "--out") -> Path:
     """The folder `path`, created if missing and checked writable; SceneError (exit 2) otherwise."""
     path = Path(path)
     if path.exists() and not path.is_dir():

@@ -147,7 +147,7 @@ def last_frame(run_dir: str | Path) -> tuple[Path, float | None]:
     for pvd in sorted(run_dir.glob("*.pvd")):
         try:
             sets = ET.parse(pvd).getroot().iter("DataSet")
-            frames = [(float(d.get("timestep", "nan")), d.get("file")) for d in sets if d.get("file")]
+            frames = [(float(d.get("timestep", "nan")), d.attrib["file"]) for d in sets if d.get("file")]
         except (ET.ParseError, ValueError):
             continue
         if frames:
@@ -183,6 +183,8 @@ def run_surface(run_dir: str | Path) -> tuple[np.ndarray, Path]:
 
     run_dir = Path(run_dir)
     ck = _checkpoint_mesh(run_dir) if run_dir.is_dir() else None
+    frame: Path | None
+    t_frame: float | None
     try:
         frame, t_frame = last_frame(run_dir)
     except SceneError:
@@ -191,6 +193,7 @@ def run_surface(run_dir: str | Path) -> tuple[np.ndarray, Path]:
         frame = t_frame = None
     if ck is not None and (frame is None or t_frame is None or ck[2] is None or ck[2] >= t_frame):
         return ground_surface(ck[0], ck[1]), run_dir / "checkpoint.npz"
+    assert frame is not None  # last_frame found one (without, a checkpoint is read or the error raised)
     m = meshio.read(frame)
     tris = [c.data for c in m.cells if c.type in ("triangle6", "triangle")]
     if not tris:

@@ -75,7 +75,10 @@ class FactorOfSafety:
 
     def fields(self) -> dict[str, np.ndarray]:
         """Nodal fields: the mechanism and its plastic strain (when found), the pore pressure (with water)."""
-        data = {} if self.mechanism is None else {"mechanism": self.mechanism, "plastic_strain": self.plastic_strain}
+        data: dict[str, np.ndarray] = {}
+        if self.mechanism is not None:
+            assert self.plastic_strain is not None  # given with the mechanism (api.factor_of_safety)
+            data.update(mechanism=self.mechanism, plastic_strain=self.plastic_strain)
         if self.pore_pressure is not None:
             data["pore_pressure"] = self.pore_pressure
         return data

@@ -9,6 +9,7 @@ the run lives in memory only. Outputs observe the loop; they never change it.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -91,7 +92,7 @@ def already_stopped(out: Path, state: RunState) -> RunResult:
     return RunResult(summary=summary, state=state, history=[])
 
 
-def run_scene(loaded: LoadedScene, out: str | Path | None = None, *, resumed: Resumed | None = None,
+def run_scene(loaded: LoadedScene, out: str | os.PathLike[str] | None = None, *, resumed: Resumed | None = None,
               progress: Progress | None = None, bar: bool = False, key: str = "--out") -> RunResult:
     """Gravity balance (unless `resumed`), then dynamic steps until the slide stops or `time.t_end`.
 

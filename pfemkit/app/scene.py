@@ -7,6 +7,7 @@ A scene resolves only the plugins it needs: `resolve(scene, kinds)`.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ from pydantic import (
 
 from pfemkit.errors import SceneError
 from pfemkit.fem.geometry import normalize_polygon, seed_slope
+from pfemkit.plugin.contracts import PluginClass
 from pfemkit.plugin.strict_numbers import StrictNumbers
 
 
@@ -112,6 +114,7 @@ class GeometrySection(Section):
             s = self.slope
             return normalize_polygon(seed_slope(s.La, s.Lb, s.Lc, s.Ld, s.Le))
         if self.profile is not None:
+            assert self._profile_vertices is not None  # read by _one_source with the profile
             return self._profile_vertices.copy()
         return normalize_polygon(self.polygon)
 
@@ -377,7 +380,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         parts = key.split(".")
         if not all(parts):
             raise SceneError(f"--set {item!r}: bad key {key!r}", key=key)
-        node = data
+        node: dict | list = data
         for p in parts[:-1]:
             if isinstance(node, list):  # an array of tables, e.g. regions.0.material.c
                 if not (p.isdigit() and int(p) < len(node)):
@@ -396,7 +399,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
 
 def _constraint_text(model: type[BaseModel], loc: tuple) -> str | None:
     """'[0, 0.5)'-style range of the field at loc, from its pydantic constraints."""
-    cls = model
+    cls: type[BaseModel] | None = model
     info = None
     for part in loc:
         if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or part not in cls.model_fields:
@@ -483,7 +486,7 @@ def read_scene_data(path: str | Path) -> dict:
         raise SceneError(f"cannot read the scene file: {exc.strerror or exc}", file=str(path)) from None
 
 
-def validate_data(data: dict, file: str | None = None, base_dir: str | Path | None = None) -> Scene:
+def validate_data(data: dict, file: str | None = None, base_dir: str | os.PathLike[str] | None = None) -> Scene:
     """`base_dir`: where relative paths in the scene (geometry.profile) are looked up (default: the
     folder of `file` when it is a path, else the working directory)."""
     if base_dir is None and file and not file.startswith("<"):
@@ -533,10 +536,10 @@ def check_against_domain(scene: Scene, file: str | None = None) -> None:
 
 @dataclass
 class ResolvedPlugin:
-    cls: type
+    cls: PluginClass
     settings: Any
 
-    def instance(self):
+    def instance(self) -> Any:  # an instance of the kind the caller resolved (`LoadedScene.plugin`)
         return self.cls(self.settings)
 
 
@@ -587,7 +590,7 @@ def default_scene_data() -> dict:
     return tomllib.loads((files("pfemkit.app.scenes") / "default.toml").read_text())
 
 
-def load_data(data: dict, file: str | None = None, base_dir: str | Path | None = None,
+def load_data(data: dict, file: str | None = None, base_dir: str | os.PathLike[str] | None = None,
               overrides: list[str] | None = None, kinds=("material", "solver")) -> LoadedScene:
     """Override, validate and resolve scene data (a dict as TOML gives it; not modified).
 

@@ -288,7 +288,8 @@ def validate_points(scene: str, points: list[Point], command: str) -> None:
             raise
 
 
-def sweep(scene: str | Path, grids: list[tuple[str, list]], out: str | Path, overrides: list[str] | None = None,
+def sweep(scene: str | os.PathLike[str], grids: list[tuple[str, list]], out: str | os.PathLike[str],
+          overrides: list[str] | None = None,
           command: str = "run", workers: int = 2, scheduler: str | None = None, progress: bool = True,
           plots: bool = True) -> SweepResult:
     """Run `command` at every grid point; see the module docstring."""

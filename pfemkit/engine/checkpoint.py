@@ -13,6 +13,7 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ def write(directory: str | Path, state: RunState, scene_data: dict, frames: list
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / FILE
     tmp = directory / (FILE + ".tmp")
-    arrays = state.to_arrays()
+    arrays: dict[str, Any] = state.to_arrays()  # Any: savez's stubs type its keyword arguments as its options
     arrays["format"] = np.asarray(FORMAT)
     arrays["scene_json"] = np.asarray(json.dumps(scene_data, default=str))
     arrays["frames_json"] = np.asarray(json.dumps(frames))
@@ -40,7 +41,7 @@ def write(directory: str | Path, state: RunState, scene_data: dict, frames: list
     return path
 
 
-def read(directory: str | Path) -> tuple[RunState, dict, list[tuple[float, str]]]:
+def read(directory: str | os.PathLike[str]) -> tuple[RunState, dict, list[tuple[float, str]]]:
     """(state, scene data, frames) of the checkpoint in `directory`."""
     path = Path(directory) / FILE
     if not path.is_file():

@@ -86,5 +86,6 @@ def site_operators(scene: SiteConfig, mesh: Mesh, compliance: np.ndarray, polygo
     for load in scene.loads:
         f += surface_load(mesh, load, polygon, initial_corners)
     if w is not None:
+        assert phreatic is not None  # set from w above
         f += free_water_load(mesh, phreatic, w.rho_w, g, bounds_of(mesh) if bounds is None else bounds)
     return replace(ops, f=f)

@@ -11,7 +11,9 @@ mid-side nodes are rebuilt at every remesh and are not material points.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
@@ -69,15 +71,15 @@ class RunState:
         return out
 
     @classmethod
-    def from_arrays(cls, data) -> RunState:
+    def from_arrays(cls, data: Mapping[str, Any]) -> RunState:
         mesh = Mesh(nodes=np.array(data["nodes"], dtype=float), triangles=np.array(data["triangles"], dtype=np.int64),
                     n_corners=int(data["n_corners"]))
-        kw = {}
+        kw: dict[str, Any] = {}
         for f in fields(cls):
             has_default = f.default is not MISSING or f.default_factory is not MISSING
             if f.name in ("mesh", "backend_state") or (f.name not in data and has_default):
                 continue  # a checkpoint older than a field with a default: the default
-            v = np.array(data[f.name])
+            v: Any = np.array(data[f.name])  # then the field's scalar type where it has one
             if f.type in ("float",):
                 v = float(v)
             elif f.type in ("int",):

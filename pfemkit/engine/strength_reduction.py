@@ -171,6 +171,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         return st
 
     lo = hi = None
+    root: float | None  # an estimate of the FOS from the trials so far (None: bisect)
     rf = cfg.rf_start
     if assoc is not None and assoc.found:
         hi = assoc.bracket[1]
@@ -185,7 +186,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             informative = st.margin is not None and 0 < st.margin < math.inf
             if hi is not None:
                 break
-            grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
+            grow = (1.0 + st.margin) ** 0.5 if informative and st.margin is not None else 1.25
             if informative and newton is not None and newton[0] > rf:
                 # aim past the root by 0.4·tol when the estimate is curved (accurate) so that the next
                 # trial is likely the unstable end; within tol of this one where the root is that near
@@ -215,6 +216,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     if lo is None or hi is None:
         wall = time.perf_counter() - t0
         if lo is None:
+            assert hi is not None  # the search only stops without a stable end at an unstable trial
             detail = f"unstable down to RF = {hi:.4g}"
             return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail, sigma0=sigma0)
         detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"

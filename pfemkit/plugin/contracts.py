@@ -319,3 +319,7 @@ class WeakeningLaw(ABC):
         `peeq` is the equivalent plastic strain at each stress node; `rfc`, `rff` are the
         scene's `[reduction]` factors. t < 0 (the gravity balance) gives the unreduced strength (1, 1).
         """
+
+
+Kind = Literal["material", "solver", "remesher", "mapper", "weakening"]  # the five plugin kinds
+PluginClass = type[MaterialLaw] | type[SolverBackend] | type[Remesher] | type[Mapper] | type[WeakeningLaw]

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import functools
 from importlib.metadata import entry_points
+from typing import Any
 
 import pluggy
 
 from pfemkit.errors import SceneError
 from pfemkit.plugin import hookspecs
+from pfemkit.plugin.contracts import Kind
 
-KINDS = ("material", "solver", "remesher", "mapper", "weakening")
+KINDS: tuple[Kind, ...] = ("material", "solver", "remesher", "mapper", "weakening")
 
 
 @functools.lru_cache(maxsize=1)
@@ -26,7 +28,7 @@ def _entry_points(kind: str):
 
 def available(kind: str) -> list[dict]:
     """Name and distribution of every plugin of a kind, without importing any of them."""
-    seen = {}
+    seen: dict[str, dict[str, Any]] = {}
     for ep in _entry_points(kind):
         dist = getattr(ep, "dist", None)
         seen.setdefault(ep.name, {"name": ep.name, "distribution": dist.name if dist else None, "module": ep.value})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pfemkit.app.cli import emit_json
 from pfemkit.plugin.registry import KINDS, available
 
@@ -13,7 +15,7 @@ def add_arguments(p) -> None:
 def main(args) -> int:
     listing = {kind: available(kind) for kind in KINDS}
     if args.json:
-        out = {kind: [p["name"] for p in items] for kind, items in listing.items()}
+        out: dict[str, Any] = {kind: [p["name"] for p in items] for kind, items in listing.items()}
         out["distributions"] = {
             kind: {p["name"]: p["distribution"] for p in items} for kind, items in listing.items()
         }
