@@ -45,7 +45,7 @@ def read_profile(path: str | Path) -> np.ndarray:
     if [c.strip().lower() for c in header] != ["x", "y"]:
         # the file's own text is not echoed: a mistyped path may name any file on the machine
         raise ProfileError(f"{path}, line {lineno}: expected the header 'x,y' (a CSV of x,y points)")
-    pts = []
+    pts: list[tuple[float, float]] = []
     for lineno, row in lines[1:]:
         if len(row) != 2:
             raise ProfileError(f"{path}, line {lineno}: expected 2 values 'x,y', got {len(row)}")

@@ -21,6 +21,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from pfemkit.app.scene import apply_overrides, parse_value, read_scene_data
 from pfemkit.errors import NumericalFailure, SceneError
@@ -175,7 +176,7 @@ def run_point(spec: dict) -> dict:
     point_dir.mkdir(parents=True, exist_ok=True)
     (point_dir / "error.json").unlink(missing_ok=True)
     t0 = time.perf_counter()
-    row = {"status": "done", "error": ""}
+    row: dict[str, Any] = {"status": "done", "error": ""}
     with open(point_dir / "log.txt", "w") as fh:
         fh.write(f"$ pfemkit {spec['command']} {spec['scene']} "
                  + " ".join(f"--set {o}" for o in spec["overrides"]) + f" --out {point_dir}\n")
@@ -251,10 +252,11 @@ def _executor(workers: int, scheduler: str | None):
             raise SceneError(f"--scheduler {scheduler}: cannot connect ({exc})", key="--scheduler") from None
         return (lambda spec: client.submit(run_point, spec, pure=False)), as_completed, client.close
     if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import as_completed as futures_completed
 
         pool = ProcessPoolExecutor(max_workers=workers)
-        return (lambda spec: pool.submit(run_point, spec)), as_completed, (lambda: pool.shutdown(cancel_futures=True))
+        return (lambda spec: pool.submit(run_point, spec)), futures_completed, (lambda: pool.shutdown(cancel_futures=True))
 
     class _Later:  # serial: run when the result is asked for (in order), like a future
         def __init__(self, spec):

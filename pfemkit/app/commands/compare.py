@@ -20,12 +20,14 @@ from __future__ import annotations
 import copy
 import time
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
 from pfemkit.app.build import build_model
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
 from pfemkit.app.scene import LoadedScene, apply_overrides, default_scene_data, load_data, read_scene_data
+from pfemkit.engine.config import RunConfig
 from pfemkit.engine.model import Model
 from pfemkit.errors import NumericalFailure, SceneError
 
@@ -45,7 +47,8 @@ def add_arguments(p) -> None:
 
 def split_overrides(overrides: list[str]) -> tuple[list[str], dict[str, list[str]]]:
     """`KEY=VALUE` for all backends, `NAME:KEY=VALUE` for backend NAME only."""
-    common, per = [], {}
+    common: list[str] = []
+    per: dict[str, list[str]] = {}
     for item in overrides or []:
         head = item.split("=", 1)[0]
         if ":" in head:
@@ -94,7 +97,7 @@ def run_static(model: Model) -> dict:
     t0 = time.perf_counter()
     res = model.backend.solve(model.increment(1.0, 1.0))
     wall = time.perf_counter() - t0
-    out = {"status": res.status, "wall_s": wall, "iterations": res.iterations}
+    out: dict[str, Any] = {"status": res.status, "wall_s": wall, "iterations": res.iterations}
     if res.status == "solved":
         _finite(res.sigma, res.du)
         out.update(sigma=res.sigma, du=res.du)
@@ -103,15 +106,18 @@ def run_static(model: Model) -> dict:
 
 def run_steps(model: Model, n_steps: int, dt: float | None = None) -> dict:
     """Gravity balance, then `n_steps` dynamic steps at the scene's [reduction] on the fixed mesh."""
-    sc = model.config
-    dt = sc.time.dt if dt is None else dt
+    sc = cast(RunConfig, model.config)  # the model of a scene (`compare`), whose sections a run reads
+    if dt is None:
+        assert sc.time is not None, "--mode steps reads the scene's [time] section"
+        dt = sc.time.dt
     t0 = time.perf_counter()
     grav = model.backend.solve(model.increment(1.0, 1.0))
     if grav.status != "solved":
         return {"status": f"gravity balance {grav.status}", "wall_s": time.perf_counter() - t0, "steps": []}
     _finite(grav.sigma, grav.du)
     sigma, v = grav.sigma, np.zeros_like(grav.du)
-    steps, iters = [], grav.iterations
+    steps: list[dict[str, np.ndarray]] = []
+    iters = grav.iterations
     for _ in range(n_steps):
         res = model.backend.solve(model.increment(sc.reduction.rfc, sc.reduction.rff, sigma0=sigma, dt=dt, v0=v))
         iters += res.iterations
@@ -119,6 +125,7 @@ def run_steps(model: Model, n_steps: int, dt: float | None = None) -> dict:
             return {"status": f"dynamic step {len(steps) + 1} {res.status}", "wall_s": time.perf_counter() - t0,
                     "steps": steps, "iterations": iters}
         _finite(res.sigma, res.du)
+        assert res.sigma is not None and res.du is not None  # a solved increment carries both
         sigma, v = res.sigma, res.du / dt
         steps.append({"sigma": sigma, "du": res.du})
     return {"status": "solved", "wall_s": time.perf_counter() - t0, "steps": steps, "iterations": iters}
