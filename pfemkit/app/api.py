@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from pfemkit.engine import strength_reduction
 from pfemkit.engine.model import Model
 from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
+
+if TYPE_CHECKING:
+    from pfemkit.app.sweep import SweepResult
 
 SceneSource = str | os.PathLike[str] | Mapping[str, Any] | LoadedScene | None
 Overrides = Mapping[str, Any] | Sequence[str] | None
@@ -146,7 +149,7 @@ def resume(out: str | os.PathLike[str], overrides: Overrides = None, *, progress
 
 def sweep(scene: str | os.PathLike[str], grid: Mapping[str, Sequence[Any]], *, out: str | os.PathLike[str],
           overrides: Overrides = None, command: str = "run", workers: int = 1, scheduler: str | None = None,
-          progress: bool = False, plots: bool = True):
+          progress: bool = False, plots: bool = True) -> SweepResult:
     """`command` ("run" or "fos") at every point of the cartesian grid of scene keys (`pfemkit sweep`).
 
     Returns a `SweepResult`; `OUT/sweep.csv` has one row per point. A rerun skips finished points.

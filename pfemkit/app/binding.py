@@ -4,6 +4,8 @@ weakening law that cannot work with the material) before any solve."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from pfemkit.app.materials import build_materials
@@ -14,8 +16,11 @@ from pfemkit.fem.regions import clipped_regions
 from pfemkit.plugin.contracts import MaterialLaw
 from pfemkit.plugin.derived_cones import contract_reason, law_nodes
 
+if TYPE_CHECKING:
+    from pfemkit.app.scene import LoadedScene
 
-def material_instance(loaded) -> MaterialLaw:
+
+def material_instance(loaded: LoadedScene) -> MaterialLaw:
     """The scene's material law, built; a class that cannot be built (an abstract method left out)
     is a scene error naming `material.law`."""
     plugin = loaded.plugins["material"]
@@ -26,7 +31,7 @@ def material_instance(loaded) -> MaterialLaw:
                          file=loaded.file) from None
 
 
-def check_bindings(loaded) -> None:
+def check_bindings(loaded: LoadedScene) -> None:
     """Every pair of resolved plugins that meets in a run, bound once here."""
     plugins = loaded.plugins
     if "material" not in plugins:

@@ -7,6 +7,8 @@ law (`MaterialField`), the per-element compliance (m, ns, ns) and the per-elemen
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydantic import ValidationError
 
@@ -14,8 +16,11 @@ from pfemkit.engine.materials import Materials
 from pfemkit.errors import SceneError
 from pfemkit.plugin.contracts import MaterialLaw
 
+if TYPE_CHECKING:
+    from pfemkit.app.scene import LoadedScene
 
-def build_materials(loaded) -> Materials | None:
+
+def build_materials(loaded: LoadedScene) -> Materials | None:
     """The scene's materials, or None without `[[regions]]`. Region material keys are validated by
     the region's law (a key it does not know is a scene error naming `regions.i.material.key`)."""
     from pfemkit.app.scene import _raise

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -363,7 +364,7 @@ PLUGIN_SECTIONS = {  # kind -> (section, key naming the plugin)
 }
 
 
-def parse_value(text: str):
+def parse_value(text: str) -> Any:
     """A --set value parsed as TOML; a bare word is taken as a string."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
@@ -557,7 +558,7 @@ class LoadedScene:
         return self.plugins[kind]
 
 
-def resolve(loaded: LoadedScene, kinds) -> LoadedScene:
+def resolve(loaded: LoadedScene, kinds: Iterable[str]) -> LoadedScene:
     """Import and validate the plugins of these kinds that the scene names (and no others)."""
     from pfemkit.plugin import registry
 

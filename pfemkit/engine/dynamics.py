@@ -42,6 +42,7 @@ from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_m
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.errors import NumericalFailure, SceneError
+from pfemkit.fem.assembly import Operators
 from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.fem.element import geometry
 from pfemkit.fem.fields import equivalent_strain, plastic_strain
@@ -130,7 +131,7 @@ def fixed_dofs(mesh: Mesh, bounds: np.ndarray, config: SiteConfig | None = None)
     return site_fixed_dofs(config, mesh, bounds)
 
 
-def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None):
+def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None) -> Operators:
     """Operators on the current mesh with the whole external load (`site_conditions.site_operators`):
     the walls are those of the initial mesh, and surface loads stay on the particles that started
     on their stretch (where a particle started: its position less its displacement)."""
@@ -232,7 +233,8 @@ def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.nd
     return kept, kept != points
 
 
-def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, tolerance: float):
+def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float,
+           tolerance: float) -> tuple[Mesh, dict, int, int, dict[str, float]]:
     """New mesh of the particles with the fields mapped onto it; returns (mesh, fields, detached, projected, times)."""
     t0 = time.perf_counter()
     # called for a loop with a remesher (advance), which build_loop gives a mapper with

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,9 @@ class Model:
     def uniform(self, value: float) -> np.ndarray:
         return np.full(self.n_stress_nodes, float(value))
 
-    def increment(self, rfc, rff, sigma0=None, dt=None, v0=None, sigma_guess=None, backend_state=None) -> Increment:
+    def increment(self, rfc: float | np.ndarray, rff: float | np.ndarray, sigma0: np.ndarray | None = None,
+                  dt: float | None = None, v0: np.ndarray | None = None, sigma_guess: np.ndarray | None = None,
+                  backend_state: dict[str, Any] | None = None) -> Increment:
         ns = self.ops.n_components
         return Increment(
             mesh=self.mesh,

@@ -213,7 +213,8 @@ def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, 
 
 
 def iteration_stability(result: IncrementResult, history: list[float], default_detail: str,
-                        extra_info: dict | None = None, substitute_limit=None) -> Stability:
+                        extra_info: dict | None = None,
+                        substitute_limit: Callable[[np.ndarray], Stability] | None = None) -> Stability:
     """The `Stability` of a static feasibility check that solved increments (non-associated or not).
 
     Stable means the last increment was solved; its Δu from the initial state is the mechanism forming.
@@ -232,6 +233,7 @@ def iteration_stability(result: IncrementResult, history: list[float], default_d
     stalled = bool(info.get("nonassociated_stalled")) and result.sigma is not None
     margin, solves = None, max(len(history), 1)
     if (stable or stalled) and history and substitute_limit is not None:
+        assert result.sigma is not None  # a solved increment, or a stalled one with its last stress
         limit = substitute_limit(result.sigma)
         solves += 1
         lam = limit.info.get("load_multiplier")

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -114,7 +115,7 @@ def factors(mode: ReductionMode, rf: float, rfc0: float, rff0: float) -> tuple[f
     return rfc0, rf
 
 
-def factor_of_safety(model: Model, progress=None) -> FosResult:
+def factor_of_safety(model: Model, progress: Callable[[str], None] | None = None) -> FosResult:
     cfg = model.config.strength_reduction
     assoc = None
     if not model.law.associated and cfg.associated_bound:

@@ -58,7 +58,7 @@ def p2_shape_dL(L: np.ndarray) -> np.ndarray:
     return d
 
 
-def geometry(corners: np.ndarray):
+def geometry(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Areas (m,) and barycentric gradients dL_k/dx (m, 3, 2) of triangles (m, 3, 2)."""
     x, y = corners[..., 0], corners[..., 1]
     # dL_k/dx = (y_{k+1} - y_{k+2}) / 2A, dL_k/dy = (x_{k+2} - x_{k+1}) / 2A

@@ -21,11 +21,13 @@ of gravity and the seismic force leans from the vertical by atan(kh / (1 + kv)).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from pfemkit.fem.mesh import Mesh
+
+Point = Sequence[float] | np.ndarray  # (x, y) m
 
 # ----------------------------------------------------------------------------- boundary edges
 
@@ -116,7 +118,7 @@ def _arc_position(polygon: np.ndarray, point: np.ndarray) -> float:
     return float(np.concatenate([[0.0], np.cumsum(len_)])[i] + tpar[i] * len_[i])
 
 
-def check_on_boundary(polygon: np.ndarray, point) -> None:
+def check_on_boundary(polygon: np.ndarray, point: Point) -> None:
     """ValueError with a sentence unless the point lies on the polygon's boundary."""
     a, b = _polygon_segments(polygon)
     gap = float(distance_to_polyline(np.asarray(point, dtype=float)[None], a, b)[0])
@@ -125,7 +127,7 @@ def check_on_boundary(polygon: np.ndarray, point) -> None:
                          "(it must lie on it)")
 
 
-def stretch(polygon: np.ndarray, start, end) -> np.ndarray:
+def stretch(polygon: np.ndarray, start: Point, end: Point) -> np.ndarray:
     """The boundary between two points on it as a polyline (k, 2): the shorter way round."""
     p = np.asarray(polygon, dtype=float)
     perimeter = float(np.sum(np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1)))

@@ -42,7 +42,8 @@ def _proper(corners: np.ndarray) -> np.ndarray:
     return twice_area > FLAT_TOL * longest
 
 
-def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, candidates: int = 8):
+def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray,
+              candidates: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`locate` on plain arrays: triangles (m, 3) indexing vertices (v, 2)."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     tri = np.asarray(triangles)[:, :3]
@@ -87,7 +88,7 @@ def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, c
     return element, bary, inside
 
 
-def locate(old: Mesh, points: np.ndarray, candidates: int = 8):
+def locate(old: Mesh, points: np.ndarray, candidates: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Old element of every point (p, 2): (element (p,), barycentric (p, 3), inside (p,)).
 
     `inside[i]` is False when point i lies in no element (searched among up to 64 nearest

@@ -11,32 +11,37 @@ None for a name the module does not provide.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pluggy
+
+if TYPE_CHECKING:
+    from pfemkit.plugin.contracts import Mapper, MaterialLaw, Remesher, SolverBackend, WeakeningLaw
 
 hookspec = pluggy.HookspecMarker("pfemkit")
 hookimpl = pluggy.HookimplMarker("pfemkit")
 
 
 @hookspec(firstresult=True)
-def pfemkit_material(name: str):
+def pfemkit_material(name: str) -> type[MaterialLaw] | None:
     """Return the `contracts.MaterialLaw` subclass called `name`, or None."""
 
 
 @hookspec(firstresult=True)
-def pfemkit_solver(name: str):
+def pfemkit_solver(name: str) -> type[SolverBackend] | None:
     """Return the `contracts.SolverBackend` subclass called `name`, or None."""
 
 
 @hookspec(firstresult=True)
-def pfemkit_remesher(name: str):
+def pfemkit_remesher(name: str) -> type[Remesher] | None:
     """Return the `contracts.Remesher` subclass called `name`, or None."""
 
 
 @hookspec(firstresult=True)
-def pfemkit_mapper(name: str):
+def pfemkit_mapper(name: str) -> type[Mapper] | None:
     """Return the `contracts.Mapper` subclass called `name`, or None."""
 
 
 @hookspec(firstresult=True)
-def pfemkit_weakening(name: str):
+def pfemkit_weakening(name: str) -> type[WeakeningLaw] | None:
     """Return the `contracts.WeakeningLaw` subclass called `name`, or None."""

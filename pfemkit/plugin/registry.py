@@ -10,7 +10,7 @@ import pluggy
 
 from pfemkit.errors import SceneError
 from pfemkit.plugin import hookspecs
-from pfemkit.plugin.contracts import Kind
+from pfemkit.plugin.contracts import Kind, PluginClass
 
 KINDS: tuple[Kind, ...] = ("material", "solver", "remesher", "mapper", "weakening")
 
@@ -35,14 +35,14 @@ def available(kind: str) -> list[dict]:
     return sorted(seen.values(), key=lambda d: d["name"])
 
 
-def register(module, name: str | None = None) -> None:
+def register(module: object, name: str | None = None) -> None:
     """Register a plugin module by hand (tests, scripts); entry points are the normal way."""
     pm = plugin_manager()
     if not pm.is_registered(module):
         pm.register(module, name=name)
 
 
-def load(kind: str, name: str, key: str | None = None):
+def load(kind: str, name: str, key: str | None = None) -> PluginClass:
     """The plugin class of `kind` called `name`; imports its module and nothing else."""
     if kind not in KINDS:
         raise ValueError(f"unknown plugin kind {kind!r}")
