@@ -235,6 +235,7 @@ class OsqpBackend(SolverBackend):
         def check(p, frozen):
             return self._solve_associated(p, frozen, checking=True)
 
+        history: list[float]
         if problem.law.associated:
             result, history = check(problem, None), []
             default = "static problem feasible" if result.status == "solved" else "static problem infeasible"

@@ -56,7 +56,7 @@ from pfemkit.engine.nonassociated import solve_nonassociated
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.assembly import LINEAR_MASS, Operators
 from pfemkit.fem.fields import strain_at_stress_nodes
-from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability, Status
 from pfemkit.plugin.derived_cones import return_cones, return_cones_reason, substitute_cones
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.newton.return_mapping import prepare, return_map
@@ -385,7 +385,8 @@ class NewtonBackend(SolverBackend):
         alphas = []
         corr = np.inf
         stalls = 0
-        status, reason = "unstable", ""
+        status: Status = "unstable"
+        reason = ""
         it = 0
         factorizations = 0
         max_iter = s.max_iter if max_iter is None else max_iter
