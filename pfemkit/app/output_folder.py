@@ -22,7 +22,7 @@ from pfemkit.errors import SceneError
 LOCK_FILE = ".pfemkit.lock"
 
 
-def prepare(path: str | Path, key: str = "--out") -> Path:
+def prepare(path: str | os.PathLike[str], key: str = "--out") -> Path:
     """The folder `path`, created if missing and checked writable; SceneError (exit 2) otherwise."""
     path = Path(path)
     if path.exists() and not path.is_dir():
@@ -74,7 +74,7 @@ class FolderLock:
         self.path = self.folder / LOCK_FILE
         self.held = False
 
-    def acquire(self) -> "FolderLock":
+    def acquire(self) -> FolderLock:
         for _ in range(3):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -107,7 +107,7 @@ class FolderLock:
                 pass
         self.held = False
 
-    def __enter__(self) -> "FolderLock":
+    def __enter__(self) -> FolderLock:
         return self.acquire()
 
     def __exit__(self, *exc) -> None:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.engine.strength_reduction import FosResult
 from pfemkit.fem.fields import nodal_average
 from pfemkit.fem.mesh import Mesh
@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     import meshio
 
 
-def _meshio(mesh: Mesh, point_data: dict[str, np.ndarray]) -> "meshio.Mesh":
+def _meshio(mesh: Mesh, point_data: dict[str, np.ndarray]) -> meshio.Mesh:
     import meshio
 
     points = np.column_stack([mesh.nodes, np.zeros(mesh.n_nodes)])
@@ -69,13 +69,16 @@ class FactorOfSafety:
             out["detail"] = self.search.detail
         return out
 
-    def to_meshio(self) -> "meshio.Mesh":
+    def to_meshio(self) -> meshio.Mesh:
         """The mesh with the mechanism fields as point data (empty when there is no mechanism)."""
         return _meshio(self.mesh, self.fields())
 
     def fields(self) -> dict[str, np.ndarray]:
         """Nodal fields: the mechanism and its plastic strain (when found), the pore pressure (with water)."""
-        data = {} if self.mechanism is None else {"mechanism": self.mechanism, "plastic_strain": self.plastic_strain}
+        data: dict[str, np.ndarray] = {}
+        if self.mechanism is not None:
+            assert self.plastic_strain is not None  # given with the mechanism (api.factor_of_safety)
+            data.update(mechanism=self.mechanism, plastic_strain=self.plastic_strain)
         if self.pore_pressure is not None:
             data["pore_pressure"] = self.pore_pressure
         return data
@@ -137,7 +140,7 @@ class RunResult:
         return {"displacement": s.displacement, "velocity": s.velocity, "PEEQ": nodal_average(s.mesh, s.peeq),
                 "stress": nodal_average(s.mesh, s.sigma)}
 
-    def to_meshio(self) -> "meshio.Mesh":
+    def to_meshio(self) -> meshio.Mesh:
         return _meshio(self.state.mesh, self.fields())
 
     def plot_profile(self, path: str | Path) -> Path:

@@ -9,6 +9,7 @@ the run lives in memory only. Outputs observe the loop; they never change it.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -24,7 +25,7 @@ from pfemkit.app.vtk_output import write_pvd, write_vtu
 from pfemkit.engine import checkpoint
 from pfemkit.engine.dynamics import Loop, gravity_balance, run
 from pfemkit.engine.site_conditions import node_pore_pressure
-from pfemkit.engine.state import RunState, mean_displacement, max_displacement, mean_velocity
+from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.fem.fields import nodal_average
 
 Progress = Callable[[str], None]
@@ -91,7 +92,7 @@ def already_stopped(out: Path, state: RunState) -> RunResult:
     return RunResult(summary=summary, state=state, history=[])
 
 
-def run_scene(loaded: LoadedScene, out: str | Path | None = None, *, resumed: Resumed | None = None,
+def run_scene(loaded: LoadedScene, out: str | os.PathLike[str] | None = None, *, resumed: Resumed | None = None,
               progress: Progress | None = None, bar: bool = False, key: str = "--out") -> RunResult:
     """Gravity balance (unless `resumed`), then dynamic steps until the slide stops or `time.t_end`.
 

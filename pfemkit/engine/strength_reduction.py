@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pfemkit.plugin.contracts import Stability
-from pfemkit.errors import NumericalFailure
+from pfemkit.engine.config import ReductionMode
 from pfemkit.engine.model import Model, gravity_answer
+from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import Stability
 
 
 @dataclass
@@ -38,7 +40,7 @@ class FosResult:
     critical_rf: float | None = None
     found: bool = True
     detail: str = ""
-    associated: "FosResult | None" = None  # the associated counterpart's search, when run
+    associated: FosResult | None = None  # the associated counterpart's search, when run
     sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
 
 
@@ -71,7 +73,7 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
             f"mesh, or the backend's iteration budget")
 
 
-def _log_slope(st: Stability, mode: str) -> float | None:
+def _log_slope(st: Stability, mode: ReductionMode) -> float | None:
     """d log λ / d log RF of a limit analysis that reports its slopes (`load_multiplier_slopes`), else None."""
     slopes, lam = st.info.get("load_multiplier_slopes"), st.info.get("load_multiplier")
     if slopes is None or lam is None or not (np.isfinite(lam) and lam > 0):
@@ -80,7 +82,7 @@ def _log_slope(st: Stability, mode: str) -> float | None:
     return d / lam if np.isfinite(d) and d < 0 else None
 
 
-def _newton_root(checks: dict[float, Stability], mode: str):
+def _newton_root(checks: dict[float, Stability], mode: ReductionMode) -> tuple[float, bool] | None:
     """Root of log λ in log RF from the trial nearest λ = 1 that has a slope: a Newton step, made
     quadratic with the curvature between its slope and the next nearest trial's where there is one
     (log λ is convex in log RF on the seed cases: d log λ/d log RF = -5.9, -3.3, -3.05 at RF 1.0, 1.3,
@@ -105,7 +107,7 @@ def _newton_root(checks: dict[float, Stability], mode: str):
     return math.exp(u0 + d), curved
 
 
-def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
+def factors(mode: ReductionMode, rf: float, rfc0: float, rff0: float) -> tuple[float, float]:
     if mode == "both":
         return rf, rf
     if mode == "c":
@@ -113,7 +115,7 @@ def factors(mode: str, rf: float, rfc0: float, rff0: float) -> tuple[float, floa
     return rfc0, rf
 
 
-def factor_of_safety(model: Model, progress=None) -> FosResult:
+def factor_of_safety(model: Model, progress: Callable[[str], None] | None = None) -> FosResult:
     cfg = model.config.strength_reduction
     assoc = None
     if not model.law.associated and cfg.associated_bound:
@@ -170,6 +172,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         return st
 
     lo = hi = None
+    root: float | None  # an estimate of the FOS from the trials so far (None: bisect)
     rf = cfg.rf_start
     if assoc is not None and assoc.found:
         hi = assoc.bracket[1]
@@ -184,7 +187,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             informative = st.margin is not None and 0 < st.margin < math.inf
             if hi is not None:
                 break
-            grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
+            grow = (1.0 + st.margin) ** 0.5 if informative and st.margin is not None else 1.25
             if informative and newton is not None and newton[0] > rf:
                 # aim past the root by 0.4·tol when the estimate is curved (accurate) so that the next
                 # trial is likely the unstable end; within tol of this one where the root is that near
@@ -214,6 +217,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
     if lo is None or hi is None:
         wall = time.perf_counter() - t0
         if lo is None:
+            assert hi is not None  # the search only stops without a stable end at an unstable trial
             detail = f"unstable down to RF = {hi:.4g}"
             return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail, sigma0=sigma0)
         detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import functools
 from importlib.metadata import entry_points
+from typing import Any
 
 import pluggy
 
-from pfemkit.plugin import hookspecs
 from pfemkit.errors import SceneError
+from pfemkit.plugin import hookspecs
+from pfemkit.plugin.contracts import Kind, PluginClass
 
-KINDS = ("material", "solver", "remesher", "mapper", "weakening")
+KINDS: tuple[Kind, ...] = ("material", "solver", "remesher", "mapper", "weakening")
 
 
 @functools.lru_cache(maxsize=1)
@@ -26,21 +28,21 @@ def _entry_points(kind: str):
 
 def available(kind: str) -> list[dict]:
     """Name and distribution of every plugin of a kind, without importing any of them."""
-    seen = {}
+    seen: dict[str, dict[str, Any]] = {}
     for ep in _entry_points(kind):
         dist = getattr(ep, "dist", None)
         seen.setdefault(ep.name, {"name": ep.name, "distribution": dist.name if dist else None, "module": ep.value})
     return sorted(seen.values(), key=lambda d: d["name"])
 
 
-def register(module, name: str | None = None) -> None:
+def register(module: object, name: str | None = None) -> None:
     """Register a plugin module by hand (tests, scripts); entry points are the normal way."""
     pm = plugin_manager()
     if not pm.is_registered(module):
         pm.register(module, name=name)
 
 
-def load(kind: str, name: str, key: str | None = None):
+def load(kind: str, name: str, key: str | None = None) -> PluginClass:
     """The plugin class of `kind` called `name`; imports its module and nothing else."""
     if kind not in KINDS:
         raise ValueError(f"unknown plugin kind {kind!r}")
