@@ -214,11 +214,13 @@ class SolverBackend(ABC):
 
     @abstractmethod
     def solve(self, problem: Increment) -> IncrementResult:
-        """Solve one static or dynamic increment."""
+        """Solve one static or dynamic increment (`certified` False where the answer misses the
+        backend's own criterion; memory for the next increment in `backend_state`, not on self)."""
 
     @abstractmethod
     def stability(self, problem: Increment) -> Stability:
-        """Whether the static problem is feasible (the slope stands); used by strength reduction."""
+        """Whether the static problem is feasible (the slope stands); used by strength reduction
+        (`certified` False where the verdict has no certificate of the backend's)."""
 
 
 # --------------------------------------------------------------------------- PFEM pieces

@@ -109,6 +109,9 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         # non-associated: reduce from the gravity-balanced state with the unreduced strength
         grav = model.backend.solve(model.increment(1.0, 1.0))
         solves += int(grav.info.get("nonassociated_iterations", 1)) + 1
+        if not grav.certified:
+            raise NumericalFailure("gravity balance of the strength reduction (rfc = rff = 1): the solver's answer "
+                                   f"misses its own criterion: {grav.certificate or grav.info.get('detail', '')}")
         sigma0 = grav.sigma if grav.status == "solved" else None
         backend_state = dict(grav.backend_state)
 

@@ -219,26 +219,6 @@ def test_long_time_step_is_the_static_increment(backend):
 # --------------------------------------------------------------------------- strength: c = 0, φ = 0, φ = 45°
 
 
-@pytest.fixture(scope="module")
-def fos_reference():
-    cache = {}
-
-    def get(key, *overrides):
-        if key not in cache:
-            cache[key] = factor_of_safety(case2("clarabel", *overrides, max_area=COARSEST))
-        return cache[key]
-
-    return get
-
-
-def fos_or_clean(m):
-    try:
-        return factor_of_safety(m)
-    except NumericalFailure as exc:
-        assert str(exc).strip(), "NumericalFailure without a message"
-        raise Clean(str(exc)) from exc
-
-
 def assert_same_fos(backend, r, ref, tol, phi_deg=30.0):
     assert r.found and ref.found, (r.detail, ref.detail)
     if backend == "osqp":
@@ -254,31 +234,85 @@ STRENGTH = {
     "tresca": ["material.phi=0.0", "material.psi=0.0", "material.c=3.0e4"],
     "phi45": ["material.phi=45.0", "material.psi=45.0"],
 }
+# every FOS of this suite: (overrides, mesh.max_area), all at strength_reduction.tolerance 0.01
+FOS_CASES = {
+    **{case: (over, COARSEST) for case, over in STRENGTH.items()},
+    "case2": ([], 1.0),
+    "E=3e9": (["material.E=3.0e9"], 1.0),
+    "nu=0.45": (["material.nu=0.45"], 1.0),
+}
+FOS_TOL = 0.01
 
 
-KNOWN_STRENGTH = {
+@pytest.fixture(scope="module")
+def fos_of():
+    """The FosResult of a backend on a case of FOS_CASES, or the NumericalFailure it ended with
+    (each computed once per module)."""
+    cache = {}
+
+    def get(backend, case):
+        if (backend, case) not in cache:
+            over, area = FOS_CASES[case]
+            try:
+                cache[backend, case] = factor_of_safety(
+                    case2(backend, *over, f"strength_reduction.tolerance={FOS_TOL}", max_area=area))
+            except NumericalFailure as exc:
+                cache[backend, case] = exc
+        return cache[backend, case]
+
+    return get
+
+
+def clean(r):
+    """A FosResult, or the suite's clean ending for a NumericalFailure (with a message)."""
+    if isinstance(r, NumericalFailure):
+        assert str(r).strip(), "NumericalFailure without a message"
+        raise Clean(str(r))
+    return r
+
+
+# cases a backend cannot decide: it must end in exit 3 (a NumericalFailure saying so), not print a FOS
+EXIT3_STRENGTH = {
     ("newton", "cohesionless"): "c = 0: at the stress-free apex the consistent tangent vanishes; with "
-                                "`tangent_floor` Newton converges there but slowly, and its non-convergence "
-                                "criterion brackets 1.129 against clarabel's 1.152 (-2 %, safe side, outside "
-                                "the bisection tolerance; 0.464 without the floor)",
+                                "`tangent_floor` Newton converges there but slowly, so its non-convergence near "
+                                "the limit is no certificate of collapse (it bracketed 1.129 against clarabel's "
+                                "1.152 when it was taken as one; 0.908 on the 898-triangle mesh)",
 }
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("case", list(STRENGTH))
 @clean_exit_is_a_pass
-def test_strength_extremes(backend, case, fos_reference, request):
-    if (backend, case) in KNOWN_STRENGTH:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=KNOWN_STRENGTH[backend, case]))
+def test_strength_extremes(backend, case, fos_of):
     require(backend)
-    over = STRENGTH[case] + ["strength_reduction.tolerance=0.01"]
-    ref = fos_reference(case, *over)
-    r = fos_or_clean(case2(backend, *over, max_area=COARSEST))
-    assert_same_fos(backend, r, ref, 0.01, PHI[case])
+    r = fos_of(backend, case)
+    if (backend, case) in EXIT3_STRENGTH:
+        assert isinstance(r, NumericalFailure), f"expected exit 3 ({EXIT3_STRENGTH[backend, case]}), got {r}"
+        assert "cannot certify" in str(r) and "no factor of safety" in str(r)
+        return
+    ref = fos_of("clarabel", case)
+    assert_same_fos(backend, clean(r), ref, FOS_TOL, PHI[case])
     if case == "cohesionless" and backend == "clarabel":
         # infinite-slope sliding: tan φ / tan β = tan 30° / 0.5 = 1.155 (the coarse mesh's
         # limit analysis may sit a little above it)
         assert 1.155 - 0.01 <= r.fos <= 1.155 * 1.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("case", list(FOS_CASES))
+def test_fos_within_3_percent_of_clarabel_or_exit_3(backend, case, fos_of):
+    """Never a wrong FOS: every FOS of this suite is within 3 % of clarabel's, or the backend ends
+    with a NumericalFailure (exit 3) that says what it could not certify."""
+    require(backend)
+    ref = fos_of("clarabel", case)
+    assert not isinstance(ref, Exception) and ref.found, ref
+    r = fos_of(backend, case)
+    if isinstance(r, NumericalFailure):
+        assert str(r).strip()
+        return
+    assert r.found, r.detail
+    assert abs(r.fos - ref.fos) <= 0.03 * ref.fos, (r.fos, ref.fos)
 
 
 # --------------------------------------------------------------------------- far past failure
@@ -322,7 +356,7 @@ def test_far_past_failure(backend, collapse_reference):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @clean_exit_is_a_pass
-def test_fos_independent_of_E_and_nu(backend):
+def test_fos_independent_of_E_and_nu(backend, fos_of):
     """Newton detects collapse by non-convergence of the elastoplastic problem, where E and ν
     enter: the real test. The conic backends' limit analysis (max λ, Bᵀσ = λf, σ ∈ K) has no
     E or ν in it, so for them the invariance holds by construction; clarabel is run as the
@@ -330,10 +364,9 @@ def test_fos_independent_of_E_and_nu(backend):
     require(backend)
     if backend in ("cvxpy", "osqp"):
         pytest.skip(f"{backend}: E and ν do not enter its limit-analysis program (invariant by construction)")
-    tol = 0.01
     fos = []
-    for over in ([], ["material.E=3.0e9"], ["material.nu=0.45"]):
-        r = fos_or_clean(case2(backend, *over, f"strength_reduction.tolerance={tol}"))
+    for case in ("case2", "E=3e9", "nu=0.45"):
+        r = clean(fos_of(backend, case))
         assert r.found
         fos.append(r.fos)
-    assert max(fos) - min(fos) <= tol, fos
+    assert max(fos) - min(fos) <= FOS_TOL, fos

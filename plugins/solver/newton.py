@@ -24,17 +24,24 @@ displacement under gravity, a scale for increments that are ~0). Line search: ba
 
 Stability (strength reduction): the static problem at the given factors, solved from the
 gravity-balanced state σ₀ (`problem.sigma0`; for an associated law with σ₀ = 0 the
-backend computes the gravity state at rfc = rff = 1 itself and caches it), is taken as
-unstable when Newton does not reach the tolerance within `max_iter` iterations, when the
-line search stalls (no step reduces ‖R‖) for `stall_max` consecutive iterations, or
-when ‖Δu‖∞ exceeds `blowup` times the elastic gravity displacement ‖u_el‖∞. This
-detects collapse by non-convergence, as displacement-based SSR codes do, so the FOS it
-brackets sits at or slightly below the conic backends' (the static problem just below
-collapse needs ever more iterations). For non-associated laws, where a solve straight from
+backend computes the gravity state at rfc = rff = 1 itself, once per search: it is handed on
+in `backend_state`), is taken as unstable when Newton does not reach the tolerance within
+`max_iter` iterations, when the residual line search stalls (no step reduces ‖R‖) for
+`stall_max` consecutive iterations, or when ‖Δu‖∞ exceeds `blowup` times the elastic
+gravity displacement ‖u_el‖∞. Only some of these verdicts are certified (`_verdict`): with
+associated flow the energy is convex, so only a blow-up certifies collapse; an iteration
+limit is also what a slowly converging stable problem gives (c = 0), and the strength
+reduction stops with exit 3 on it. For non-associated laws, where a solve straight from
 σ₀ to the reduced strength often fails well below collapse, a failed direct attempt
-(`direct_max_iter`, started from the Δu of the nearest solved lower factors) is followed by
-continuation in the factors from those lower factors (or from 1); unstable then means that
-the continuation cannot advance (step below 1/64 of the remaining path) or blows up.
+(`direct_max_iter`, started from the Δu of the solved problem at the largest lower factors,
+also in `backend_state`) is followed by continuation in the factors from those lower factors
+(or from 1); unstable then means that the continuation cannot advance (step below 1/64 of the
+remaining path) or blows up. Every `solve` and `stability` call has a budget
+(`max_total_iter` Newton iterations, `time_limit` seconds) after which it stops, uncertified.
+
+Nothing is remembered on the backend object between calls but what the operators give
+(`_Setup`): what one increment tells the next is returned in `IncrementResult.backend_state`
+and comes back in `Increment.backend_state` (the run state checkpoints it).
 
 Non-associated increments that the direct Newton does not settle (`dynamic_nonassociated`): the
 conic backends' sequence of associated substitutes (`nonassociated.py`), each pass a Newton
@@ -519,6 +526,7 @@ class NewtonBackend(SolverBackend):
                           self._flow_continuation: "continuation in the flow rule"}[fallback])
             result = fallback(problem, result)
         result.backend_state = dict(problem.backend_state)
+        result.info["increment_iterations"] = self._budget.iterations if self._budget else result.iterations
         if auto and result.status == "solved":
             passes = result.info.get("substitute_passes")
             result.backend_state[SUBSTITUTE_FIRST] = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
@@ -731,6 +739,7 @@ class NewtonBackend(SolverBackend):
             if kept is None or kept[0].mean() + kept[1].mean() <= static.rfc.mean() + static.rff.mean():
                 state.update(zip(SOLVED, (static.rfc.copy(), static.rff.copy(), result.du.copy(), static.sigma0)))
         certified, certificate = self._verdict(result, nonassociated)
+        result.info["check_iterations"] = self._budget.iterations if self._budget else result.iterations
         return Stability(
             stable,
             margin=None,

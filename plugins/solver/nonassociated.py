@@ -68,6 +68,9 @@ def solve_nonassociated(problem: Increment, solve_associated, tol: float, max_it
         # of the feasible substitutes and the damped plain iteration settles (module docstring)
         anderson = 0
     result, history = _iterate(problem, solve_associated, tol, max_iter, anderson, inexact)
+    if problem.dt is not None and dynamic_passes > 0 and result.status == "solved":
+        # the k-pass variant is the method asked for, not an iteration stopped short of its tolerance
+        result.certified, result.certificate = True, f"{len(history)} non-associated passes (dynamic_passes)"
     if result.status == "solved" or problem.dt is not None or problem.sigma_guess is None:
         return result, history
     # a static failure must not be an artifact of the warm start: confirm it from the associated answer
