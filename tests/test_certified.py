@@ -104,3 +104,15 @@ def test_a_run_step_on_an_uncertified_answer_exits_3(tmp_path, capsys):
                  "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 3 and "gravity balance" in err and "misses its own criterion" in err
+
+
+def test_a_strength_reduction_stops_at_its_newton_budget():
+    """search_max_iter bounds all the checks of one search: coarse Case 2 (associated) needs about
+    200 Newton iterations; at 30 the check under way ends uncertified, and so does the search."""
+    with pytest.raises(NumericalFailure, match=r"in this strength reduction \(search_max_iter = 30\)"):
+        factor_of_safety(coarse_newton("solver.search_max_iter=30"))
+    m = coarse_newton()
+    first = m.backend.stability(m.increment(1.2, 1.2))
+    second = m.backend.stability(m.increment(1.4, 1.4, backend_state=first.backend_state))
+    spent = second.backend_state["newton.search_iterations"]
+    assert spent == first.info["check_iterations"] + second.info["check_iterations"]

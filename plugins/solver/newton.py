@@ -105,6 +105,7 @@ EASY_PASSES = 2
 SUBSTITUTE_FIRST = "newton.substitute_first"  # 'auto': the last increment needed the substitute path
 GRAVITY = "newton.gravity_sigma"  # stability of an associated law from σ₀ = 0: the gravity state at RF 1
 GRAVITY_LAW = "newton.gravity_law"  # ... and the law it belongs to
+SEARCH_ITERATIONS = "newton.search_iterations"  # Newton iterations of the stability checks so far (search_max_iter)
 SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.solved_sigma0")  # the
 # non-associated static problem solved at the largest factors so far, and its σ₀ (a warm start)
 
@@ -166,14 +167,19 @@ class NewtonSettings(PluginSettings):
         "uncertified (exit 3)")
     time_limit: float = Field(
         0.0, ge=0, description="budget of one increment or stability check in seconds (0: none); as max_total_iter")
+    search_max_iter: int = Field(
+        6000, ge=1, description="budget of one strength reduction: Newton iterations of all its stability checks "
+        "together (coarse Case 2, ψ = 0: about 2,100); beyond it the check under way is uncertified (exit 3)")
 
 
 @dataclass
 class _Budget:
-    """What one `solve` or `stability` call has spent (`max_total_iter`, `time_limit`)."""
+    """What one `solve` or `stability` call has spent (`max_total_iter`, `time_limit`); a check also
+    has what is left of its strength reduction's `search_max_iter` (`before`: spent by earlier checks)."""
 
     t0: float
     iterations: int = 0
+    before: int | None = None
 
 
 @dataclass
@@ -241,6 +247,9 @@ class NewtonBackend(SolverBackend):
         s = self.settings
         if b.iterations >= s.max_total_iter:
             return f"budget spent: {b.iterations} Newton iterations (max_total_iter = {s.max_total_iter})"
+        if b.before is not None and b.before + b.iterations >= s.search_max_iter:
+            return (f"budget spent: {b.before + b.iterations} Newton iterations in this strength reduction "
+                    f"(search_max_iter = {s.search_max_iter})")
         if s.time_limit > 0 and time.perf_counter() - b.t0 > s.time_limit:
             return f"budget spent: {time.perf_counter() - b.t0:.0f} s (time_limit = {s.time_limit:g} s)"
         return ""
@@ -705,9 +714,11 @@ class NewtonBackend(SolverBackend):
         return None
 
     def stability(self, problem: Increment) -> Stability:
-        self._budget = _Budget(time.perf_counter())
+        self._budget = _Budget(time.perf_counter(), before=int(problem.backend_state.get(SEARCH_ITERATIONS, 0)))
         try:
-            return self._stability(problem)
+            st = self._stability(problem)
+            st.backend_state[SEARCH_ITERATIONS] = self._budget.before + self._budget.iterations
+            return st
         finally:
             self._budget = None
 
