@@ -82,7 +82,7 @@ class RunState:
                 v = str(v)
             kw[f.name] = v
         n = len(BACKEND_STATE_PREFIX)
-        backend_state = {k[n:]: np.array(data[k]) for k in data.keys() if k.startswith(BACKEND_STATE_PREFIX)}
+        backend_state = {k[n:]: np.array(data[k]) for k in data if k.startswith(BACKEND_STATE_PREFIX)}
         return cls(mesh=mesh, backend_state=backend_state, **kw)
 
 

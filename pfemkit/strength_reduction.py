@@ -63,7 +63,7 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
     unstable = [t["rf"] for t in trials if t.get("certified", True) and not t["stable"] and t["rf"] != rf]
     lo = f"{max(stable):.4f}" if stable else "none"
     hi = f"{min(unstable):.4f}" if unstable else "none"
-    name = getattr(model.backend, "name", "the backend")
+    name = model.backend.name
     flow = "associated" if model.law.associated else "non-associated"
     return (f"{name} cannot certify its verdict at RF {rf:.4f} ({flow} flow, {'stable' if st.stable else 'unstable'}): "
             f"{st.certificate or st.detail}; no factor of safety from it (certified so far: stable up to {lo}, "

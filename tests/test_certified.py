@@ -6,6 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pfemkit_plugins.solver.nonassociated import (
+    iteration_stability,
+    solve_nonassociated,
+)
 
 from pfemkit.cli import main
 from pfemkit.contracts import IncrementResult
@@ -13,7 +17,6 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.model import build_model
 from pfemkit.scene import load_scene
 from pfemkit.strength_reduction import factor_of_safety
-from pfemkit_plugins.solver.nonassociated import iteration_stability, solve_nonassociated
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 C = np.array([[2.0, -1.0, 0.5], [1.0, 3.0, -0.25]])

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pfemkit_plugins.solver.newton import SUBSTITUTE_FIRST
 
 from pfemkit import checkpoint
 from pfemkit.cli import main
 from pfemkit.history import read as read_history
-from pfemkit_plugins.solver.newton import SUBSTITUTE_FIRST
 
 CASE2 = Path(__file__).resolve().parents[1] / "examples" / "case2.toml"
 # coarse (71 triangles), weakened so that the body moves; a direct attempt cut at 5 iterations,

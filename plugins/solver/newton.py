@@ -105,6 +105,10 @@ EASY_PASSES = 2
 SUBSTITUTE_FIRST = "newton.substitute_first"  # 'auto': the last increment needed the substitute path
 GRAVITY = "newton.gravity_sigma"  # stability of an associated law from σ₀ = 0: the gravity state at RF 1
 GRAVITY_LAW = "newton.gravity_law"  # ... and the law it belongs to
+# a non-associated check whose strength continuation stops more than this below its factors
+# (relative) is uncertified: Case 1, ψ = 0, RF 1.3611 (clarabel: stable to 1.3623) stalled from 1 at
+# t = 0.25, i.e. at RF 1.09, 20 % below; coarse Case 2's collapse verdicts stop 0.2-0.7 % below
+CONTINUATION_GAP = 0.02
 SEARCH_ITERATIONS = "newton.search_iterations"  # Newton iterations of the stability checks so far (search_max_iter)
 SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.solved_sigma0")  # the
 # non-associated static problem solved at the largest factors so far, and its σ₀ (a warm start)
@@ -654,6 +658,7 @@ class NewtonBackend(SolverBackend):
                 step *= 0.5
         failed.info["detail"] += stalled.format(t=t)
         failed.info["failure"] = "continuation"
+        failed.info["continuation_t"] = t
         failed.iterations = total
         return failed
 
@@ -677,10 +682,16 @@ class NewtonBackend(SolverBackend):
             sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
             return self._newton(sub, du0=du, max_iter=limit, substep=True)
 
-        return self._homotopy(
+        out = self._homotopy(
             solve_at, failed, du, 0.25, failed.iterations, 0, "strength",
             "; continuation stalled at t = {t:.3f} of the strength path",
         )
+        if out.status != "solved" and "continuation_t" in out.info:
+            # how far below the increment's factors the path stopped (relative, the larger of c and φ)
+            t = out.info["continuation_t"]
+            gaps = [float(np.max((b - (a + t * (b - a))) / b)) for a, b in ((start_c, problem.rfc), (start_f, problem.rff))]
+            out.info["continuation_gap"] = max(gaps)
+        return out
 
     # ------------------------------------------------------------------ stability
     def _gravity_state(self, problem: Increment, state: dict) -> np.ndarray | None:
@@ -774,15 +785,25 @@ class NewtonBackend(SolverBackend):
         search is also what a slowly converging stable problem gives (c = 0: the tangent vanishes at
         the apex; clarabel's FOS 1.152 where those verdicts bracketed 1.129). Non-associated flow (no
         energy): a blow-up, or the strength continuation from the last solved factors that cannot
-        advance (the displacement-based SSR criterion)."""
+        advance (the displacement-based SSR criterion), if it stops within CONTINUATION_GAP of the
+        factors asked: a path that stops far below them says where Newton lost the path, not where
+        the slope fails."""
         failure = result.info.get("failure", "")
         detail = result.info["detail"]
         if result.status == "solved":
             return True, detail
-        if failure == "blow-up" or (nonassociated and failure == "continuation"):
+        if failure == "blow-up":
             return True, detail
-        why = ("only a displacement blow-up certifies collapse with associated flow" if not nonassociated else
-               "neither a blow-up nor a strength continuation that cannot advance")
+        gap = result.info.get("continuation_gap", np.inf)
+        if nonassociated and failure == "continuation" and gap <= CONTINUATION_GAP:
+            return True, detail + f" ({gap:.1%} below the factors asked)"
+        if not nonassociated:
+            why = "only a displacement blow-up certifies collapse with associated flow"
+        elif failure == "continuation":
+            why = (f"the strength path stopped {gap:.1%} below the factors asked: the failure says where Newton "
+                   f"could not follow the path, not that the slope fails here (certified within {CONTINUATION_GAP:.0%})")
+        else:
+            why = "neither a blow-up nor a strength continuation that stops just below the factors asked"
         return False, f"{detail} ({why})"
 
 
