@@ -119,3 +119,24 @@ def test_a_strength_reduction_stops_at_its_newton_budget():
     second = m.backend.stability(m.increment(1.4, 1.4, backend_state=first.backend_state))
     spent = second.backend_state["newton.search_iterations"]
     assert spent == first.info["check_iterations"] + second.info["check_iterations"]
+
+
+@pytest.mark.parametrize(("failure", "gap", "nonassociated", "certified"), [
+    ("blow-up", None, False, True),
+    ("max_iter", None, False, False),  # associated: slow convergence is not collapse
+    ("stall", None, False, False),
+    ("blow-up", None, True, True),
+    ("continuation", 0.005, True, True),  # the path stopped just below the factors asked
+    ("continuation", 0.2, True, False),  # ... far below them: Newton lost the path there
+    ("budget", None, True, False),
+])
+def test_which_newton_failures_certify_collapse(failure, gap, nonassociated, certified):
+    from pfemkit_plugins.solver.newton import CONTINUATION_GAP
+
+    assert 0.005 < CONTINUATION_GAP < 0.2
+    m = coarse_newton()
+    info = {"failure": failure, "detail": "what Newton saw"}
+    if gap is not None:
+        info["continuation_gap"] = gap
+    ok, why = m.backend._verdict(IncrementResult(status="unstable", info=info), nonassociated)
+    assert ok is certified and why.startswith("what Newton saw")
