@@ -24,17 +24,24 @@ displacement under gravity, a scale for increments that are ~0). Line search: ba
 
 Stability (strength reduction): the static problem at the given factors, solved from the
 gravity-balanced state σ₀ (`problem.sigma0`; for an associated law with σ₀ = 0 the
-backend computes the gravity state at rfc = rff = 1 itself and caches it), is taken as
-unstable when Newton does not reach the tolerance within `max_iter` iterations, when the
-line search stalls (no step reduces ‖R‖) for `stall_max` consecutive iterations, or
-when ‖Δu‖∞ exceeds `blowup` times the elastic gravity displacement ‖u_el‖∞. This
-detects collapse by non-convergence, as displacement-based SSR codes do, so the FOS it
-brackets sits at or slightly below the conic backends' (the static problem just below
-collapse needs ever more iterations). For non-associated laws, where a solve straight from
+backend computes the gravity state at rfc = rff = 1 itself, once per search: it is handed on
+in `backend_state`), is taken as unstable when Newton does not reach the tolerance within
+`max_iter` iterations, when the residual line search stalls (no step reduces ‖R‖) for
+`stall_max` consecutive iterations, or when ‖Δu‖∞ exceeds `blowup` times the elastic
+gravity displacement ‖u_el‖∞. Only some of these verdicts are certified (`_verdict`): with
+associated flow the energy is convex, so only a blow-up certifies collapse; an iteration
+limit is also what a slowly converging stable problem gives (c = 0), and the strength
+reduction stops with exit 3 on it. For non-associated laws, where a solve straight from
 σ₀ to the reduced strength often fails well below collapse, a failed direct attempt
-(`direct_max_iter`, started from the Δu of the nearest solved lower factors) is followed by
-continuation in the factors from those lower factors (or from 1); unstable then means that
-the continuation cannot advance (step below 1/64 of the remaining path) or blows up.
+(`direct_max_iter`, started from the Δu of the solved problem at the largest lower factors,
+also in `backend_state`) is followed by continuation in the factors from those lower factors
+(or from 1); unstable then means that the continuation cannot advance (step below 1/64 of the
+remaining path) or blows up. Every `solve` and `stability` call has a budget
+(`max_total_iter` Newton iterations, `time_limit` seconds) after which it stops, uncertified.
+
+Nothing is remembered on the backend object between calls but what the operators give
+(`_Setup`): what one increment tells the next is returned in `IncrementResult.backend_state`
+and comes back in `Increment.backend_state` (the run state checkpoints it).
 
 Non-associated increments that the direct Newton does not settle (`dynamic_nonassociated`): the
 conic backends' sequence of associated substitutes (`nonassociated.py`), each pass a Newton
@@ -98,6 +105,11 @@ EASY_PASSES = 2
 SUBSTITUTE_FIRST = "newton.substitute_first"  # 'auto': the last increment needed the substitute path
 GRAVITY = "newton.gravity_sigma"  # stability of an associated law from σ₀ = 0: the gravity state at RF 1
 GRAVITY_LAW = "newton.gravity_law"  # ... and the law it belongs to
+# a non-associated check whose strength continuation stops more than this below its factors
+# (relative) is uncertified: Case 1, ψ = 0, RF 1.3611 (clarabel: stable to 1.3623) stalled from 1 at
+# t = 0.25, i.e. at RF 1.09, 20 % below; coarse Case 2's collapse verdicts stop 0.2-0.7 % below
+CONTINUATION_GAP = 0.02
+SEARCH_ITERATIONS = "newton.search_iterations"  # Newton iterations of the stability checks so far (search_max_iter)
 SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.solved_sigma0")  # the
 # non-associated static problem solved at the largest factors so far, and its σ₀ (a warm start)
 
@@ -159,14 +171,19 @@ class NewtonSettings(PluginSettings):
         "uncertified (exit 3)")
     time_limit: float = Field(
         0.0, ge=0, description="budget of one increment or stability check in seconds (0: none); as max_total_iter")
+    search_max_iter: int = Field(
+        6000, ge=1, description="budget of one strength reduction: Newton iterations of all its stability checks "
+        "together (coarse Case 2, ψ = 0: about 2,100); beyond it the check under way is uncertified (exit 3)")
 
 
 @dataclass
 class _Budget:
-    """What one `solve` or `stability` call has spent (`max_total_iter`, `time_limit`)."""
+    """What one `solve` or `stability` call has spent (`max_total_iter`, `time_limit`); a check also
+    has what is left of its strength reduction's `search_max_iter` (`before`: spent by earlier checks)."""
 
     t0: float
     iterations: int = 0
+    before: int | None = None
 
 
 @dataclass
@@ -233,6 +250,9 @@ class NewtonBackend(SolverBackend):
         s = self.settings
         if b.iterations >= s.max_total_iter:
             return f"budget spent: {b.iterations} Newton iterations (max_total_iter = {s.max_total_iter})"
+        if b.before is not None and b.before + b.iterations >= s.search_max_iter:
+            return (f"budget spent: {b.before + b.iterations} Newton iterations in this strength reduction "
+                    f"(search_max_iter = {s.search_max_iter})")
         if s.time_limit > 0 and time.perf_counter() - b.t0 > s.time_limit:
             return f"budget spent: {time.perf_counter() - b.t0:.0f} s (time_limit = {s.time_limit:g} s)"
         return ""
@@ -519,6 +539,7 @@ class NewtonBackend(SolverBackend):
                           self._flow_continuation: "continuation in the flow rule"}[fallback])
             result = fallback(problem, result)
         result.backend_state = dict(problem.backend_state)
+        result.info["increment_iterations"] = self._budget.iterations if self._budget else result.iterations
         if auto and result.status == "solved":
             passes = result.info.get("substitute_passes")
             result.backend_state[SUBSTITUTE_FIRST] = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
@@ -637,6 +658,7 @@ class NewtonBackend(SolverBackend):
                 step *= 0.5
         failed.info["detail"] += stalled.format(t=t)
         failed.info["failure"] = "continuation"
+        failed.info["continuation_t"] = t
         failed.iterations = total
         return failed
 
@@ -660,10 +682,16 @@ class NewtonBackend(SolverBackend):
             sub = replace(problem, rfc=start_c + t * (problem.rfc - start_c), rff=start_f + t * (problem.rff - start_f))
             return self._newton(sub, du0=du, max_iter=limit, substep=True)
 
-        return self._homotopy(
+        out = self._homotopy(
             solve_at, failed, du, 0.25, failed.iterations, 0, "strength",
             "; continuation stalled at t = {t:.3f} of the strength path",
         )
+        if out.status != "solved" and "continuation_t" in out.info:
+            # how far below the increment's factors the path stopped (relative, the larger of c and φ)
+            t = out.info["continuation_t"]
+            gaps = [float(np.max((b - (a + t * (b - a))) / b)) for a, b in ((start_c, problem.rfc), (start_f, problem.rff))]
+            out.info["continuation_gap"] = max(gaps)
+        return out
 
     # ------------------------------------------------------------------ stability
     def _gravity_state(self, problem: Increment, state: dict) -> np.ndarray | None:
@@ -697,9 +725,11 @@ class NewtonBackend(SolverBackend):
         return None
 
     def stability(self, problem: Increment) -> Stability:
-        self._budget = _Budget(time.perf_counter())
+        self._budget = _Budget(time.perf_counter(), before=int(problem.backend_state.get(SEARCH_ITERATIONS, 0)))
         try:
-            return self._stability(problem)
+            st = self._stability(problem)
+            st.backend_state[SEARCH_ITERATIONS] = self._budget.before + self._budget.iterations
+            return st
         finally:
             self._budget = None
 
@@ -731,6 +761,7 @@ class NewtonBackend(SolverBackend):
             if kept is None or kept[0].mean() + kept[1].mean() <= static.rfc.mean() + static.rff.mean():
                 state.update(zip(SOLVED, (static.rfc.copy(), static.rff.copy(), result.du.copy(), static.sigma0)))
         certified, certificate = self._verdict(result, nonassociated)
+        result.info["check_iterations"] = self._budget.iterations if self._budget else result.iterations
         return Stability(
             stable,
             margin=None,
@@ -754,15 +785,25 @@ class NewtonBackend(SolverBackend):
         search is also what a slowly converging stable problem gives (c = 0: the tangent vanishes at
         the apex; clarabel's FOS 1.152 where those verdicts bracketed 1.129). Non-associated flow (no
         energy): a blow-up, or the strength continuation from the last solved factors that cannot
-        advance (the displacement-based SSR criterion)."""
+        advance (the displacement-based SSR criterion), if it stops within CONTINUATION_GAP of the
+        factors asked: a path that stops far below them says where Newton lost the path, not where
+        the slope fails."""
         failure = result.info.get("failure", "")
         detail = result.info["detail"]
         if result.status == "solved":
             return True, detail
-        if failure == "blow-up" or (nonassociated and failure == "continuation"):
+        if failure == "blow-up":
             return True, detail
-        why = ("only a displacement blow-up certifies collapse with associated flow" if not nonassociated else
-               "neither a blow-up nor a strength continuation that cannot advance")
+        gap = result.info.get("continuation_gap", np.inf)
+        if nonassociated and failure == "continuation" and gap <= CONTINUATION_GAP:
+            return True, detail + f" ({gap:.1%} below the factors asked)"
+        if not nonassociated:
+            why = "only a displacement blow-up certifies collapse with associated flow"
+        elif failure == "continuation":
+            why = (f"the strength path stopped {gap:.1%} below the factors asked: the failure says where Newton "
+                   f"could not follow the path, not that the slope fails here (certified within {CONTINUATION_GAP:.0%})")
+        else:
+            why = "neither a blow-up nor a strength continuation that stops just below the factors asked"
         return False, f"{detail} ({why})"
 
 
