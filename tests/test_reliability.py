@@ -19,8 +19,7 @@ import pytest
 from conftest import REPO, write_scene
 from pfemkit import cli
 from pfemkit.geometry import normalize_polygon, seed_slope
-from pfemkit.mesh import polygon_area, triangulate_polygon
-from pfemkit.triangle_switches import fixed_point
+from pfemkit.mesh import triangulate_polygon
 
 CASE2 = REPO / "examples" / "case2.toml"
 CASE2_DATA = tomllib.loads(CASE2.read_text())
@@ -52,6 +51,8 @@ def one_line_error(err: str) -> str:
 @pytest.mark.parametrize("value, text", [(5e-5, "0.00005"), (1e16, "10000000000000000"), (0.16, "0.16"),
                                          (25.0, "25"), (1.0000000000000002e-07, "0.00000010000000000000002")])
 def test_triangle_numbers_are_fixed_point_and_exact(value, text):
+    from pfemkit.triangle_switches import fixed_point
+
     assert fixed_point(value) == text
     assert float(fixed_point(value)) == value  # every digit kept
 
