@@ -45,4 +45,6 @@ def normalize_polygon(points) -> np.ndarray:
 def seed_slope(La: float, Lb: float, Lc: float, Ld: float, Le: float) -> np.ndarray:
     """The seed's Fig. 2 slope, toe to the right: crest height La, base Lb, foundation Lc,
     toe flat Ld, crest length Le (m)."""
-    return np.array([[0, 0], [Lb, 0], [Lb, Lc], [Lb - Ld, Lc], [Le, La], [0, La]], dtype=float)
+    p = np.array([[0, 0], [Lb, 0], [Lb, Lc], [Lb - Ld, Lc], [Le, La], [0, La]], dtype=float)
+    # Ld = 0 (no toe flat) or Le = 0 (no crest) puts two vertices on one point: keep one
+    return p[np.r_[True, np.any(p[1:] != p[:-1], axis=1)]]

@@ -47,6 +47,10 @@ class SlopeBuilder(Section):
             raise ValueError("Lc must be smaller than La")
         if self.Ld + self.Le >= self.Lb:
             raise ValueError("Ld + Le must be smaller than Lb")
+        try:  # lengths far apart in size can still make a degenerate polygon
+            normalize_polygon(seed_slope(self.La, self.Lb, self.Lc, self.Ld, self.Le))
+        except ValueError as exc:
+            raise ValueError(f"the slope's polygon {exc}") from None
         return self
 
 
