@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import os
 from pathlib import Path
+from typing import Self
 
 from .errors import SceneError
 
@@ -74,7 +75,7 @@ class FolderLock:
         self.path = self.folder / LOCK_FILE
         self.held = False
 
-    def acquire(self) -> "FolderLock":
+    def acquire(self) -> FolderLock:
         for _ in range(3):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -107,7 +108,7 @@ class FolderLock:
                 pass
         self.held = False
 
-    def __enter__(self) -> "FolderLock":
+    def __enter__(self) -> Self:
         return self.acquire()
 
     def __exit__(self, *exc) -> None:

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import model_from
+
 from pfemkit.strength_reduction import factor_of_safety
 
 CASE2_POLYGON = np.array([[0, 0], [20, 0], [20, 2], [15, 2], [5, 7], [0, 7]], dtype=float)

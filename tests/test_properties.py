@@ -26,11 +26,11 @@ from pathlib import Path
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+from conftest import REPO, toml_value, write_scene
+from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import strategies as st
 
-from conftest import REPO, toml_value, write_scene  # noqa: E402
-from pfemkit import cli  # noqa: E402
+from pfemkit import cli
 
 CASE2_TEXT = (REPO / "examples" / "case2.toml").read_text()
 CASE2 = tomllib.loads(CASE2_TEXT)
@@ -98,7 +98,7 @@ def assert_clean(argv: list[str], code: int, out: str, err: str, scene: Path | N
 
 # --------------------------------------------------------------------------- strategies
 
-log_uniform = lambda lo, hi: st.floats(math.log10(lo), math.log10(hi)).map(lambda e: 10.0**e)  # noqa: E731
+log_uniform = lambda lo, hi: st.floats(math.log10(lo), math.log10(hi)).map(lambda e: 10.0**e)
 
 
 @st.composite

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, write_scene
+
 from pfemkit import cli
 from pfemkit.geometry import normalize_polygon, seed_slope
 from pfemkit.mesh import triangulate_polygon

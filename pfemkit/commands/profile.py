@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..cli import emit_json, progress
+from ..errors import SceneError
 from ..profiles import run_surface, write_profile
 
 
@@ -15,9 +16,14 @@ def add_arguments(p) -> None:
 
 
 def main(args) -> int:
-    xy, source = run_surface(args.run_dir)
     out = Path(args.out) if args.out else Path(args.run_dir) / "final_profile.csv"
-    write_profile(out, xy)
+    if out.is_dir():  # checked before the run is read
+        raise SceneError(f"--out {out}: is a folder, give a CSV file name", key="--out")
+    xy, source = run_surface(args.run_dir)
+    try:
+        write_profile(out, xy)
+    except OSError as exc:
+        raise SceneError(f"--out {out}: cannot write there ({exc.strerror or exc})", key="--out") from None
     progress(f"{source}: ground surface of {len(xy)} points, x in [{xy[0, 0]:g}, {xy[-1, 0]:g}] m -> {out}")
     if args.json:
         emit_json({"out": str(out), "source": str(source), "points": len(xy),
