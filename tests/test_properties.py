@@ -284,3 +284,63 @@ def test_toml_value_writes_what_the_generator_makes():
     # the scenes above go through conftest.write_scene: non-finite floats must come out as TOML inf/nan
     assert tomllib.loads(f"v = {toml_value(math.inf)}")["v"] == math.inf
     assert math.isnan(tomllib.loads(f"v = {toml_value(math.nan)}")["v"])
+
+
+def check_one_step_run(data: dict) -> None:
+    data = dict(data)
+    data["time"] = {"dt": 0.5, "t_end": 0.5}
+    data["output"] = {"vtu": False, "plots": False}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_scene(Path(tmp) / "scene.toml", data)
+        argv = ["run", str(path), "--out", str(Path(tmp) / "out"), "--json"]
+        code, out, err = run_cli(argv)
+        assert_clean(argv, code, out, err, scene=path)
+        if code == 0:
+            summary = json.loads(out.strip().splitlines()[-1])
+            assert all(math.isfinite(summary[k]) for k in ("max_displacement", "mean_displacement", "area_final"))
+
+
+_FINISHED: dict[str, Path] = {}
+
+
+def finished_run() -> Path:
+    """One short run of the coarse Case 2, made once for the truncation cases."""
+    if "dir" not in _FINISHED:
+        tmp = Path(tempfile.mkdtemp(prefix="pfemkit-props-"))
+        argv = ["run", str(REPO / "examples" / "case2.toml"), "--set", "mesh.max_area=1.0", "--set", "time.t_end=1.0",
+                "--set", "output.plots=false", "--out", str(tmp / "run")]
+        assert run_cli(argv)[0] == 0
+        _FINISHED["dir"] = tmp / "run"
+    return _FINISHED["dir"]
+
+
+def check_truncated_run_files(cut: float, name: str, command: str) -> None:
+    import shutil
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(tmp) / "run"
+        shutil.copytree(finished_run(), run)
+        f = run / name
+        data = f.read_bytes()
+        f.write_bytes(data[: int(cut * len(data))])
+        argv = (["run", "--resume", str(run), "--set", "time.t_end=1.5", "--json"] if command == "resume"
+                else ["profile", str(run), "--json"])
+        code, out, err = run_cli(argv)
+        assert_clean(argv, code, out, err, scene=f)
+        if code == 2:
+            assert str(f) in err or str(run) in err
+
+
+@pytest.mark.slow
+@settings(SLOW, max_examples=40)
+@given(data=scene_data(extreme=False))
+def test_one_step_runs_end_cleanly(data):
+    check_one_step_run(data)
+
+
+@pytest.mark.slow
+@settings(SLOW, max_examples=40)
+@given(cut=st.floats(0.0, 0.999), name=st.sampled_from(["checkpoint.npz", "history.csv", "run.pvd"]),
+       command=st.sampled_from(["resume", "profile"]))
+def test_truncated_run_files(cut, name, command):
+    check_truncated_run_files(cut, name, command)
