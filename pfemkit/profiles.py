@@ -78,7 +78,8 @@ def write_profile(path: str | Path, xy: np.ndarray) -> Path:
 def clip_profile(xy: np.ndarray, x0: float, x1: float) -> np.ndarray:
     """The polyline restricted to [x0, x1], with interpolated end points."""
     xy = np.asarray(xy, dtype=float)
-    if x0 < xy[0, 0] - 1e-12 or x1 > xy[-1, 0] + 1e-12 or x1 <= x0:
+    tol = 1e-12 * max(abs(xy[0, 0]), abs(xy[-1, 0]), 1.0)  # relative: survey x are ~1e6 m
+    if x0 < xy[0, 0] - tol or x1 > xy[-1, 0] + tol or x1 <= x0:
         raise ValueError(f"x-range [{x0:g}, {x1:g}] is not inside the profile's [{xy[0, 0]:g}, {xy[-1, 0]:g}]")
     inner = xy[(xy[:, 0] > x0) & (xy[:, 0] < x1)]
     ends = np.array([[x0, np.interp(x0, xy[:, 0], xy[:, 1])], [x1, np.interp(x1, xy[:, 0], xy[:, 1])]])

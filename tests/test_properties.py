@@ -27,7 +27,7 @@ import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
 from conftest import REPO, toml_value, write_scene
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 
 from pfemkit import cli
@@ -75,6 +75,7 @@ def run_cli(argv: list[str]) -> tuple[int, str, str]:
 def assert_clean(argv: list[str], code: int, out: str, err: str, scene: Path | None) -> None:
     """The contract of every case (see the module docstring)."""
     where = f"pfemkit {' '.join(argv)}\n--- stderr:\n{err}\n--- stdout:\n{out}"
+    event(f"{argv[0]}: exit {code}")  # the outcomes, in --hypothesis-show-statistics
     assert "Traceback" not in err, where
     assert code in (0, 2, 3), where
     lines = [ln for ln in err.splitlines() if ln.strip()]
@@ -87,6 +88,9 @@ def assert_clean(argv: list[str], code: int, out: str, err: str, scene: Path | N
     elif code == 3:
         failure = next((ln for ln in lines if ln.startswith("numerical failure:")), None)
         assert failure is not None and len(failure) > len("numerical failure: ") + 10, where
+        kinds = {"max_area_change": "area guard", "max_step_displacement": "displacement guard",
+                 "non-finite": "non-finite guard", "gravity balance": "gravity balance", "meshing": "meshing"}
+        event(f"{argv[0]}: exit 3, " + next((v for k, v in kinds.items() if k in failure), failure[19:60]))
     elif "--json" in argv:
         summary = json.loads(out.strip().splitlines()[-1])
         if "fos" in summary:
