@@ -86,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
+        if getattr(args, "json", False):  # a script reading the last line gets one
+            emit_json({"interrupted": True, "command": args.command})
         return 130
 
 

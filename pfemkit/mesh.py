@@ -98,17 +98,25 @@ def polygon_area(polygon: np.ndarray) -> float:
 
 
 def local_frame(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """(origin, length) of a point set: its lower-left corner and the power of two nearest its extent.
+    """(origin, length) of a point set, so that (points - origin) / length is of order one.
 
     Survey coordinates (UTM, elevations) put a 20 m slope at 1e6 m: geometric tests in those
-    coordinates lose about 1e-10 of the offset. In (points - origin) / length everything is
-    of order one, so meshes and tolerances do not depend on where or how large the domain is.
-    A power of two scales exactly: a domain at the origin meshes bit for bit as it did unscaled.
+    coordinates lose about 1e-10 of the offset, and Triangle meshes them differently. An axis on
+    which the domain lies farther from 0 than its extent is shifted by its lowest coordinate
+    rounded down to a multiple of the power of two above the extent: a round number, so the
+    shift is exact (no coordinate is rounded) and the domain meshes as it would at the origin.
+    An axis nearer 0 is not shifted (shifting a domain that straddles 0 would round coordinates
+    and change the meshes of the examples). `length`, the power of two nearest the extent, scales
+    exactly: a domain scaled by a power of two meshes bit for bit the same.
     """
     p = np.asarray(points, dtype=float)
-    origin = p.min(axis=0)
-    extent = float(np.max(p.max(axis=0) - origin))
-    return origin, (float(2.0 ** round(np.log2(extent))) if extent > 0 else 1.0)
+    lo = p.min(axis=0)
+    extent = float(np.max(p.max(axis=0) - lo))
+    if not extent > 0:
+        return np.zeros(2), 1.0
+    grid = float(2.0 ** np.ceil(np.log2(extent)))
+    origin = np.where(np.abs(lo) > extent, np.floor(lo / grid) * grid, 0.0)
+    return origin, float(2.0 ** round(np.log2(extent)))
 
 
 def estimated_triangles(polygon: np.ndarray, max_area: float) -> float:

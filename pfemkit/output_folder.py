@@ -75,7 +75,7 @@ class FolderLock:
         self.path = self.folder / LOCK_FILE
         self.held = False
 
-    def acquire(self) -> FolderLock:
+    def acquire(self) -> Self:
         for _ in range(3):
             try:
                 fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)

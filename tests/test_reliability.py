@@ -392,3 +392,14 @@ def test_sweep_exits_3_when_every_point_failed(tmp_path, capsys, monkeypatch):
             "--no-plots"]
     assert cli.main(argv) == 3
     assert "every point failed" in one_line_error(capsys.readouterr().err)
+
+
+def test_json_line_when_an_fos_search_is_interrupted(capsys, monkeypatch):
+    from pfemkit.commands import fos
+
+    def interrupt(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fos, "factor_of_safety", interrupt)
+    assert cli.main(["fos", str(CASE2), "--set", "mesh.max_area=1.0", "--no-files", "--json"]) == 130
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == {"interrupted": True, "command": "fos"}
