@@ -118,7 +118,7 @@ class MeshSection(Section):
     max_triangles: int = Field(
         1_000_000, ge=1, description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
         "lower bound of Triangle's count) exceeds this, before meshing: a huge polygon with a small max_area "
-        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 13,000"
+        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 12,152 (meshes 19,284)"
     )
 
 
