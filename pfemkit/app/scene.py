@@ -58,6 +58,10 @@ class SlopeBuilder(Section):
             raise ValueError("Lc must be smaller than La")
         if self.Ld + self.Le >= self.Lb:
             raise ValueError("Ld + Le must be smaller than Lb")
+        try:  # lengths far apart in size can still make a degenerate polygon
+            normalize_polygon(seed_slope(self.La, self.Lb, self.Lc, self.Ld, self.Le))
+        except ValueError as exc:
+            raise ValueError(f"the slope's polygon {exc}") from None
         return self
 
 
@@ -126,7 +130,7 @@ class MeshSection(Section):
     max_triangles: int = Field(
         1_000_000, ge=1, description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
         "lower bound of Triangle's count) exceeds this, before meshing: a huge polygon with a small max_area "
-        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 13,000"
+        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 12,152 (meshes 19,284)"
     )
 
 

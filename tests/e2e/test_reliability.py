@@ -20,7 +20,6 @@ from conftest import REPO, write_scene
 from pfemkit.app import cli
 from pfemkit.fem.geometry import normalize_polygon, seed_slope
 from pfemkit.fem.mesh import triangulate_polygon
-from pfemkit.fem.triangle_switches import fixed_point
 
 CASE2 = REPO / "examples" / "case2.toml"
 CASE2_DATA = tomllib.loads(CASE2.read_text())
@@ -52,6 +51,8 @@ def one_line_error(err: str) -> str:
 @pytest.mark.parametrize("value, text", [(5e-5, "0.00005"), (1e16, "10000000000000000"), (0.16, "0.16"),
                                          (25.0, "25"), (1.0000000000000002e-07, "0.00000010000000000000002")])
 def test_triangle_numbers_are_fixed_point_and_exact(value, text):
+    from pfemkit.fem.triangle_switches import fixed_point
+
     assert fixed_point(value) == text
     assert float(fixed_point(value)) == value  # every digit kept
 
@@ -391,3 +392,14 @@ def test_sweep_exits_3_when_every_point_failed(tmp_path, capsys, monkeypatch):
             "--no-plots"]
     assert cli.main(argv) == 3
     assert "every point failed" in one_line_error(capsys.readouterr().err)
+
+
+def test_json_line_when_an_fos_search_is_interrupted(capsys, monkeypatch):
+    from pfemkit.app.commands import fos
+
+    def interrupt(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fos, "factor_of_safety", interrupt)
+    assert cli.main(["fos", str(CASE2), "--set", "mesh.max_area=1.0", "--no-files", "--json"]) == 130
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == {"interrupted": True, "command": "fos"}
