@@ -154,8 +154,9 @@ class StrengthReductionSection(Section):
         True, description="non-associated laws: bound the search by the associated counterpart's FOS first"
     )
     warm_start: bool = Field(
-        True, description="non-associated laws: start a trial's fixed point from the stress of the nearest stable "
-        "trial below it (a failed warm start is confirmed from the associated answer)"
+        False, description="non-associated laws: start a trial's fixed point from the stress of the nearest stable "
+        "trial below it (a failed warm start is confirmed from the associated answer); off by default: it saved "
+        "5 of 57 solves on Case 1 at 343 triangles but cost 3 more (68 -> 71, IPM iterations 939 -> 1015) at 715"
     )
 
 

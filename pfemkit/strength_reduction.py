@@ -55,6 +55,11 @@ def _secant_root(checks: dict[float, Stability]):
     return math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
 
 
+# the step above a stable end near the non-associated limit (`_search`), in search tolerances: the
+# trial lands on either side of the limit with a bracket of 0.6·tol either way
+NEAR_STEP = 0.6
+
+
 def _log_slope(st: Stability, mode: str) -> float | None:
     """d log λ / d log RF of a limit analysis that reports its slopes (`load_multiplier_slopes`), else None."""
     slopes, lam = st.info.get("load_multiplier_slopes"), st.info.get("load_multiplier")
@@ -196,6 +201,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
 
     last_end, repeats = None, 0
 
+    def near_limit(rf: float) -> bool:
+        m = checks[rf].margin
+        return (not model.law.associated and m is not None and 0 <= m < 0.5 * tol
+                and "substitute_load_multiplier" in checks[rf].info)
+
     def narrow(rf: float) -> str:
         nonlocal lo, hi
         if check(rf).stable:
@@ -226,6 +236,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                     end_moved = narrow(clamp(root + 0.4 * tol))
             else:
                 end_moved = narrow(root)
+        elif root is None and near_limit(lo) and hi - lo > tol:
+            # a stable end whose substitute load multiplier is within tol/2 of 1 sits just below a
+            # non-associated limit (Case 1: λ* − 1 = 7e-4 at 0.003-0.006 below it), where bisecting
+            # the associated bracket spends an unstable trial far above: step just past tol/2 instead
+            end_moved = narrow(lo + NEAR_STEP * tol)
         else:
             end_moved = narrow(0.5 * (lo + hi))
         repeats = repeats + 1 if end_moved == last_end else 0

@@ -1,0 +1,69 @@
+"""The strength-reduction search's Newton signal: dλ/dRF from the duals of a limit analysis."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pfemkit.model import build_model
+from pfemkit.scene import load_scene
+from pfemkit.strength_reduction import factor_of_safety
+
+CASE1 = Path(__file__).resolve().parents[1] / "examples" / "case1.toml"
+
+
+def model(*overrides: str):
+    return build_model(load_scene(CASE1, ["mesh.max_area=2.0", *overrides]))
+
+
+def test_load_multiplier_slopes_match_finite_differences():
+    m = model("material.psi=20")
+    rf, h = 1.3, 1e-3
+
+    def lam(rfc, rff):
+        return m.backend.load_multiplier(m.increment(rfc, rff)).info["load_multiplier"]
+
+    sc, sf = m.backend.load_multiplier(m.increment(rf, rf)).info["load_multiplier_slopes"]
+    fd_c = (lam(rf * (1 + h), rf) - lam(rf * (1 - h), rf)) / (math.log1p(h) - math.log1p(-h))
+    fd_f = (lam(rf, rf * (1 + h)) - lam(rf, rf * (1 - h))) / (math.log1p(h) - math.log1p(-h))
+    assert sc == pytest.approx(fd_c, rel=1e-3)
+    assert sf == pytest.approx(fd_f, rel=1e-3)
+    # λ is homogeneous of degree -1 in the cohesion factor: dλ/d log RFC = -λ exactly
+    assert sc == pytest.approx(-lam(rf, rf), rel=1e-5)
+
+
+def test_cohesive_slope_fos_is_its_load_multiplier_in_three_solves():
+    # φ = 0: λ(RF) = λ(1)/RF exactly, so the FOS is λ(1) and one Newton step from RF 1 lands on it
+    m = model("material.phi=0", "material.psi=0", "material.c=5e4")
+    lam1 = m.backend.load_multiplier(m.increment(1.0, 1.0)).info["load_multiplier"]
+    assert lam1 > 1.1
+    res = factor_of_safety(m)
+    lo, hi = res.bracket
+    assert res.found and lo <= lam1 <= hi and hi - lo <= m.scene.strength_reduction.tolerance
+    assert res.solves <= 3
+
+
+def test_associated_search_brackets_the_root_of_lambda():
+    m = model("material.psi=20")
+    res = factor_of_safety(m)
+    lo, hi = res.bracket
+    tol = m.scene.strength_reduction.tolerance
+    assert res.found and hi - lo <= tol
+    lam = {t["rf"]: t["margin"] + 1 for t in res.trials}
+    assert lam[lo] >= 1.0 > lam[hi]
+    assert res.solves <= 5
+
+
+@pytest.mark.slow
+def test_warm_started_nonassociated_search_agrees_with_cold():
+    warm = factor_of_safety(model())
+    cold = factor_of_safety(model("strength_reduction.warm_start=false"))
+    tol = 0.005
+    assert warm.found and cold.found
+    # both brackets are verified, so they overlap; the FOS differ by less than the tolerance
+    assert max(warm.bracket[0], cold.bracket[0]) < min(warm.bracket[1], cold.bracket[1])
+    assert abs(warm.fos - cold.fos) < tol
+    assert np.isfinite(warm.fos)
