@@ -225,7 +225,13 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 root = None  # at or beyond an end already tried: says nothing new, bisect
         if root is not None and repeats < 2:
             clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
-            if root - lo < 0.5 * tol:
+            if newton is None and near_limit(lo) and root - lo < tol:
+                # the substitute λ* reaches 1 a little below the non-associated limit (Case 1, 343 triangles:
+                # secant root 1.3899, stable at 1.3880, unstable at 1.3889), so a trial at the root is a
+                # stable one, the dearest kind (every pass to convergence): one at 0.95·tol above the
+                # stable end closes the bracket if unstable
+                end_moved = narrow(clamp(lo + 0.95 * tol))
+            elif root - lo < 0.5 * tol:
                 # one trial past the root, within tol of the stable end, closes the bracket
                 end_moved = narrow(clamp(min(root + 0.4 * tol, lo + 0.95 * tol)))
             elif hi - root < 0.5 * tol:

@@ -59,8 +59,8 @@ def test_associated_search_brackets_the_root_of_lambda():
 
 @pytest.mark.slow
 def test_warm_started_nonassociated_search_agrees_with_cold():
-    warm = factor_of_safety(model())
-    cold = factor_of_safety(model("strength_reduction.warm_start=false"))
+    warm = factor_of_safety(model("strength_reduction.warm_start=true"))
+    cold = factor_of_safety(model())
     tol = 0.005
     assert warm.found and cold.found
     # both brackets are verified, so they overlap; the FOS differ by less than the tolerance
