@@ -16,7 +16,8 @@ Items, each in its own subprocess (wall and CPU seconds of that child, its peak 
   real_step     (--real-case only: ~20k triangles, 1.3 GB) one dynamic step of
                 examples/ca_mengoni_synthetic/dynamic.toml
 
-Prints each time, FOS and the xslope/pfemkit ratio on G&L Ex. 1, and writes DIR/speed.json.
+Prints each time, FOS and the xslope/pfemkit ratios on G&L Ex. 1 (solve wall time, whole command,
+CPU seconds of the child: the one to read on a shared machine), and writes DIR/speed.json.
 xslope's units are kN, kPa and kN/m³; the scene's are N, Pa and kg/m³ with g = 9.81 m/s².
 """
 
@@ -155,9 +156,11 @@ def main() -> None:
     if "solve_s" in gl and "solve_s" in xs:
         results["gl_ratio_solve"] = round(xs["solve_s"] / max(gl["solve_s"], 1e-9), 2)
         results["gl_ratio_command"] = round(xs["command_s"] / max(gl["command_s"], 1e-9), 2)
+        # CPU seconds of each child: on a shared machine wall time mostly measures the other jobs
+        results["gl_ratio_cpu"] = round(xs["cpu_s"] / max(gl["cpu_s"], 1e-9), 2)
         print(f"G&L Ex. 1: xslope {xs['fos']:.3f} in {xs['solve_s']:.1f} s ({xs['n_triangles']} tri6), pfemkit "
               f"{gl['fos']:.3f} in {gl['solve_s']:.1f} s ({gl['n_triangles']} T6/3): {results['gl_ratio_solve']}x "
-              f"(whole commands {results['gl_ratio_command']}x)")
+              f"(whole commands {results['gl_ratio_command']}x, CPU {results['gl_ratio_cpu']}x)")
     results["loadavg_end"] = Path("/proc/loadavg").read_text().split()[:3]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -4,14 +4,21 @@ The search brackets the critical RF and narrows the bracket to `tolerance`. Wher
 backend reports a margin (the conic backends' load multiplier λ = 1 + margin, associated
 flow) the next trial is the root of log λ interpolated linearly in log RF (λ falls
 roughly as a power of RF), flanked at ±0.4·tolerance so that an accurate estimate
-closes the bracket in two solves; otherwise it bisects. Every
+closes the bracket in two solves; otherwise it bisects. Where the limit analysis also
+reports its slope dλ/dRF (clarabel: from its duals, `limit_sensitivity`), the estimate is a
+Newton step from the trial nearest λ = 1, curved by a second trial's slope, and a root within
+tolerance/2 of a verified end is closed by one trial on its other side. Every
 trial is a full stability check by the backend, so the bracket is always verified.
 
 For a non-associated law the search first finds the FOS of its associated counterpart
 (cheap: one limit analysis a trial). The conic backends judge a non-associated slope
 unstable wherever the associated problem is infeasible, so the associated bracket's upper
 end is a verified upper end for the non-associated search too, which then starts just
-below it (`strength_reduction.associated_bound`).
+below it (`strength_reduction.associated_bound`). Near that limit the substitute load
+multiplier λ* of a stable trial (its margin) reaches 1 a little below the RF where the
+iteration fails, so trials are placed just above the stable end rather than at the λ* root:
+a stable trial iterates to convergence (12-21 passes on Case 1 at 343-2,824 triangles) where
+an unstable one mostly stops at an infeasible substitute sooner (3-10 passes, once 17).
 """
 
 from __future__ import annotations
