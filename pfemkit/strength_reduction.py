@@ -6,8 +6,8 @@ flow) the next trial is the root of log λ interpolated linearly in log RF (λ f
 roughly as a power of RF), flanked at ±0.4·tolerance so that an accurate estimate
 closes the bracket in two solves; otherwise it bisects. Where the limit analysis also
 reports its slope dλ/dRF (clarabel: from its duals, `limit_sensitivity`), the estimate is a
-Newton step from the trial nearest λ = 1, curved by a second trial's slope, and a root within
-tolerance/2 of a verified end is closed by one trial on its other side. Every
+Newton step from the trial nearest λ = 1, curved by a second trial's slope, and the bracket is
+closed by trials at the root ± 0.4·tolerance, so that its midpoint (the FOS) is the root. Every
 trial is a full stability check by the backend, so the bracket is always verified.
 
 For a non-associated law the search first finds the FOS of its associated counterpart
@@ -175,8 +175,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 # aim past the root by 0.4·tol when the estimate is curved (accurate) so that the next
                 # trial is likely the unstable end; within tol of this one where the root is that near
                 root, curved = newton
-                grow = (min(root + 0.4 * tol, rf + 0.95 * tol) if root - rf < 0.5 * tol
-                        else root + (0.4 * tol if curved else 0.0)) / rf
+                grow = (root + (0.4 * tol if curved or root - rf < 0.5 * tol else 0.0)) / rf
             rf = rf * min(max(grow, 1.0 + 0.5 * tol / rf), 2.0)
             if rf > cfg.rf_max:
                 break
@@ -188,8 +187,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
             if newton is not None and newton[0] < rf:
                 root, curved = newton
-                shrink = (max(root - 0.4 * tol, rf - 0.95 * tol) if rf - root < 0.5 * tol
-                          else root - (0.4 * tol if curved else 0.0)) / rf
+                shrink = (root - (0.4 * tol if curved or rf - root < 0.5 * tol else 0.0)) / rf
             rf = rf * min(max(shrink, 0.5), 1.0 - 0.5 * tol / rf)
             if rf < 1e-3:
                 break
@@ -238,11 +236,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 # stable one, the dearest kind (every pass to convergence): one at 0.95·tol above the
                 # stable end closes the bracket if unstable
                 end_moved = narrow(clamp(lo + 0.95 * tol))
-            elif root - lo < 0.5 * tol:
-                # one trial past the root, within tol of the stable end, closes the bracket
-                end_moved = narrow(clamp(min(root + 0.4 * tol, lo + 0.95 * tol)))
-            elif hi - root < 0.5 * tol:
-                end_moved = narrow(clamp(max(root - 0.4 * tol, hi - 0.95 * tol)))
+            elif newton is not None:
+                # flanks at root ± 0.4·tol, the unstable one first unless the unstable end is already that
+                # near: an end that happens to lie just beside the root would leave the midpoint up to
+                # tol/2 from the root (the FOS is the midpoint; λ = 1 at the root)
+                end_moved = narrow(clamp(root + 0.4 * tol if hi - root > 0.5 * tol else root - 0.4 * tol))
             elif hi - lo < 20 * tol:
                 end_moved = narrow(clamp(root - 0.4 * tol))
                 if end_moved == "lo" and hi - lo > tol:
