@@ -4,14 +4,21 @@ The search brackets the critical RF and narrows the bracket to `tolerance`. Wher
 backend reports a margin (the conic backends' load multiplier λ = 1 + margin, associated
 flow) the next trial is the root of log λ interpolated linearly in log RF (λ falls
 roughly as a power of RF), flanked at ±0.4·tolerance so that an accurate estimate
-closes the bracket in two solves; otherwise it bisects. Every
+closes the bracket in two solves; otherwise it bisects. Where the limit analysis also
+reports its slope dλ/dRF (clarabel: from its duals, `limit_sensitivity`), the estimate is a
+Newton step from the trial nearest λ = 1, curved by a second trial's slope, and the bracket is
+closed by trials at the root ± 0.4·tolerance, so that its midpoint (the FOS) is the root. Every
 trial is a full stability check by the backend, so the bracket is always verified.
 
 For a non-associated law the search first finds the FOS of its associated counterpart
 (cheap: one limit analysis a trial). The conic backends judge a non-associated slope
 unstable wherever the associated problem is infeasible, so the associated bracket's upper
 end is a verified upper end for the non-associated search too, which then starts just
-below it (`strength_reduction.associated_bound`).
+below it (`strength_reduction.associated_bound`). Near that limit the substitute load
+multiplier λ* of a stable trial (its margin) reaches 1 a little below the RF where the
+iteration fails, so trials are placed just above the stable end rather than at the λ* root:
+a stable trial iterates to convergence (12-21 passes on Case 1 at 343-2,824 triangles) where
+an unstable one mostly stops at an infeasible substitute sooner (3-10 passes, once 17).
 """
 
 from __future__ import annotations
@@ -71,6 +78,11 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
             f"{st.certificate or st.detail}; no factor of safety from it (certified so far: stable up to {lo}, "
             f"unstable from {hi}, after {len(trials)} trials); try another solver.backend, a finer or coarser "
             f"mesh, or the backend's iteration budget")
+
+
+# the step above a stable end near the non-associated limit (`_search`), in search tolerances: the
+# trial lands on either side of the limit with a bracket of 0.6·tol either way
+NEAR_STEP = 0.6
 
 
 def _log_slope(st: Stability, mode: ReductionMode) -> float | None:
@@ -192,8 +204,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 # aim past the root by 0.4·tol when the estimate is curved (accurate) so that the next
                 # trial is likely the unstable end; within tol of this one where the root is that near
                 root, curved = newton
-                grow = (min(root + 0.4 * tol, rf + 0.95 * tol) if root - rf < 0.5 * tol
-                        else root + (0.4 * tol if curved else 0.0)) / rf
+                grow = (root + (0.4 * tol if curved or root - rf < 0.5 * tol else 0.0)) / rf
             rf = rf * min(max(grow, 1.0 + 0.5 * tol / rf), 2.0)
             if rf > cfg.rf_max:
                 break
@@ -205,8 +216,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
             if newton is not None and newton[0] < rf:
                 root, curved = newton
-                shrink = (max(root - 0.4 * tol, rf - 0.95 * tol) if rf - root < 0.5 * tol
-                          else root - (0.4 * tol if curved else 0.0)) / rf
+                shrink = (root - (0.4 * tol if curved or rf - root < 0.5 * tol else 0.0)) / rf
             rf = rf * min(max(shrink, 0.5), 1.0 - 0.5 * tol / rf)
             if rf < 1e-3:
                 break
@@ -225,6 +235,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                          sigma0=sigma0)
 
     last_end, repeats = None, 0
+
+    def near_limit(rf: float) -> bool:
+        m = checks[rf].margin
+        return (not model.law.associated and m is not None and 0 <= m < 0.5 * tol
+                and "substitute_load_multiplier" in checks[rf].info)
 
     def narrow(rf: float) -> str:
         nonlocal lo, hi
@@ -245,17 +260,28 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 root = None  # at or beyond an end already tried: says nothing new, bisect
         if root is not None and repeats < 2:
             clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
-            if root - lo < 0.5 * tol:
-                # one trial past the root, within tol of the stable end, closes the bracket
-                end_moved = narrow(clamp(min(root + 0.4 * tol, lo + 0.95 * tol)))
-            elif hi - root < 0.5 * tol:
-                end_moved = narrow(clamp(max(root - 0.4 * tol, hi - 0.95 * tol)))
+            if newton is None and near_limit(lo) and root - lo < tol:
+                # the substitute λ* reaches 1 a little below the non-associated limit (Case 1, 343 triangles:
+                # secant root 1.3899, stable at 1.3880, unstable at 1.3889), so a trial at the root is a
+                # stable one, the dearest kind (every pass to convergence): one at 0.95·tol above the
+                # stable end closes the bracket if unstable
+                end_moved = narrow(clamp(lo + 0.95 * tol))
+            elif newton is not None:
+                # flanks at root ± 0.4·tol, the unstable one first unless the unstable end is already that
+                # near: an end that happens to lie just beside the root would leave the midpoint up to
+                # tol/2 from the root (the FOS is the midpoint; λ = 1 at the root)
+                end_moved = narrow(clamp(root + 0.4 * tol if hi - root > 0.5 * tol else root - 0.4 * tol))
             elif hi - lo < 20 * tol:
                 end_moved = narrow(clamp(root - 0.4 * tol))
                 if end_moved == "lo" and hi - lo > tol:
                     end_moved = narrow(clamp(root + 0.4 * tol))
             else:
                 end_moved = narrow(root)
+        elif root is None and near_limit(lo) and hi - lo > tol:
+            # a stable end whose substitute load multiplier is within tol/2 of 1 sits just below a
+            # non-associated limit (Case 1: λ* − 1 = 7e-4 at 0.003-0.006 below it), where bisecting
+            # the associated bracket spends an unstable trial far above: step just past tol/2 instead
+            end_moved = narrow(lo + NEAR_STEP * tol)
         else:
             end_moved = narrow(0.5 * (lo + hi))
         repeats = repeats + 1 if end_moved == last_end else 0
