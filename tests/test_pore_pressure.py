@@ -27,7 +27,7 @@ def grid_mesh(width=4.0, height=H, nx=2, ny=10):
     return quadratic_mesh(pts, tri)
 
 
-def column(yw, phi=0.0, c=1.0e9, nu=0.3, solver_tol=None):
+def column(yw, phi=0.0, c=1.0e9, nu=0.3, solver_tol=None, backend="clarabel"):
     data = {
         "geometry": {"polygon": [[0, 0], [4, 0], [4, H], [0, H]]},
         "mesh": {"max_area": 0.5},
@@ -39,6 +39,8 @@ def column(yw, phi=0.0, c=1.0e9, nu=0.3, solver_tol=None):
     if solver_tol is not None:
         data["solver"] = {"backend": "clarabel", "tol_gap_abs": solver_tol, "tol_gap_rel": solver_tol,
                           "tol_feas": solver_tol}
+    if backend != "clarabel":
+        data["solver"] = {"backend": backend}
     from pathlib import Path
 
     from pfemkit.model import build_model
@@ -111,6 +113,22 @@ def test_frictional_column_yields_on_effective_stress(yw):
     np.testing.assert_allclose(res.sigma[:, 0], ka * (sy + p) - p, rtol=0, atol=TOL * scale)
     if yw > 0:
         assert np.max(np.abs(res.sigma[:, 0] - ka * sy)) > 0.1 * scale
+
+
+@pytest.mark.parametrize("yw", [0.0, 4.0])
+def test_newton_return_on_effective_stress(yw):
+    """The Newton backend (return mapping on σ_trial + p m) gives the same closed form. Not with
+    standing water on the top (yw > H): there the top nodes sit at the apex of a c = 0 cone with
+    p > 0 and Newton stops at ‖R‖/‖f‖ ≈ 6e-7 after its 20 iterations (with c = 1 kPa it converges)."""
+    model = column(yw, phi=30.0, c=0.0, nu=0.2, backend="newton")
+    res = model.backend.solve(model.increment(1.0, 1.0))
+    assert res.status == "solved"
+    y = model.mesh.stress_node_coordinates()[:, 1]
+    sy, p = overburden(y, yw)
+    ka = (1 - np.sin(np.radians(30))) / (1 + np.sin(np.radians(30)))
+    scale = RHO_SAT * G * H
+    np.testing.assert_allclose(res.sigma[:, 1], sy, rtol=0, atol=TOL * scale)
+    np.testing.assert_allclose(res.sigma[:, 0], ka * (sy + p) - p, rtol=0, atol=TOL * scale)
 
 
 @pytest.mark.parametrize("law", ["mohr-coulomb", "drucker-prager"])
