@@ -36,10 +36,9 @@ class EffectiveStress(MaterialLaw):
         self.inner = inner
         self.p = np.asarray(p, dtype=float)
         self.settings = inner.settings
-        self.name = inner.name
-        self.Settings = inner.Settings
-        self.n_components = inner.n_components
-        self.forms = inner.forms
+        # the wrapped law's class attributes, per instance: the wrapper is that law to every caller
+        for attr in ("name", "Settings", "n_components", "forms"):
+            setattr(self, attr, getattr(inner, attr))
         self._m = mean_vector(inner.n_components)
 
     # --------------------------------------------------------------- plumbing

@@ -82,6 +82,6 @@ def site_operators(scene, mesh: Mesh, compliance: np.ndarray, bounds: np.ndarray
         poly = domain_polygon(scene)
         for load in scene.loads:
             f += surface_load(mesh, load, poly, initial_corners)
-    if w is not None:
+    if w is not None and phreatic is not None:
         f += free_water_load(mesh, phreatic, w.rho_w, g, bounds_of(mesh) if bounds is None else bounds)
     return replace(ops, f=f)
