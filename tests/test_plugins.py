@@ -159,8 +159,9 @@ def _check_rows(chunk: str, model, where: str):
     from pfemkit.scene import _constraint_text
 
     for key in model.model_fields:
-        row = next((line for line in chunk.splitlines() if line.startswith(f"| `{key}` |")), None)
-        assert row is not None, f"docs/scenes.md: {where}.{key} is not documented"
+        name = model.model_fields[key].alias or key  # the TOML key (`from` of [[loads]] is `from_` in Python)
+        row = next((line for line in chunk.splitlines() if line.startswith(f"| `{name}` |")), None)
+        assert row is not None, f"docs/scenes.md: {where}.{name} is not documented"
         rng = _constraint_text(model, (key,))
         if rng:
             assert f"| {rng} |" in row, f"docs/scenes.md: {where}.{key} should give the range {rng}"
