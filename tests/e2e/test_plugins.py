@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from conftest import REPO, last_json, run_pfemkit
 
-from pfemkit.app.scene import LoadedScene, resolve, validate_data
 from pfemkit.errors import SceneError
 from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, SolverBackend, Strength
@@ -213,8 +212,9 @@ def _check_rows(chunk: str, model, where: str):
     from pfemkit.app.scene import _constraint_text
 
     for key in model.model_fields:
-        row = next((line for line in chunk.splitlines() if line.startswith(f"| `{key}` |")), None)
-        assert row is not None, f"docs/scenes.md: {where}.{key} is not documented"
+        name = model.model_fields[key].alias or key  # the TOML key (`from` of [[loads]] is `from_` in Python)
+        row = next((line for line in chunk.splitlines() if line.startswith(f"| `{name}` |")), None)
+        assert row is not None, f"docs/scenes.md: {where}.{name} is not documented"
         rng = _constraint_text(model, (key,))
         if rng:
             assert f"| {rng} |" in row, f"docs/scenes.md: {where}.{key} should give the range {rng}"
