@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import REPO, last_json, run_pfemkit
 
+from pfemkit.app.scene import LoadedScene, resolve, validate_data
 from pfemkit.errors import SceneError
 from pfemkit.plugin import registry
 from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, SolverBackend, Strength
