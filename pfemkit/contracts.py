@@ -130,7 +130,7 @@ class MaterialLaw(ABC):
 
         return cones(self, rfc, rff, sigma_frozen)
 
-    def associated_counterpart(self) -> "MaterialLaw":
+    def associated_counterpart(self) -> MaterialLaw:
         """The same yield set with associated flow."""
         if self.associated:
             return self

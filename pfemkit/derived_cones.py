@@ -128,9 +128,10 @@ class AssociatedFlow(MaterialLaw):
 
     def __init__(self, law: MaterialLaw):
         self.law = law
-        self.name = law.name
-        self.n_components = law.n_components
-        self.forms = law.forms
+        # the wrapped law's name, components and forms: per instance, not per class
+        self.name = law.name  # type: ignore[misc]
+        self.n_components = law.n_components  # type: ignore[misc]
+        self.forms = law.forms  # type: ignore[misc]
         super().__init__(law.settings)
 
     Settings = PluginSettings
@@ -156,7 +157,7 @@ def contract_reason(law: MaterialLaw) -> str | None:
         yield_cones = law.yield_cones(one, one)
         flow = law.flow_cones(one, one)
         strength = law.reference_strength()
-    except Exception as exc:  # a third-party law's own failure, reported as such
+    except Exception as exc:  # noqa: BLE001 (a third-party law's own failure, reported as a scene error)
         return f"material {law.name!r} failed to declare its cones or strength: {type(exc).__name__}: {exc}"
     if not isinstance(strength, Strength):
         return f"material {law.name!r}: reference_strength() must return a pfemkit.contracts.Strength"

@@ -47,9 +47,10 @@ class MaterialField(MaterialLaw):
         self.node_material = np.asarray(node_material, dtype=int)
         self.groups = [(i, np.flatnonzero(self.node_material == i)) for i in range(len(laws))]
         self.groups = [(i, idx) for i, idx in self.groups if idx.size]
-        self.n_components = laws[0].n_components
-        self.name = "+".join(dict.fromkeys(law.name for law in laws))
-        self.forms = frozenset.intersection(*(frozenset(law.forms) for law in laws))
+        # a field's name, components and forms are its laws': per instance, not per class
+        self.n_components = laws[0].n_components  # type: ignore[misc]
+        self.name = "+".join(dict.fromkeys(law.name for law in laws))  # type: ignore[misc]
+        self.forms = frozenset.intersection(*(frozenset(law.forms) for law in laws))  # type: ignore[misc]
         super().__init__(laws[0].settings)
 
     @property

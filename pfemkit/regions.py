@@ -24,10 +24,10 @@ class RegionMaterial(BaseModel):
 
     model_config = ConfigDict(extra="allow")
 
-    law: str | None = Field(None, description="material plugin name (default: that of [material])")
-    E: float | None = Field(None, gt=0, description="Young's modulus, Pa")
-    nu: float | None = Field(None, ge=0, lt=0.5, description="Poisson's ratio")
-    rho: float | None = Field(None, gt=0, description="density, kg/m³")
+    law: str | None = Field(default=None, description="material plugin name (default: that of [material])")
+    E: float | None = Field(default=None, gt=0, description="Young's modulus, Pa")
+    nu: float | None = Field(default=None, ge=0, lt=0.5, description="Poisson's ratio")
+    rho: float | None = Field(default=None, gt=0, description="density, kg/m³")
 
     def plugin_keys(self) -> dict[str, Any]:
         return dict(self.model_extra or {})
@@ -38,7 +38,7 @@ class RegionSection(BaseModel):
 
     name: str = Field(min_length=1, description="a label for outputs")
     polygon: list[tuple[float, float]] = Field(description="closed simple polygon, m; clipped to the domain")
-    material: RegionMaterial = Field(default_factory=RegionMaterial, description="keys that differ from [material]")
+    material: RegionMaterial = Field(default_factory=lambda: RegionMaterial(), description="keys that differ from [material]")
 
     @field_validator("polygon")
     @classmethod

@@ -14,15 +14,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO
+from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
+from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
+
 from pfemkit import registry
 from pfemkit.contracts import Cone
 from pfemkit.derived_cones import AssociatedFlow, return_cones, substitute
 from pfemkit.material_field import MaterialField
 from pfemkit.scene import LoadedScene, resolve, validate_data
-from pfemkit_plugins.material.drucker_prager import DruckerPrager, DruckerPragerSettings
-from pfemkit_plugins.material.mohr_coulomb import MohrCoulomb, MohrCoulombSettings
 
 TRESCA = REPO / "examples" / "plugins" / "pfemkit-tresca" / "pfemkit_tresca" / "tresca.py"
 C = 2.0e4
@@ -124,7 +124,7 @@ def test_associated_counterpart_and_newton_cones_are_derived():
     twin = law.associated_counterpart()
     assert isinstance(twin, AssociatedFlow) and twin.associated and twin.name == law.name
     one = np.ones(5)
-    Gy, h, Gf = return_cones(law, one, one)
+    Gy, _, Gf = return_cones(law, one, one)
     np.testing.assert_array_equal(Gy, law.yield_cones(one, one)[0].G)
     np.testing.assert_array_equal(Gf, law.flow_cones(one, one)[0].G)
     np.testing.assert_array_equal(*[return_cones(twin, one, one)[i] for i in (0, 2)])  # associated: G_f = G_y
@@ -167,3 +167,24 @@ def test_substitute_refuses_unpaired_flow_cones():
     c3 = Cone(G=np.eye(3), h=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="pair"):
         substitute([c3], [c3, c3], np.zeros((2, 3)))
+
+
+def test_a_region_may_use_another_law():
+    """A `tresca` foundation under a Mohr–Coulomb slope: the same FOS as a Mohr–Coulomb φ = 0
+    foundation of the same strength (the laws are grouped per stress node in a MaterialField)."""
+    from pfemkit.model import build_model
+    from pfemkit.strength_reduction import factor_of_safety
+
+    foundation = [[0, 0], [20, 0], [20, 2.0], [0, 2.0]]
+    slope = {"law": "mohr-coulomb", "c": 5.0e3, "phi": 30.0, "psi": 30.0}
+    results = []
+    for region in ({"law": "tresca", "c": C}, {"c": C, "phi": 0.0, "psi": 0.0}):
+        loaded = _loaded(slope, regions=[{"name": "foundation", "polygon": foundation, "material": region}])
+        model = build_model(loaded)
+        assert isinstance(model.law, MaterialField)
+        results.append(factor_of_safety(model))
+    assert results[0].found and results[0].fos == pytest.approx(results[1].fos, abs=1e-9)
+    assert model.law.name == "mohr-coulomb"
+    assert build_model(_loaded(slope, regions=[{"name": "f", "polygon": foundation, "material": {"law": "tresca",
+                                                                                                 "c": C}}])).law.name \
+        == "mohr-coulomb+tresca"

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import REPO, run_pfemkit, write_scene
+
 from pfemkit.errors import SceneError
 from pfemkit.geometry import normalize_polygon, seed_slope
 from pfemkit.registry import KINDS
@@ -226,9 +226,9 @@ def _run(data, steps=None):
     from pfemkit.dynamics import gravity_balance, run, setup
 
     loop = setup(_loaded(data))
-    state, _ = gravity_balance(loop)
-    states = [state]
-    for state, _ in run(loop, state):
+    start, _ = gravity_balance(loop)
+    states = [start]
+    for state, _ in run(loop, start):
         states.append(state)
         if steps and len(states) > steps:
             break
