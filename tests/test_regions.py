@@ -271,3 +271,49 @@ def test_case2_with_a_weak_layer_conserves_each_material_area():
     a0 = material_areas(first.mesh.areas(), first.element_material, 2)
     a1 = material_areas(last.mesh.areas(), last.element_material, 2)
     np.testing.assert_allclose(a1, a0, rtol=0.02)
+
+
+def test_a_resumed_regions_run_equals_the_uninterrupted_one(tmp_path):
+    """The element and particle materials are part of the checkpointed state."""
+    from pfemkit import checkpoint
+    from pfemkit.cli import main
+
+    scene = tmp_path / "weak.toml"
+    body = _data([], max_area=1.0)
+    del body["regions"]
+    body["material"]["psi"] = 0.0
+    body["reduction"] = {"rfc": 3.0, "rff": 3.0}
+    body["time"] = {"dt": 0.5, "t_end": 2.0}
+    body["output"] = {"plots": False, "vtu": False}
+    write_scene(scene, body)
+    scene.write_text(scene.read_text() + _regions_toml([
+        {"name": "weak", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]], "material": {"c": 3.0e3}}]))
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    assert main(["run", str(scene), "--out", str(straight)]) == 0
+    assert main(["run", str(scene), "--out", str(split), "--set", "time.t_end=1.0"]) == 0
+    assert main(["run", "--resume", str(split), "--set", "time.t_end=2.0"]) == 0
+    a, b = np.load(straight / checkpoint.FILE), np.load(split / checkpoint.FILE)
+    assert int(a["step"]) == int(b["step"]) == 4
+    np.testing.assert_array_equal(a["element_material"], b["element_material"])
+    np.testing.assert_array_equal(a["material"], b["material"])
+    assert np.any(a["element_material"] == 1) and a["element_material"].size == a["triangles"].shape[0]
+    for k in ("nodes", "sigma", "displacement"):
+        np.testing.assert_allclose(b[k], a[k], rtol=0, atol=1e-8 * np.max(np.abs(a[k])))
+
+
+def test_strain_softening_is_bound_to_each_material():
+    """An absolute residual cohesion reaches every material through its own reference strength:
+    fully softened, c/rfc_node = c_residual in both materials."""
+    from pfemkit.dynamics import setup
+
+    data = _data([{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]], "material": {"c": 3.0e3}}],
+                 max_area=1.0)
+    data["time"] = {"dt": 0.5, "t_end": 1.0}
+    data["weakening"] = {"law": "strain-softening", "peeq_end": 0.1, "c_residual": 1.0e3}
+    loop = setup(_loaded(data))
+    law = loop.model.law
+    peeq = np.full(law.bound_nodes, 1.0)
+    rfc, _ = loop.factors(1.0, peeq, law)
+    c = law.reference_strength().cohesion
+    np.testing.assert_allclose(c / rfc, 1.0e3, rtol=1e-12)
+    assert set(np.unique(c)) == {3.0e3, 5.0e3}
