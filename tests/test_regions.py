@@ -317,3 +317,17 @@ def test_strain_softening_is_bound_to_each_material():
     c = law.reference_strength().cohesion
     np.testing.assert_allclose(c / rfc, 1.0e3, rtol=1e-12)
     assert set(np.unique(c)) == {3.0e3, 5.0e3}
+
+
+def test_every_conic_backend_takes_a_regions_model():
+    """osqp's inscribed polygons give a FOS a little below clarabel's exact cones (safe side)."""
+    from conftest import require_backend
+    from pfemkit.model import build_model
+    from pfemkit.strength_reduction import factor_of_safety
+
+    require_backend("osqp")
+    regions = [{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]], "material": {"c": 2.0e3}}]
+    exact = factor_of_safety(build_model(_loaded(_data(regions, max_area=1.0))))
+    poly = factor_of_safety(build_model(_loaded(_data(regions, backend="osqp", max_area=1.0))))
+    assert exact.found and poly.found
+    assert 0.97 * exact.fos < poly.fos < exact.fos + 0.01

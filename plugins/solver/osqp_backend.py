@@ -121,7 +121,8 @@ class OsqpBackend(SolverBackend):
         reason = super().check_material(law)
         if reason:
             return reason
-        dims = sorted({c.dim for c in law.cones(np.ones(1), np.ones(1))})
+        one = np.ones(law.bound_nodes or 1)  # a law bound to a mesh (several materials) is evaluated on it
+        dims = sorted({c.dim for c in law.cones(one, one)})
         if law.n_components != 3 or dims != [3]:
             cones = " and ".join(f"Q^{k}" for k in dims)
             return (f"backend 'osqp' replaces Q³ (Mohr–Coulomb) cones by polygons; material {law.name!r} "
