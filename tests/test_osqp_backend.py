@@ -54,7 +54,7 @@ def test_refuses_drucker_prager():
     with pytest.raises(SceneError) as err:
         load_scene("examples/case2.toml", ['material.law="drucker-prager"', 'solver.backend="osqp"'])
     assert err.value.key == "solver.backend"
-    assert "'osqp'" in str(err.value) and "Q^5" in str(err.value)
+    assert "'osqp'" in str(err.value) and "Q^4" in str(err.value)
 
 
 @pytest.fixture(scope="module")
