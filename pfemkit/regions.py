@@ -69,11 +69,12 @@ def clipped_regions(domain: np.ndarray, regions: list[RegionSection], file: str 
 def _pslg(domain: np.ndarray, clipped: list) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and segments of the domain boundary and the region boundaries, noded together."""
     from shapely.geometry import LineString, Polygon
+    from shapely.geometry.base import BaseMultipartGeometry
     from shapely.ops import unary_union
 
     lines = [Polygon(domain).exterior] + [g.boundary for g in clipped]
     noded = unary_union(lines)  # splits every line where another crosses or touches it
-    parts = list(getattr(noded, "geoms", [noded]))
+    parts = list(noded.geoms) if isinstance(noded, BaseMultipartGeometry) else [noded]
     extent = float(np.ptp(domain, axis=0).max())
     coords, segments, k = [], [], 0
     for part in parts:

@@ -331,3 +331,19 @@ def test_every_conic_backend_takes_a_regions_model():
     poly = factor_of_safety(build_model(_loaded(_data(regions, backend="osqp", max_area=1.0))))
     assert exact.found and poly.found
     assert 0.97 * exact.fos < poly.fos < exact.fos + 0.01
+
+
+def test_a_later_region_wins_where_two_overlap():
+    from shapely.geometry import Polygon
+
+    from pfemkit.regions import RegionSection, clipped_regions, triangulate_regions
+
+    domain = normalize_polygon(seed_slope(**CASE2_SLOPE))
+    first = [[0, 0], [12, 0], [12, 4], [0, 4]]
+    second = [[8, 1], [30, 1], [30, 3], [8, 3]]  # overlaps the first, leaves the domain on the right
+    regions = [RegionSection(name="a", polygon=first), RegionSection(name="b", polygon=second)]
+    mesh, em = triangulate_regions(domain, clipped_regions(domain, regions), 0.5)
+    dom = Polygon(domain)
+    A, B = Polygon(first).intersection(dom), Polygon(second).intersection(dom)
+    areas = np.bincount(em, weights=mesh.areas(), minlength=3)
+    np.testing.assert_allclose(areas, [dom.area - A.union(B).area, A.difference(B).area, B.area], rtol=1e-12)
