@@ -347,3 +347,16 @@ def test_a_later_region_wins_where_two_overlap():
     A, B = Polygon(first).intersection(dom), Polygon(second).intersection(dom)
     areas = np.bincount(em, weights=mesh.areas(), minlength=3)
     np.testing.assert_allclose(areas, [dom.area - A.union(B).area, A.difference(B).area, B.area], rtol=1e-12)
+
+
+def test_newton_and_clarabel_agree_on_a_two_region_fos():
+    """Per-node cones reach the Newton backend's return through the kernel (one E and ν)."""
+    from pfemkit.model import build_model
+    from pfemkit.strength_reduction import factor_of_safety
+
+    regions = [{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]],
+                "material": {"c": 2.0e3, "phi": 25.0, "psi": 25.0}}]
+    a, b = (factor_of_safety(build_model(_loaded(_data(regions, backend=k, max_area=1.0))))
+            for k in ("clarabel", "newton"))
+    assert a.found and b.found
+    assert b.bracket[0] <= a.bracket[1] and a.bracket[0] <= b.bracket[1]  # the brackets overlap
