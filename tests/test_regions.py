@@ -322,6 +322,7 @@ def test_strain_softening_is_bound_to_each_material():
 def test_every_conic_backend_takes_a_regions_model():
     """osqp's inscribed polygons give a FOS a little below clarabel's exact cones (safe side)."""
     from conftest import require_backend
+
     from pfemkit.model import build_model
     from pfemkit.strength_reduction import factor_of_safety
 
