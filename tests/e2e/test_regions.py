@@ -305,13 +305,13 @@ def test_a_resumed_regions_run_equals_the_uninterrupted_one(tmp_path):
 def test_strain_softening_is_bound_to_each_material():
     """An absolute residual cohesion reaches every material through its own reference strength:
     fully softened, c/rfc_node = c_residual in both materials."""
-    from pfemkit.engine.dynamics import setup
+    from pfemkit.app.build import build_loop
 
     data = _data([{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]], "material": {"c": 3.0e3}}],
                  max_area=1.0)
     data["time"] = {"dt": 0.5, "t_end": 1.0}
     data["weakening"] = {"law": "strain-softening", "peeq_end": 0.1, "c_residual": 1.0e3}
-    loop = setup(_loaded(data))
+    loop = build_loop(_loaded(data))
     law = loop.model.law
     peeq = np.full(law.bound_nodes, 1.0)
     rfc, _ = loop.factors(1.0, peeq, law)
