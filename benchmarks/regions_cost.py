@@ -15,9 +15,9 @@ import time
 from pathlib import Path
 
 from pfemkit.app.build import build_model
-from pfemkit.app.scene import LoadedScene, read_scene_data, resolve, validate_data
+from pfemkit.app.scene import LoadedScene, RegionSection, read_scene_data, resolve, validate_data
 from pfemkit.engine.strength_reduction import factor_of_safety
-from pfemkit.fem.regions import RegionSection, clipped_regions, triangulate_regions
+from pfemkit.fem.regions import clipped_regions, triangulate_regions
 
 ROOT = Path(__file__).resolve().parents[1]
 FOUNDATION = [[0, 0], [45, 0], [45, 5], [0, 5]]

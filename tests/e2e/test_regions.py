@@ -338,7 +338,8 @@ def test_every_conic_backend_takes_a_regions_model():
 def test_a_later_region_wins_where_two_overlap():
     from shapely.geometry import Polygon
 
-    from pfemkit.fem.regions import RegionSection, clipped_regions, triangulate_regions
+    from pfemkit.app.scene import RegionSection
+    from pfemkit.fem.regions import clipped_regions, triangulate_regions
 
     domain = normalize_polygon(seed_slope(**CASE2_SLOPE))
     first = [[0, 0], [12, 0], [12, 4], [0, 4]]
