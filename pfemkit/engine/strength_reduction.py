@@ -83,6 +83,9 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
 # the step above a stable end near the non-associated limit (`_search`), in search tolerances: the
 # trial lands on either side of the limit with a bracket of 0.6·tol either way
 NEAR_STEP = 0.6
+# the largest Newton step in log RF taken from the limit analysis' slope (a factor of e^20 ≈ 5e8):
+# a multiplier of almost no strength (c = 1e-304 Pa) extrapolates beyond floating point
+MAX_LOG_STEP = 20.0
 
 
 def _log_slope(st: Stability, mode: ReductionMode) -> float | None:
@@ -116,6 +119,8 @@ def _newton_root(checks: dict[float, Stability], mode: ReductionMode) -> tuple[f
         if curv != 0 and disc >= 0:
             roots = [(-k0 + sgn * math.sqrt(disc)) / curv for sgn in (1.0, -1.0)]
             d, curved = min(roots, key=abs), True
+    if not abs(d) < MAX_LOG_STEP:  # a step beyond any bracket (or NaN) says nothing: bisect instead
+        return None
     return math.exp(u0 + d), curved
 
 

@@ -42,7 +42,7 @@ def test_cohesive_slope_fos_is_its_load_multiplier_in_three_solves():
     assert lam1 > 1.1
     res = factor_of_safety(m)
     lo, hi = res.bracket
-    assert res.found and lo <= lam1 <= hi and hi - lo <= m.scene.strength_reduction.tolerance
+    assert res.found and lo <= lam1 <= hi and hi - lo <= m.config.strength_reduction.tolerance
     assert res.solves <= 3
 
 
@@ -50,7 +50,7 @@ def test_associated_search_brackets_the_root_of_lambda():
     m = model("material.psi=20")
     res = factor_of_safety(m)
     lo, hi = res.bracket
-    tol = m.scene.strength_reduction.tolerance
+    tol = m.config.strength_reduction.tolerance
     assert res.found and hi - lo <= tol
     lam = {t["rf"]: t["margin"] + 1 for t in res.trials}
     assert lam[lo] >= 1.0 > lam[hi]
