@@ -170,13 +170,14 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             informative = st.margin is not None and 0 < st.margin < math.inf
             if hi is not None:
                 break
-            grow = (1.0 + st.margin) ** 0.5 if informative else 1.25
+            grow, floor = ((1.0 + st.margin) ** 0.5 if informative else 1.25), 1.0 + 2 * tol
             if informative and newton is not None and newton[0] > rf:
-                # aim past the root by 0.4·tol when the estimate is curved (accurate) so that the next
-                # trial is likely the unstable end; within tol of this one where the root is that near
+                # aim past the root by 0.4·tol when the estimate is curved (accurate) or near, so that
+                # the next trial is likely the unstable end
                 root, curved = newton
                 grow = (root + (0.4 * tol if curved or root - rf < 0.5 * tol else 0.0)) / rf
-            rf = rf * min(max(grow, 1.0 + 0.5 * tol / rf), 2.0)
+                floor = 1.0 + 0.5 * tol / rf
+            rf = rf * min(max(grow, floor), 2.0)
             if rf > cfg.rf_max:
                 break
         else:
@@ -185,10 +186,12 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 break
             default = 0.97 if assoc is not None else 0.8
             shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
+            ceiling = 1.0 - 2 * tol
             if newton is not None and newton[0] < rf:
                 root, curved = newton
                 shrink = (root - (0.4 * tol if curved or rf - root < 0.5 * tol else 0.0)) / rf
-            rf = rf * min(max(shrink, 0.5), 1.0 - 0.5 * tol / rf)
+                ceiling = 1.0 - 0.5 * tol / rf
+            rf = rf * min(max(shrink, 0.5), ceiling)
             if rf < 1e-3:
                 break
         if lo is not None and hi is not None:
