@@ -67,3 +67,15 @@ def test_warm_started_nonassociated_search_agrees_with_cold():
     assert max(warm.bracket[0], cold.bracket[0]) < min(warm.bracket[1], cold.bracket[1])
     assert abs(warm.fos - cold.fos) < tol
     assert np.isfinite(warm.fos)
+
+
+def test_cohesion_only_reduction_fos_is_the_load_multiplier():
+    # mode "c": λ is homogeneous of degree -1 in the cohesion factor, so λ(RF) = λ(1)/RF at the
+    # scene's fixed friction factor and the FOS is λ(1) whatever the friction
+    m = model("material.psi=20", "strength_reduction.mode=\"c\"")
+    rff = m.scene.reduction.rff
+    lam1 = m.backend.load_multiplier(m.increment(1.0, rff)).info["load_multiplier"]
+    res = factor_of_safety(m)
+    lo, hi = res.bracket
+    assert res.found and lo <= lam1 <= hi and hi - lo <= m.scene.strength_reduction.tolerance
+    assert res.solves <= 3
