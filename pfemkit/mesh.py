@@ -97,25 +97,34 @@ def polygon_area(polygon: np.ndarray) -> float:
     return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
 
 
+def _exact_difference(p: np.ndarray, lo: float) -> bool:
+    """Whether p - lo is exact in floating point for every p (Knuth's two-sum error is zero)."""
+    b = -lo
+    d = p + b
+    bp = d - p
+    err = (p - (d - bp)) + (b - bp)  # the rounding error of p + b (Knuth's two-sum)
+    return bool(np.all(err == 0))
+
+
 def local_frame(points: np.ndarray) -> tuple[np.ndarray, float]:
     """(origin, length) of a point set, so that (points - origin) / length is of order one.
 
     Survey coordinates (UTM, elevations) put a 20 m slope at 1e6 m: geometric tests in those
-    coordinates lose about 1e-10 of the offset, and Triangle meshes them differently. An axis on
-    which the domain lies farther from 0 than its extent is shifted by its lowest coordinate
-    rounded down to a multiple of the power of two above the extent: a round number, so the
-    shift is exact (no coordinate is rounded) and the domain meshes as it would at the origin.
-    An axis nearer 0 is not shifted (shifting a domain that straddles 0 would round coordinates
-    and change the meshes of the examples). `length`, the power of two nearest the extent, scales
-    exactly: a domain scaled by a power of two meshes bit for bit the same.
+    coordinates lose about 1e-10 of the offset, and Triangle meshes them differently. Each axis is
+    shifted by its lowest coordinate when that shift rounds no coordinate: always for a domain
+    farther from 0 than twice its extent (every coordinate is within a factor 2 of the lowest:
+    Sterbenz), and for a domain near 0 when its numbers allow it. A shift that would round
+    (y + 130 on the synthetic Cà Mengoni profile) is not made: it would only perturb the input by
+    1e-14 m, and Triangle, sensitive to that, would change the meshes of the examples.
+    `length`, the power of two nearest the extent, scales exactly: a domain scaled by a power of
+    two meshes bit for bit the same.
     """
     p = np.asarray(points, dtype=float)
     lo = p.min(axis=0)
     extent = float(np.max(p.max(axis=0) - lo))
     if not extent > 0:
         return np.zeros(2), 1.0
-    grid = float(2.0 ** np.ceil(np.log2(extent)))
-    origin = np.where(np.abs(lo) > extent, np.floor(lo / grid) * grid, 0.0)
+    origin = np.array([lo[k] if _exact_difference(p[:, k], float(lo[k])) else 0.0 for k in range(2)])
     return origin, float(2.0 ** round(np.log2(extent)))
 
 

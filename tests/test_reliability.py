@@ -85,6 +85,18 @@ def test_polygon_far_from_the_origin_keeps_its_vertices_and_area(offset):
     assert mesh.area() == pytest.approx(90.0, rel=1e-9)
 
 
+@pytest.mark.parametrize("example, n", [("case1.toml", 2824), ("case2.toml", 898),
+                                        ("ca_mengoni_synthetic/static.toml", 19284)])
+def test_the_local_frame_keeps_the_examples_meshes(example, n):
+    from pfemkit.mesh import local_frame
+    from pfemkit.scene import load_scene
+
+    sc = load_scene(REPO / "examples" / example, kinds=()).scene
+    v = sc.geometry.vertices()
+    assert local_frame(v)[0].tolist() == [0.0, 0.0]  # near the origin, or a shift that would round
+    assert triangulate_polygon(v, sc.mesh.max_area, sc.mesh.min_angle).n_triangles == n
+
+
 def test_closing_vertex_is_judged_relative_to_the_polygon_size():
     tiny = np.array([[0, 0], [1e-3, 0], [1e-3, 1e-3], [0, 1e-3]]) + 1e6
     assert normalize_polygon(tiny).shape == (4, 2)
