@@ -44,13 +44,28 @@ def load_average() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
-def run_point(out: Path, rfc: float, rff: float, area: float = FULL_AREA, dt: float = 0.5, t_end: float = 25.0,
-              extra: tuple[str, ...] = (), tag: str = "") -> dict:
+def run_point(
+    out: Path,
+    rfc: float,
+    rff: float,
+    area: float = FULL_AREA,
+    dt: float = 0.5,
+    t_end: float = 25.0,
+    extra: tuple[str, ...] = (),
+    tag: str = "",
+) -> dict:
     """`pfemkit run` of Case 2 at (rfc, rff) into its own folder; reuses a finished one."""
     target = out / f"rfc{rfc:g}_rff{rff:g}_a{area:g}" if not tag else out / tag
     done = target / "run.json"
-    sets = [f"reduction.rfc={rfc}", f"reduction.rff={rff}", f"mesh.max_area={area}", f"time.dt={dt}",
-            f"time.t_end={t_end}", "output.vtu=false", *extra]
+    sets = [
+        f"reduction.rfc={rfc}",
+        f"reduction.rff={rff}",
+        f"mesh.max_area={area}",
+        f"time.dt={dt}",
+        f"time.t_end={t_end}",
+        "output.vtu=false",
+        *extra,
+    ]
     args = ["run", str(SCENE), *[x for s in sets for x in ("--set", s)], "--out", str(target), "--json"]
     if not done.is_file():
         load = load_average()
@@ -61,9 +76,16 @@ def run_point(out: Path, rfc: float, rff: float, area: float = FULL_AREA, dt: fl
     s = json.loads(done.read_text())
     h = read_history(target / "history.csv")
     area_t = np.asarray(h["area"])
-    s.update(rfc=rfc, rff=rff, max_area=area, dir=str(target), command="pfemkit " + " ".join(args),
-             worst_area_change=float(np.max(np.abs(area_t - s["area_initial"])) / s["area_initial"]),
-             history=h, load=(target / "load.txt").read_text().strip() if (target / "load.txt").is_file() else "")
+    s.update(
+        rfc=rfc,
+        rff=rff,
+        max_area=area,
+        dir=str(target),
+        command="pfemkit " + " ".join(args),
+        worst_area_change=float(np.max(np.abs(area_t - s["area_initial"])) / s["area_initial"]),
+        history=h,
+        load=(target / "load.txt").read_text().strip() if (target / "load.txt").is_file() else "",
+    )
     return s
 
 
@@ -89,10 +111,14 @@ def slip_depth(run_dir: str | Path, moved: float = 0.1, peeq_fraction: float = 0
     peeq = nodal_average(state.mesh, state.peeq)[:k]
     sel_u = d > moved
     sel_p = peeq > peeq_fraction * peeq.max() if peeq.max() > 0 else np.zeros(k, bool)
-    return {"depth_moved_m": float(depth[sel_u].max()) if sel_u.any() else 0.0,
-            "depth_peeq_m": float(depth[sel_p].max()) if sel_p.any() else 0.0,
-            "n_moved": int(sel_u.sum()), "front_x_m": float(state.mesh.nodes[:k][sel_u, 0].max()) if sel_u.any() else None,
-            "x_max_m": float(state.bounds[1]), "peeq_peak": float(peeq.max())}
+    return {
+        "depth_moved_m": float(depth[sel_u].max()) if sel_u.any() else 0.0,
+        "depth_peeq_m": float(depth[sel_p].max()) if sel_p.any() else 0.0,
+        "n_moved": int(sel_u.sum()),
+        "front_x_m": float(state.mesh.nodes[:k][sel_u, 0].max()) if sel_u.any() else None,
+        "x_max_m": float(state.bounds[1]),
+        "peeq_peak": float(peeq.max()),
+    }
 
 
 # --------------------------------------------------------------------------- figures
@@ -115,8 +141,9 @@ def plot_ratio(path: Path, crit: dict, rfc_runs: list[dict], rff_runs: list[dict
                 ax.annotate("t_end", (xi, yi), textcoords="offset points", xytext=(4, -10), fontsize=7)
     ax.set_xlabel("reduction factor")
     ax.set_ylabel("D / D_c")
-    ax.set_title(f"Case 2, Δt = 0.5 s, max_area {crit['max_area']:g} m² (D_c = {crit['mean_displacement']:.3g} m)",
-                 fontsize=9)
+    ax.set_title(
+        f"Case 2, Δt = 0.5 s, max_area {crit['max_area']:g} m² (D_c = {crit['mean_displacement']:.3g} m)", fontsize=9
+    )
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -171,9 +198,12 @@ def plot_profiles(path: Path, runs: list[dict]) -> None:
         x0 = s.mesh.nodes[:k] - s.displacement[:k]
         ax.plot(x0[d > 0.1, 0], x0[d > 0.1, 1], ".", ms=1.2, color="tab:red", alpha=0.5)
         sd = r["slip"]
-        ax.set_title(f"RFC {r['rfc']:g}, RFF {r['rff']:g}: t = {s.t:g} s ({r['stop_reason']}), "
-                     f"max |u| {d.max():.2f} m\nslip depth {sd['depth_moved_m']:.2f} m (|u| > 0.1 m), "
-                     f"{sd['depth_peeq_m']:.2f} m (PEEQ > 10 % peak)", fontsize=8)
+        ax.set_title(
+            f"RFC {r['rfc']:g}, RFF {r['rff']:g}: t = {s.t:g} s ({r['stop_reason']}), "
+            f"max |u| {d.max():.2f} m\nslip depth {sd['depth_moved_m']:.2f} m (|u| > 0.1 m), "
+            f"{sd['depth_peeq_m']:.2f} m (PEEQ > 10 % peak)",
+            fontsize=8,
+        )
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
     fig.colorbar(tc, ax=axes, label="|u| (m), grey < 0.1 m", shrink=0.9, extend="min")
@@ -186,12 +216,18 @@ def plot_profiles(path: Path, runs: list[dict]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="max_area 0.24 for every run (D_c 0.176 m there; 0.32 has D_c = 0), RFC 4, 8, RFF 2.5, 3, t_end 10 s")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="max_area 0.24 for every run (D_c 0.176 m there; 0.32 has D_c = 0), RFC 4, 8, RFF 2.5, 3, t_end 10 s",
+    )
     ap.add_argument("--out", default="bench-case2-sensitivity")
     ap.add_argument("--figures", default=None, help="also copy the PNGs here (e.g. docs/figures)")
     ap.add_argument("--sens-area", type=float, default=None, help="max_area of the sensitivity points (default 0.16)")
     ap.add_argument("--t-end", type=float, default=None, help="time.t_end bound (default 25 s)")
-    ap.add_argument("--fig6-t-end", type=float, default=None, help="time.t_end of the two Fig. 6 runs (default --t-end)")
+    ap.add_argument(
+        "--fig6-t-end", type=float, default=None, help="time.t_end of the two Fig. 6 runs (default --t-end)"
+    )
     ap.add_argument("--rfc", default="3,4,6,8")
     ap.add_argument("--rff", default="2.2,2.5,3")
     a = ap.parse_args()
@@ -208,18 +244,40 @@ def main() -> None:
     crit = crit_full if sens_area == crit_full["max_area"] else run_point(out, RF_CRIT, RF_CRIT, sens_area, t_end=t_end)
     rfc_runs = [crit] + [run_point(out, v, RF_CRIT, sens_area, t_end=t_end) for v in rfcs]
     rff_runs = [crit] + [run_point(out, RF_CRIT, v, sens_area, t_end=t_end) for v in rffs]
-    fig6 = [run_point(out, 8.0, RF_CRIT, fig6_area, t_end=a.fig6_t_end or t_end),
-            run_point(out, RF_CRIT, 3.0, fig6_area, t_end=a.fig6_t_end or t_end)]
+    fig6 = [
+        run_point(out, 8.0, RF_CRIT, fig6_area, t_end=a.fig6_t_end or t_end),
+        run_point(out, RF_CRIT, 3.0, fig6_area, t_end=a.fig6_t_end or t_end),
+    ]
     if not crit["mean_displacement"] > 0:
-        raise SystemExit(f"D_c = 0 at max_area {sens_area:g}: no particle of the critical run moved 0.1 m "
-                         "(a coarse mesh is stiffer); use a finer --sens-area")
+        raise SystemExit(
+            f"D_c = 0 at max_area {sens_area:g}: no particle of the critical run moved 0.1 m "
+            "(a coarse mesh is stiffer); use a finer --sens-area"
+        )
     for r in fig6:
         r["slip"] = slip_depth(r["dir"])
 
     runs = {r["dir"]: r for r in [crit_full, *fig6, *rfc_runs, *rff_runs]}
-    cols = ["rfc", "rff", "max_area", "steps", "t", "stop_reason", "mean_displacement", "D_over_Dc",
-            "max_displacement", "peak_mean_velocity", "t_peak", "worst_area_change", "detached", "projected",
-            "unconverged_steps", "n_triangles", "wall_s", "load", "dir"]
+    cols = [
+        "rfc",
+        "rff",
+        "max_area",
+        "steps",
+        "t",
+        "stop_reason",
+        "mean_displacement",
+        "D_over_Dc",
+        "max_displacement",
+        "peak_mean_velocity",
+        "t_peak",
+        "worst_area_change",
+        "detached",
+        "projected",
+        "unconverged_steps",
+        "n_triangles",
+        "wall_s",
+        "load",
+        "dir",
+    ]
     with open(out / "case2_sensitivity.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
@@ -229,10 +287,15 @@ def main() -> None:
             w.writerow([f"{r[c]:.6g}" if isinstance(r[c], float) else r[c] for c in cols])
             print(" ".join(f"{c}={r[c]:.4g}" if isinstance(r[c], float) else f"{c}={r[c]}" for c in cols[:-1]))
     worst = max(runs.values(), key=lambda r: r["worst_area_change"])
-    summary = {"D_c": crit["mean_displacement"], "D_c_full": crit_full["mean_displacement"],
-               "sens_area": sens_area, "t_end": t_end,
-               "worst_area_change": worst["worst_area_change"], "worst_area_run": worst["dir"],
-               "slip": {f"rfc{r['rfc']:g}_rff{r['rff']:g}": r["slip"] for r in fig6}}
+    summary = {
+        "D_c": crit["mean_displacement"],
+        "D_c_full": crit_full["mean_displacement"],
+        "sens_area": sens_area,
+        "t_end": t_end,
+        "worst_area_change": worst["worst_area_change"],
+        "worst_area_run": worst["dir"],
+        "slip": {f"rfc{r['rfc']:g}_rff{r['rff']:g}": r["slip"] for r in fig6},
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
 

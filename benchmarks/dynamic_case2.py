@@ -27,26 +27,36 @@ def run_case(case: str, out: Path, extra: list[str]) -> dict:
     result = pfemkit.run(EXAMPLES / scene, overrides, out=target)
     summary, h = result.summary, result.history
     steps = h[1:]  # record 0 is the gravity balance
-    per_step = {k: statistics.fmean(r[k] for r in steps) if steps else 0.0
-                for k in ("wall_s", "assembly_s", "solve_s", "remesh_s", "map_s")}
+    per_step = {
+        k: statistics.fmean(r[k] for r in steps) if steps else 0.0
+        for k in ("wall_s", "assembly_s", "solve_s", "remesh_s", "map_s")
+    }
     command = f"pfemkit run {EXAMPLES / scene} " + " ".join(f"--set {o}" for o in overrides) + f" --out {target}"
-    return {"case": case, "rf": rf, "command": command, **summary,
-            "gravity_s": h[0]["wall_s"], "per_step_s": per_step,
-            "area_change": summary["area_final"] - summary["area_initial"]}
+    return {
+        "case": case,
+        "rf": rf,
+        "command": command,
+        **summary,
+        "gravity_s": h[0]["wall_s"],
+        "per_step_s": per_step,
+        "area_change": summary["area_final"] - summary["area_initial"],
+    }
 
 
 def report(r: dict) -> str:
     p = r["per_step_s"]
-    return "\n".join([
-        f"Case {r['case']} at RF = {r['rf']}: {r['n_triangles']} triangles at the end, remesh: {r['remesh']}",
-        f"  {r['command']}",
-        f"  steps {r['steps']}, t = {r['t']:g} s ({r['stop_reason']}), peak mean velocity "
-        f"{r['peak_mean_velocity']:.3g} m/s at t = {r['t_peak']:g} s",
-        f"  max displacement {r['max_displacement']:.4g} m, D = {r['mean_displacement']:.4g} m, area "
-        f"{r['area_initial']:.4g} -> {r['area_final']:.4g} m² ({100 * r['area_change'] / r['area_initial']:+.3f} %)",
-        f"  wall {r['wall_s']:.1f} s (gravity balance {r['gravity_s']:.1f} s); per step {p['wall_s']:.2f} s = "
-        f"assembly {p['assembly_s']:.3f} + solve {p['solve_s']:.2f} + remesh {p['remesh_s']:.3f} + map {p['map_s']:.3f}",
-    ])
+    return "\n".join(
+        [
+            f"Case {r['case']} at RF = {r['rf']}: {r['n_triangles']} triangles at the end, remesh: {r['remesh']}",
+            f"  {r['command']}",
+            f"  steps {r['steps']}, t = {r['t']:g} s ({r['stop_reason']}), peak mean velocity "
+            f"{r['peak_mean_velocity']:.3g} m/s at t = {r['t_peak']:g} s",
+            f"  max displacement {r['max_displacement']:.4g} m, D = {r['mean_displacement']:.4g} m, area "
+            f"{r['area_initial']:.4g} -> {r['area_final']:.4g} m² ({100 * r['area_change'] / r['area_initial']:+.3f} %)",
+            f"  wall {r['wall_s']:.1f} s (gravity balance {r['gravity_s']:.1f} s); per step {p['wall_s']:.2f} s = "
+            f"assembly {p['assembly_s']:.3f} + solve {p['solve_s']:.2f} + remesh {p['remesh_s']:.3f} + map {p['map_s']:.3f}",
+        ]
+    )
 
 
 if __name__ == "__main__":
@@ -55,5 +65,5 @@ if __name__ == "__main__":
     ap.add_argument("--out", default="bench-dynamic")
     ap.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args()
-    for c in (["2", "1"] if a.case == "both" else [a.case]):
+    for c in ["2", "1"] if a.case == "both" else [a.case]:
         print(report(run_case(c, Path(a.out), a.extra)), flush=True)

@@ -155,8 +155,10 @@ def main() -> None:
     a = ap.parse_args()
     if a.table:
         with open(Path(a.out) / "dynamic_work_precision_summary.csv") as fh:
-            rows = [{k: (float(v) if k not in ("backend", "setting") else v) for k, v in r.items()}
-                    for r in csv.DictReader(fh)]
+            rows = [
+                {k: (float(v) if k not in ("backend", "setting") else v) for k, v in r.items()}
+                for r in csv.DictReader(fh)
+            ]
         print_table(rows)
         return
     area = a.area or (0.64 if a.quick else 0.16)
@@ -166,19 +168,28 @@ def main() -> None:
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
     increments, associated = record(area, a.psi, t_end)
-    print(f"recorded {len(increments)} dynamic steps at max_area {area:g} (psi {a.psi:g}) in "
-          f"{time.perf_counter() - t0:.1f} s; load average {load:.2f}", flush=True)
+    print(
+        f"recorded {len(increments)} dynamic steps at max_area {area:g} (psi {a.psi:g}) in "
+        f"{time.perf_counter() - t0:.1f} s; load average {load:.2f}",
+        flush=True,
+    )
 
     refs = solve_all(backend("newton", tol=1e-10, du_tol=1e-9), increments)
     if any(r is None or r.status != "solved" for r, _, _ in refs):
         sys.exit("the Newton reference did not converge on every step")
-    check_settings = ({"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10} if associated
-                      else {"nonassociated_tol": 1e-6, "nonassociated_max_iter": 200})
+    check_settings = (
+        {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+        if associated
+        else {"nonassociated_tol": 1e-6, "nonassociated_max_iter": 200}
+    )
     check = solve_all(backend("clarabel", **check_settings), increments)
     u_scale = max(float(np.max(np.abs(ref.du))) for ref, _, _ in refs)
     gap = max(errors(r, ref, p, u_scale)[0] for (r, _, _), (ref, _, _), p in zip(check, refs, increments))
-    print(f"reference: Newton at 1e-10; clarabel at {list(check_settings.values())[0]:g} differs by "
-          f"{gap:.2e} of max|du| (largest over the steps)", flush=True)
+    print(
+        f"reference: Newton at 1e-10; clarabel at {list(check_settings.values())[0]:g} differs by "
+        f"{gap:.2e} of max|du| (largest over the steps)",
+        flush=True,
+    )
 
     rows, summary = [], []
     chosen = set(a.backends.split(","))
@@ -194,15 +205,34 @@ def main() -> None:
                 eu_all.append(eu)
                 es_all.append(es)
                 walls.append(wall)
-                rows.append({"backend": name, "setting": label, "step": k + 1, "n_triangles": p.ops.areas.size,
-                             "error_u": eu, "error_sigma": es, "wall_s": round(wall, 4),
-                             "iterations": r.iterations if r is not None else "", "status": status})
-            s = {"backend": name, "setting": label, "steps": len(res), "failed": failed,
-                 "wall_per_step_s": float(np.mean(walls)), "error_u": float(np.nanmax(eu_all)),
-                 "error_sigma": float(np.nanmax(es_all))}
+                rows.append(
+                    {
+                        "backend": name,
+                        "setting": label,
+                        "step": k + 1,
+                        "n_triangles": p.ops.areas.size,
+                        "error_u": eu,
+                        "error_sigma": es,
+                        "wall_s": round(wall, 4),
+                        "iterations": r.iterations if r is not None else "",
+                        "status": status,
+                    }
+                )
+            s = {
+                "backend": name,
+                "setting": label,
+                "steps": len(res),
+                "failed": failed,
+                "wall_per_step_s": float(np.mean(walls)),
+                "error_u": float(np.nanmax(eu_all)),
+                "error_sigma": float(np.nanmax(es_all)),
+            }
             summary.append(s)
-            print(f"{name:9s} {label:22s} {s['wall_per_step_s']:7.3f} s/step  error du {s['error_u']:.2e}  "
-                  f"sigma {s['error_sigma']:.2e}  failed {failed}", flush=True)
+            print(
+                f"{name:9s} {label:22s} {s['wall_per_step_s']:7.3f} s/step  error du {s['error_u']:.2e}  "
+                f"sigma {s['error_sigma']:.2e}  failed {failed}",
+                flush=True,
+            )
 
     with open(out / "dynamic_work_precision.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -219,7 +249,9 @@ def main() -> None:
 
 def print_table(summary, levels=(1e-2, 3e-3, 1e-3, 1e-4, 1e-5)) -> None:
     print("\ntime per step at equal error (log-log interpolation along each ladder; max|du| error = level):")
-    print(f"{'level':>8s} {'clarabel':>9s} {'cvxpy':>9s} {'newton':>9s} {'newton/clarabel':>16s} {'cvxpy/clarabel':>15s}")
+    print(
+        f"{'level':>8s} {'clarabel':>9s} {'cvxpy':>9s} {'newton':>9s} {'newton/clarabel':>16s} {'cvxpy/clarabel':>15s}"
+    )
     for row in equal_error_table(summary, levels):
         c, v, n = row["clarabel"], row["cvxpy"], row["newton"]
         print(f"{row['error_level']:8.0e} {c:9.3f} {v:9.3f} {n:9.3f} {n / c:16.2f} {v / c:15.2f}")
@@ -235,8 +267,9 @@ def plot(summary, path, area, psi, n_tri):
     for name, marker in (("clarabel", "o"), ("cvxpy", "s"), ("newton", "^")):
         pts = [s for s in summary if s["backend"] == name and s["failed"] == 0]
         if pts:
-            ax.loglog([s["wall_per_step_s"] for s in pts], [max(s["error_u"], 1e-12) for s in pts], marker + "-",
-                      label=name)
+            ax.loglog(
+                [s["wall_per_step_s"] for s in pts], [max(s["error_u"], 1e-12) for s in pts], marker + "-", label=name
+            )
             for s in pts:
                 ax.annotate(s["setting"], (s["wall_per_step_s"], max(s["error_u"], 1e-12)), fontsize=6)
     ax.set_xlabel("wall time per dynamic step (s)")

@@ -65,8 +65,20 @@ TOLERANCES = {
     "newton": (["tol"], [1e-4, 1e-6, 1e-8, 1e-10]),
     "osqp": (["eps_abs", "eps_rel"], [1e-2, 1e-3, 1e-4, 1e-5]),
 }
-FIELDS = ["backend", "case", "n_triangles", "max_area", "n_sides", "tol", "error", "wall_s", "iterations",
-          "status", "value", "reference"]
+FIELDS = [
+    "backend",
+    "case",
+    "n_triangles",
+    "max_area",
+    "n_sides",
+    "tol",
+    "error",
+    "wall_s",
+    "iterations",
+    "status",
+    "value",
+    "reference",
+]
 
 
 def tol_overrides(backend: str, tol: float | None) -> list[str]:
@@ -108,8 +120,11 @@ def column_point(backend: str, max_area: float, tol: float | None) -> dict:
     if res.status == "solved":
         y = m.mesh.stress_node_coordinates()[:, 1]
         sy = -RHO * G * (H - y)
-        err = max(np.max(np.abs(res.sigma[:, 1] - sy)), np.max(np.abs(res.sigma[:, 0] - NU / (1 - NU) * sy)),
-                  np.max(np.abs(res.sigma[:, 2])))
+        err = max(
+            np.max(np.abs(res.sigma[:, 1] - sy)),
+            np.max(np.abs(res.sigma[:, 0] - NU / (1 - NU) * sy)),
+            np.max(np.abs(res.sigma[:, 2])),
+        )
         row["error"] = float(err / (RHO * G * H))
         if not np.isfinite(row["error"]):
             row["status"] = "non-finite"
@@ -142,8 +157,12 @@ def static_point(backend: str, tol: float | None, n_sides: int | None, ref: np.n
     m = case2_model(backend, over)
     t0 = time.perf_counter()
     res = m.backend.solve(m.increment(CASE2_RF, CASE2_RF))
-    row = {"n_triangles": m.mesh.n_triangles, "wall_s": time.perf_counter() - t0, "iterations": res.iterations,
-           "status": res.status}
+    row = {
+        "n_triangles": m.mesh.n_triangles,
+        "wall_s": time.perf_counter() - t0,
+        "iterations": res.iterations,
+        "status": res.status,
+    }
     if res.status == "solved":
         row["error"] = float(np.max(np.abs(res.sigma - ref)) / m.stress_scale)
     return row
@@ -158,8 +177,13 @@ def fos_point(backend: str, max_area: float, n_sides: int | None, fos_tol: float
 
     m = build_model(loaded_for_backend(apply_overrides(data, over[:2]), "case1", backend, over[2:]))
     r = factor_of_safety(m)
-    return {"n_triangles": m.mesh.n_triangles, "wall_s": r.wall_s, "iterations": r.solves,
-            "status": "solved" if r.found else "not found", "value": r.fos if r.found else None}
+    return {
+        "n_triangles": m.mesh.n_triangles,
+        "wall_s": r.wall_s,
+        "iterations": r.solves,
+        "status": "solved" if r.found else "not found",
+        "value": r.fos if r.found else None,
+    }
 
 
 def guarded(fn, *a) -> dict:
@@ -190,14 +214,17 @@ def richardson(areas: list[float], values: list[float]) -> tuple[float, str]:
         return f3 + (f3 - f2) / (r**p - 1), f"Richardson from {head}, observed order p = {p:.2f}"
     h = np.sqrt([a for a, _ in pts])
     slope, est = np.polyfit(h, [f for _, f in pts], 1)
-    return float(est), (f"{head} give order {p:.2f} (not plausible): FOS* + C·h fitted to all {len(pts)} rungs "
-                        f"(max_area {', '.join(f'{a:g}' for a, _ in pts)}), C = {slope:.4f}")
+    return float(est), (
+        f"{head} give order {p:.2f} (not plausible): FOS* + C·h fitted to all {len(pts)} rungs "
+        f"(max_area {', '.join(f'{a:g}' for a, _ in pts)}), C = {slope:.4f}"
+    )
 
 
 def score(rows: list[dict], backends: list[str]) -> None:
     """Errors of the FOS rows against the Richardson estimate of the first backend with 3 mesh rows."""
-    ref_rows = [r for r in rows if r["case"] == "case1_fos" and r.get("ladder") == "mesh"
-                and r.get("value") not in (None, "")]
+    ref_rows = [
+        r for r in rows if r["case"] == "case1_fos" and r.get("ladder") == "mesh" and r.get("value") not in (None, "")
+    ]
     ref_backend = next((b for b in backends if len([r for r in ref_rows if r["backend"] == b]) >= 3), None)
     if not ref_backend:
         return
@@ -236,8 +263,15 @@ def plot(rows: list[dict], path: Path) -> None:
     for ax, case in zip(axes[0], cases):
         for be in BACKENDS:
             for ladder, ls in (("mesh", "-"), ("tol", ":"), ("n_sides", "--")):
-                pts = [(r["wall_s"], r["error"]) for r in rows if r["case"] == case and r["backend"] == be
-                       and r.get("ladder") == ladder and r.get("error") not in (None, "") and r["error"] > 0]
+                pts = [
+                    (r["wall_s"], r["error"])
+                    for r in rows
+                    if r["case"] == case
+                    and r["backend"] == be
+                    and r.get("ladder") == ladder
+                    and r.get("error") not in (None, "")
+                    and r["error"] > 0
+                ]
                 if pts:
                     x, y = zip(*sorted(pts))
                     ax.loglog(x, y, ls, marker=markers.get(be, "o"), label=f"{be} ({ladder})")
@@ -260,8 +294,11 @@ def main(argv=None) -> int:
     ap.add_argument("--fos-tol", type=float, default=0.005, help="strength_reduction.tolerance")
     ap.add_argument("--column-areas", help="override the column's max_area ladder (comma-separated, m²)")
     ap.add_argument("--fos-areas", help="override the Case 1 max_area ladder (comma-separated, m²)")
-    ap.add_argument("--rescore", metavar="CSV", help="recompute the FOS reference and errors of an earlier CSV "
-                    "and redraw the plot (no solves)")
+    ap.add_argument(
+        "--rescore",
+        metavar="CSV",
+        help="recompute the FOS reference and errors of an earlier CSV and redraw the plot (no solves)",
+    )
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -293,9 +330,24 @@ def main(argv=None) -> int:
     def add(be, case, ladder, extra, res):
         row = {"backend": be, "case": case, "ladder": ladder, **extra, **res}
         rows.append(row)
-        print(f"{be:9s} {case:10s} {ladder:8s} " + " ".join(f"{k}={row.get(k)}" for k in
-              ("n_triangles", "max_area", "n_sides", "tol", "error", "value", "wall_s", "iterations", "status")),
-              flush=True)
+        print(
+            f"{be:9s} {case:10s} {ladder:8s} "
+            + " ".join(
+                f"{k}={row.get(k)}"
+                for k in (
+                    "n_triangles",
+                    "max_area",
+                    "n_sides",
+                    "tol",
+                    "error",
+                    "value",
+                    "wall_s",
+                    "iterations",
+                    "status",
+                )
+            ),
+            flush=True,
+        )
         return row
 
     for be in backends:
@@ -308,21 +360,43 @@ def main(argv=None) -> int:
             if r["wall_s"] > budget:
                 break
         for tol in TOLERANCES[be][1][tol_ladder]:
-            add(be, "column", "tol", {"max_area": col_tol_area, "tol": tol}, guarded(column_point, be, col_tol_area, tol))
+            add(
+                be,
+                "column",
+                "tol",
+                {"max_area": col_tol_area, "tol": tol},
+                guarded(column_point, be, col_tol_area, tol),
+            )
         for tol in TOLERANCES[be][1][tol_ladder]:
-            add(be, "case2_static", "tol", {"max_area": CASE2_AREA, "tol": tol}, guarded(static_point, be, tol, None, ref2))
+            add(
+                be,
+                "case2_static",
+                "tol",
+                {"max_area": CASE2_AREA, "tol": tol},
+                guarded(static_point, be, tol, None, ref2),
+            )
         if be == "osqp":
             for n in sides:
-                add(be, "case2_static", "n_sides", {"max_area": CASE2_AREA, "n_sides": n},
-                    guarded(static_point, be, None, n, ref2))
+                add(
+                    be,
+                    "case2_static",
+                    "n_sides",
+                    {"max_area": CASE2_AREA, "n_sides": n},
+                    guarded(static_point, be, None, n, ref2),
+                )
         for a in fos_areas:
             r = add(be, "case1_fos", "mesh", {"max_area": a}, guarded(fos_point, be, a, None, args.fos_tol))
             if r["wall_s"] > budget:
                 break
         if be == "osqp":
             for n in sides:
-                add(be, "case1_fos", "n_sides", {"max_area": sides_area, "n_sides": n},
-                    guarded(fos_point, be, sides_area, n, args.fos_tol))
+                add(
+                    be,
+                    "case1_fos",
+                    "n_sides",
+                    {"max_area": sides_area, "n_sides": n},
+                    guarded(fos_point, be, sides_area, n, args.fos_tol),
+                )
 
     score(rows, backends)
     for r in rows:

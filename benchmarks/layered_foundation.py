@@ -42,20 +42,41 @@ def main() -> None:
         buf = io.StringIO()
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(buf):
-            rc = pfemkit(["fos", str(SCENE), "--json", "--out", str(folder), "--set", f"regions.0.material.c={lam * C_U1}",
-                          "--set", f"mesh.max_area={a.max_area}"])
+            rc = pfemkit(
+                [
+                    "fos",
+                    str(SCENE),
+                    "--json",
+                    "--out",
+                    str(folder),
+                    "--set",
+                    f"regions.0.material.c={lam * C_U1}",
+                    "--set",
+                    f"mesh.max_area={a.max_area}",
+                ]
+            )
         if rc != 0:
             raise SystemExit(f"lambda {lam:g}: pfemkit fos exited {rc}")
         res = json.loads(buf.getvalue().strip().splitlines()[-1])
-        rows.append({"lambda": lam, "fos": res["fos"], "bracket": res.get("bracket"), "solves": res["solves"],
-                     "triangles": res["n_triangles"], "wall_s": round(time.perf_counter() - t0, 1),
-                     "reference": REFERENCE.get(lam, "")})
+        rows.append(
+            {
+                "lambda": lam,
+                "fos": res["fos"],
+                "bracket": res.get("bracket"),
+                "solves": res["solves"],
+                "triangles": res["n_triangles"],
+                "wall_s": round(time.perf_counter() - t0, 1),
+                "reference": REFERENCE.get(lam, ""),
+            }
+        )
         print(f"lambda {lam:g}: FOS {res['fos']:.3f}", flush=True)
     out.mkdir(parents=True, exist_ok=True)
     (out / "layered_foundation.json").write_text(json.dumps({"max_area": a.max_area, "rows": rows}, indent=1))
     print(f"\n| λ | c_u2 (kPa) | pfemkit FOS (max_area {a.max_area:g}) | solves | reference |\n|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['lambda']:g} | {r['lambda'] * C_U1 / 1e3:.2f} | {r['fos']:.3f} | {r['solves']} | {r['reference']} |")
+        print(
+            f"| {r['lambda']:g} | {r['lambda'] * C_U1 / 1e3:.2f} | {r['fos']:.3f} | {r['solves']} | {r['reference']} |"
+        )
 
 
 if __name__ == "__main__":

@@ -54,18 +54,35 @@ def xslope_fos(lam: float, workdir: Path) -> dict:
     from xslope.search import circular_search
 
     def mat(name: str, c: float) -> dict:
-        return {"name": name, "gamma": GAMMA, "gamma_sat": None, "option": "mc", "c": c, "phi": 0.0,
-                "u": "none", "E": 1e5, "nu": 0.3}
+        return {
+            "name": name,
+            "gamma": GAMMA,
+            "gamma_sat": None,
+            "option": "mc",
+            "c": c,
+            "phi": 0.0,
+            "u": "none",
+            "E": 1e5,
+            "nu": 0.3,
+        }
 
     sd = {
-        "unit_system": "si", "gamma_water": 9.81, "tcrack_depth": 0.0, "tcrack_water": 0.0,
-        "k_seismic": 0.0, "k_vertical": 0.0,
+        "unit_system": "si",
+        "gamma_water": 9.81,
+        "tcrack_depth": 0.0,
+        "tcrack_water": 0.0,
+        "k_seismic": 0.0,
+        "k_vertical": 0.0,
         "materials": [mat("slope", C_U1), mat("foundation", lam * C_U1)],
-        "polygons": [{"mat_id": 0, "polygon": Polygon([(0, 10), (40, 10), (20, 20), (0, 20)])},
-                     {"mat_id": 1, "polygon": Polygon([(0, 0), (60, 0), (60, 10), (40, 10), (0, 10)])}],
+        "polygons": [
+            {"mat_id": 0, "polygon": Polygon([(0, 10), (40, 10), (20, 20), (0, 20)])},
+            {"mat_id": 1, "polygon": Polygon([(0, 0), (60, 0), (60, 10), (40, 10), (0, 10)])},
+        ],
         # a toe circle and a circle tangent to the base, both centred above the face
-        "circles": [{"Xo": 30.0, "Yo": 30.0, "Depth": 30.0 - ((30 - 40) ** 2 + (30 - 10) ** 2) ** 0.5},
-                    {"Xo": 30.0, "Yo": 30.0, "Depth": 0.0}],
+        "circles": [
+            {"Xo": 30.0, "Yo": 30.0, "Depth": 30.0 - ((30 - 40) ** 2 + (30 - 10) ** 2) ** 0.5},
+            {"Xo": 30.0, "Yo": 30.0, "Depth": 0.0},
+        ],
     }
     workdir.mkdir(parents=True, exist_ok=True)
     dst = workdir / f"lambda_{lam:g}.xlsx"
@@ -77,8 +94,16 @@ def xslope_fos(lam: float, workdir: Path) -> dict:
     best = fs_cache[0]
     fs = best["FS"] if "FS" in best else best["solver_result"]["FS"]
     xo, yo, d = float(best["Xo"]), float(best["Yo"]), float(best["Depth"])
-    return {"fos": float(fs), "converged": bool(converged), "Xo": xo, "Yo": yo, "R": yo - d, "y_lowest": d,
-            "surface": depth_label(d), "wall_s": round(time.perf_counter() - t0, 1)}
+    return {
+        "fos": float(fs),
+        "converged": bool(converged),
+        "Xo": xo,
+        "Yo": yo,
+        "R": yo - d,
+        "y_lowest": d,
+        "surface": depth_label(d),
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
 
 
 def pyslope_fos(lam: float) -> dict:
@@ -88,9 +113,11 @@ def pyslope_fos(lam: float) -> dict:
     # pyslope sizes its model itself (total height max(3H, 2.5 L) = 50 m, crest and toe flat 40 m
     # each) and lets the deepest material run to the model's bottom; the fixed base of the scene
     # at 10 m below the toe is a third, very strong layer (c = 100 c_u1) under the foundation
-    s.set_materials(Material(unit_weight=GAMMA, friction_angle=0, cohesion=C_U1, depth_to_bottom=H),
-                    Material(unit_weight=GAMMA, friction_angle=0, cohesion=lam * C_U1, depth_to_bottom=2 * H),
-                    Material(unit_weight=GAMMA, friction_angle=0, cohesion=100 * C_U1, depth_to_bottom=5 * H))
+    s.set_materials(
+        Material(unit_weight=GAMMA, friction_angle=0, cohesion=C_U1, depth_to_bottom=H),
+        Material(unit_weight=GAMMA, friction_angle=0, cohesion=lam * C_U1, depth_to_bottom=2 * H),
+        Material(unit_weight=GAMMA, friction_angle=0, cohesion=100 * C_U1, depth_to_bottom=5 * H),
+    )
     s.update_analysis_options(slices=50, iterations=2500, tolerance=0.0005, max_iterations=50)
     t0 = time.perf_counter()
     s.analyse_slope()
@@ -98,8 +125,15 @@ def pyslope_fos(lam: float) -> dict:
     xc, yc, r = (float(v) for v in s.get_min_FOS_circle())
     y0 = s._external_height - 2 * H  # pyslope's elevation of the scene's base (y = 0 here)
     x0 = s._top_coord[0] - 20.0  # pyslope's x of the scene's x = 0 (crest edge at x = 20 m here)
-    return {"fos": fos, "Xo": xc - x0, "Yo": yc - y0, "R": r, "y_lowest": yc - r - y0,
-            "surface": depth_label(yc - r - y0), "wall_s": round(time.perf_counter() - t0, 1)}
+    return {
+        "fos": fos,
+        "Xo": xc - x0,
+        "Yo": yc - y0,
+        "R": r,
+        "y_lowest": yc - r - y0,
+        "surface": depth_label(yc - r - y0),
+        "wall_s": round(time.perf_counter() - t0, 1),
+    }
 
 
 def circle_fos(lam: float) -> dict:
@@ -131,16 +165,28 @@ def circle_fos(lam: float) -> dict:
 
     out = {}
     for name, lo, hi in (("deep", 0.0, 10.0), ("shallow", 10.0, 19.9)):
-        grid = [(fos(xc, yc, yl), (xc, yc, yl)) for xc in np.arange(20, 45, 2.0) for yc in np.arange(20, 45, 2.0)
-                for yl in np.arange(lo, hi, 1.0)]
+        grid = [
+            (fos(xc, yc, yl), (xc, yc, yl))
+            for xc in np.arange(20, 45, 2.0)
+            for yc in np.arange(20, 45, 2.0)
+            for yl in np.arange(lo, hi, 1.0)
+        ]
         x0 = min(grid)[1]
-        res = minimize(lambda q, lo=lo, hi=hi: fos(*q) if lo <= q[2] <= hi else 99.0, x0, method="Nelder-Mead",
-                       options={"xatol": 1e-3, "fatol": 1e-5})
+        res = minimize(
+            lambda q, lo=lo, hi=hi: fos(*q) if lo <= q[2] <= hi else 99.0,
+            x0,
+            method="Nelder-Mead",
+            options={"xatol": 1e-3, "fatol": 1e-5},
+        )
         xc, yc, yl = (float(v) for v in res.x)
         out[name] = {"fos": float(res.fun), "Xo": xc, "Yo": yc, "R": yc - yl, "y_lowest": yl}
     best = min(out.values(), key=lambda v: v["fos"])
-    return {**best, "surface": depth_label(best["y_lowest"]), "deep_fos": out["deep"]["fos"],
-            "shallow_fos": out["shallow"]["fos"]}
+    return {
+        **best,
+        "surface": depth_label(best["y_lowest"]),
+        "deep_fos": out["deep"]["fos"],
+        "shallow_fos": out["shallow"]["fos"],
+    }
 
 
 def main() -> None:

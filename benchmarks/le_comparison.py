@@ -52,8 +52,13 @@ def pfemkit_fos(overrides: list[str], max_area: float) -> dict:
     model = build_model(loaded)
     t0 = time.perf_counter()
     r = factor_of_safety(model)
-    return {"fos": r.fos, "bracket": list(r.bracket), "solves": r.solves, "wall_s": time.perf_counter() - t0,
-            "n_triangles": model.mesh.n_triangles}
+    return {
+        "fos": r.fos,
+        "bracket": list(r.bracket),
+        "solves": r.solves,
+        "wall_s": time.perf_counter() - t0,
+        "n_triangles": model.mesh.n_triangles,
+    }
 
 
 def pyslope_fos(case: str) -> dict | None:
@@ -84,14 +89,31 @@ def xslope_fos(case: str, workdir: Path) -> dict:
     from xslope.search import circular_search
 
     sd = {
-        "unit_system": "si", "gamma_water": 9.81, "tcrack_depth": 0.0, "tcrack_water": 0.0,
-        "k_seismic": 0.1 if case.startswith("seismic") else 0.0, "k_vertical": 0.0,
-        "materials": [{"name": "soil", "gamma": GAMMA, "gamma_sat": None, "option": "mc", "c": 10.0, "phi": 20.0,
-                       "u": "piezo" if case == "water" else "none", "E": 1e5, "nu": 0.3}],
+        "unit_system": "si",
+        "gamma_water": 9.81,
+        "tcrack_depth": 0.0,
+        "tcrack_water": 0.0,
+        "k_seismic": 0.1 if case.startswith("seismic") else 0.0,
+        "k_vertical": 0.0,
+        "materials": [
+            {
+                "name": "soil",
+                "gamma": GAMMA,
+                "gamma_sat": None,
+                "option": "mc",
+                "c": 10.0,
+                "phi": 20.0,
+                "u": "piezo" if case == "water" else "none",
+                "E": 1e5,
+                "nu": 0.3,
+            }
+        ],
         "polygons": [{"mat_id": 0, "polygon": Polygon([(0, 0), (45, 0), (45, 5), (32, 5), (12, 15), (0, 15)])}],
         # a circle through the toe (32, 5) and one down to the base, both centred above the face
-        "circles": [{"Xo": 22.0, "Yo": 25.0, "Depth": 25.0 - ((22 - 32) ** 2 + (25 - 5) ** 2) ** 0.5},
-                    {"Xo": 22.0, "Yo": 25.0, "Depth": 0.0}],
+        "circles": [
+            {"Xo": 22.0, "Yo": 25.0, "Depth": 25.0 - ((22 - 32) ** 2 + (25 - 5) ** 2) ** 0.5},
+            {"Xo": 22.0, "Yo": 25.0, "Depth": 0.0},
+        ],
     }
     if case == "water":
         sd["piezo_line"] = [(0, WATER_Y), (45, WATER_Y)]

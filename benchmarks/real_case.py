@@ -59,8 +59,9 @@ def pfemkit(args: list[str], log: Path) -> tuple[int, dict | None, float, float]
     with open(log, "w") as fh:
         fh.write("pfemkit " + " ".join(args) + "\n")
         fh.flush()
-        proc = subprocess.Popen([sys.executable, "-m", "pfemkit", *args, "--json"], stdout=subprocess.PIPE,
-                                stderr=fh, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "pfemkit", *args, "--json"], stdout=subprocess.PIPE, stderr=fh, text=True
+        )
         out = proc.stdout.read()
         _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -80,16 +81,30 @@ def sets(items: list[str]) -> list[str]:
 def fos_row(max_area: float, psi: float, out: Path) -> dict:
     flow = "associated" if psi == PHI else "non-associated"
     tag = f"fos_{flow}_{max_area:g}"
-    args = ["fos", str(EXAMPLE / "static.toml"), *sets([f"mesh.max_area={max_area}", f"material.psi={psi}"]),
-            "--out", str(out / tag)]
+    args = [
+        "fos",
+        str(EXAMPLE / "static.toml"),
+        *sets([f"mesh.max_area={max_area}", f"material.psi={psi}"]),
+        "--out",
+        str(out / tag),
+    ]
     code, r, wall, rss = pfemkit(args, out / f"{tag}.log")
     r = r or {}
-    return {"stage": "fos", "variant": f"MC psi={psi:g} ({flow})", "backend": r.get("backend", "clarabel"),
-            "max_area": max_area, "n_triangles": r.get("n_triangles"), "exit": code,
-            "fos": r.get("fos"), "bracket": "" if "bracket" not in r else "[%.4f, %.4f]" % tuple(r["bracket"]),
-            "solves": r.get("solves"), "wall_s": round(wall, 1),
-            "s_per_solve": round(r["wall_s"] / r["solves"], 2) if r.get("solves") else None,
-            "peak_rss_mib": round(rss), "command": "pfemkit " + " ".join(args)}
+    return {
+        "stage": "fos",
+        "variant": f"MC psi={psi:g} ({flow})",
+        "backend": r.get("backend", "clarabel"),
+        "max_area": max_area,
+        "n_triangles": r.get("n_triangles"),
+        "exit": code,
+        "fos": r.get("fos"),
+        "bracket": "" if "bracket" not in r else "[%.4f, %.4f]" % tuple(r["bracket"]),
+        "solves": r.get("solves"),
+        "wall_s": round(wall, 1),
+        "s_per_solve": round(r["wall_s"] / r["solves"], 2) if r.get("solves") else None,
+        "peak_rss_mib": round(rss),
+        "command": "pfemkit " + " ".join(args),
+    }
 
 
 def history(run_dir: Path) -> list[dict]:
@@ -102,12 +117,26 @@ def dynamic_row(max_area: float, backend: str, steps: int, out: Path) -> dict:
     # Newton's best setting on this sudden-weakening slope ('auto' makes one direct attempt first:
     # 122 against 128 s per full-size step, docs/tutorial-back-analysis.md §5, session 6)
     extra = ['solver.dynamic_nonassociated="substitute"'] if backend == "newton" else []
-    args = ["run", str(EXAMPLE / "dynamic.toml"),
-            *sets([f"mesh.max_area={max_area}", f"solver.backend={backend}", f"time.t_end={float(steps)}",
-                   *extra, *NO_OUTPUT]), "--out", str(run_dir)]
+    args = [
+        "run",
+        str(EXAMPLE / "dynamic.toml"),
+        *sets(
+            [f"mesh.max_area={max_area}", f"solver.backend={backend}", f"time.t_end={float(steps)}", *extra, *NO_OUTPUT]
+        ),
+        "--out",
+        str(run_dir),
+    ]
     code, r, wall, rss = pfemkit(args, out / f"dyn_{backend}_{max_area:g}.log")
-    row = {"stage": "dynamic", "variant": f"{steps} steps, dt = 1 s", "backend": backend, "max_area": max_area,
-           "exit": code, "wall_s": round(wall, 1), "peak_rss_mib": round(rss), "command": "pfemkit " + " ".join(args)}
+    row = {
+        "stage": "dynamic",
+        "variant": f"{steps} steps, dt = 1 s",
+        "backend": backend,
+        "max_area": max_area,
+        "exit": code,
+        "wall_s": round(wall, 1),
+        "peak_rss_mib": round(rss),
+        "command": "pfemkit " + " ".join(args),
+    }
     if code != 0:  # the steps done before a failure are still timed
         err = [ln for ln in (out / f"dyn_{backend}_{max_area:g}.log").read_text().splitlines() if ln.strip()]
         row["error"] = err[-1][:300] if err else ""
@@ -116,11 +145,18 @@ def dynamic_row(max_area: float, backend: str, steps: int, out: Path) -> dict:
     h = history(run_dir)
     dyn = h[1:]  # row 0 is the gravity balance
     mean = lambda k: round(statistics.fmean(x[k] for x in dyn), 3) if dyn else None  # noqa: E731
-    return row | {"n_triangles": int(h[0]["n_triangles"]), "steps": len(dyn), "gravity_s": round(h[0]["wall_s"], 2),
-                  "s_per_step": mean("wall_s"), "assembly_s": mean("assembly_s"), "solve_s": mean("solve_s"),
-                  "remesh_s": mean("remesh_s"), "map_s": mean("map_s"),
-                  "nonassociated_iterations": mean("nonassociated_iterations"),
-                  "max_displacement": (r or {}).get("max_displacement")}
+    return row | {
+        "n_triangles": int(h[0]["n_triangles"]),
+        "steps": len(dyn),
+        "gravity_s": round(h[0]["wall_s"], 2),
+        "s_per_step": mean("wall_s"),
+        "assembly_s": mean("assembly_s"),
+        "solve_s": mean("solve_s"),
+        "remesh_s": mean("remesh_s"),
+        "map_s": mean("map_s"),
+        "nonassociated_iterations": mean("nonassociated_iterations"),
+        "max_displacement": (r or {}).get("max_displacement"),
+    }
 
 
 def coarse_stop_row(out: Path, given: str | None) -> dict:
@@ -129,17 +165,33 @@ def coarse_stop_row(out: Path, given: str | None) -> dict:
         run_dir, args, code, wall, rss = Path(given), ["(given)", given], 0, None, None
     else:
         run_dir = out / f"dyn_stop_{COARSE:g}"
-        args = ["run", str(EXAMPLE / "dynamic.toml"), *sets([f"mesh.max_area={COARSE}", *NO_OUTPUT]),
-                "--out", str(run_dir)]
+        args = [
+            "run",
+            str(EXAMPLE / "dynamic.toml"),
+            *sets([f"mesh.max_area={COARSE}", *NO_OUTPUT]),
+            "--out",
+            str(run_dir),
+        ]
         code, _, wall, rss = pfemkit(args, out / "dyn_stop.log")
     r = json.loads((run_dir / "run.json").read_text())
     h = history(run_dir)
-    return {"stage": "coarse run to stop", "variant": "rfc 1.5, rff 2.0", "backend": r["backend"],
-            "max_area": COARSE, "n_triangles": r["n_triangles"], "exit": code, "steps": r["steps"], "t": r["t"],
-            "stopped": r["stopped"], "max_displacement": r["max_displacement"], "run_wall_s": r["wall_s"],
-            "s_per_step": round(statistics.fmean(x["wall_s"] for x in h[1:]), 3),
-            "wall_s": None if wall is None else round(wall, 1), "peak_rss_mib": None if rss is None else round(rss),
-            "command": "pfemkit " + " ".join(args)}
+    return {
+        "stage": "coarse run to stop",
+        "variant": "rfc 1.5, rff 2.0",
+        "backend": r["backend"],
+        "max_area": COARSE,
+        "n_triangles": r["n_triangles"],
+        "exit": code,
+        "steps": r["steps"],
+        "t": r["t"],
+        "stopped": r["stopped"],
+        "max_displacement": r["max_displacement"],
+        "run_wall_s": r["wall_s"],
+        "s_per_step": round(statistics.fmean(x["wall_s"] for x in h[1:]), 3),
+        "wall_s": None if wall is None else round(wall, 1),
+        "peak_rss_mib": None if rss is None else round(rss),
+        "command": "pfemkit " + " ".join(args),
+    }
 
 
 def estimate(per_run_s: float) -> list[tuple[str, int, float]]:
@@ -163,57 +215,89 @@ def write(out: Path, rows: list[dict], steps_per_run: tuple[float, str] | None, 
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    md = ["# Real-case benchmark (SYNTHETIC Cà Mengoni-like section)", "",
-          f"Machine: {os.cpu_count()} cores, shared (load average {os.getloadavg()[0]:.1f} at the end).", "",
-          "## Static FOS", "", "| variant | max_area m² | triangles | FOS | bracket | solves | s/solve | wall s | peak RSS MiB |",
-          "|---|---|---|---|---|---|---|---|---|"]
-    md += [f"| {r['variant']} | {r['max_area']:g} | {r.get('n_triangles')} | "
-           f"{'%.4f' % r['fos'] if r.get('fos') else 'exit %s' % r['exit']} | {r.get('bracket', '')} | "
-           f"{r.get('solves')} | {r.get('s_per_solve')} | {r['wall_s']} | {r['peak_rss_mib']} |"
-           for r in rows if r["stage"] == "fos"]
+    md = [
+        "# Real-case benchmark (SYNTHETIC Cà Mengoni-like section)",
+        "",
+        f"Machine: {os.cpu_count()} cores, shared (load average {os.getloadavg()[0]:.1f} at the end).",
+        "",
+        "## Static FOS",
+        "",
+        "| variant | max_area m² | triangles | FOS | bracket | solves | s/solve | wall s | peak RSS MiB |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['variant']} | {r['max_area']:g} | {r.get('n_triangles')} | "
+        f"{'%.4f' % r['fos'] if r.get('fos') else 'exit %s' % r['exit']} | {r.get('bracket', '')} | "
+        f"{r.get('solves')} | {r.get('s_per_solve')} | {r['wall_s']} | {r['peak_rss_mib']} |"
+        for r in rows
+        if r["stage"] == "fos"
+    ]
     fos = {(r["max_area"], "non" in r["variant"]): r for r in rows if r["stage"] == "fos" and r.get("fos")}
     if (FULL, True) not in fos and (FULL, False) in fos and (COARSE, True) in fos:
         n, per = fos[(COARSE, True)]["solves"], fos[(FULL, False)]["s_per_solve"]
-        md += ["", f"Non-associated FOS at the full size not measured here; at the coarse size's {n} solves and "
-               f"the full size's {per} s/solve it would take about {hours(n * per)}."]
-    md += ["", "## Dynamic steps (per step, mean over the steps; gravity balance separate)", "",
-           "| backend | max_area m² | triangles | steps | gravity s | s/step | assembly | solve | remesh | map | "
-           "non-assoc. its | peak RSS MiB |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        md += [
+            "",
+            f"Non-associated FOS at the full size not measured here; at the coarse size's {n} solves and "
+            f"the full size's {per} s/solve it would take about {hours(n * per)}.",
+        ]
+    md += [
+        "",
+        "## Dynamic steps (per step, mean over the steps; gravity balance separate)",
+        "",
+        "| backend | max_area m² | triangles | steps | gravity s | s/step | assembly | solve | remesh | map | "
+        "non-assoc. its | peak RSS MiB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r["stage"] == "dynamic":
             if r.get("s_per_step") is None:
                 md.append(f"| {r['backend']} | {r['max_area']:g} | – | failed (exit {r['exit']}) | | | | | | | | |")
                 continue
-            md.append(f"| {r['backend']} | {r['max_area']:g} | {r['n_triangles']} | {r['steps']} | {r['gravity_s']} | "
-                      f"{r['s_per_step']} | {r['assembly_s']} | {r['solve_s']} | {r['remesh_s']} | {r['map_s']} | "
-                      f"{r['nonassociated_iterations']} | {r['peak_rss_mib']} |")
+            md.append(
+                f"| {r['backend']} | {r['max_area']:g} | {r['n_triangles']} | {r['steps']} | {r['gravity_s']} | "
+                f"{r['s_per_step']} | {r['assembly_s']} | {r['solve_s']} | {r['remesh_s']} | {r['map_s']} | "
+                f"{r['nonassociated_iterations']} | {r['peak_rss_mib']} |"
+            )
         if r["stage"] == "coarse run to stop":
-            md += ["", f"Coarse run to the stop ({r['n_triangles']} triangles at the end, {r['backend']}): "
-                   f"{r['steps']} steps, t = {r['t']:g} s, stopped = {r['stopped']}, max displacement "
-                   f"{r['max_displacement']:.1f} m, {r['s_per_step']} s/step.", ""]
+            md += [
+                "",
+                f"Coarse run to the stop ({r['n_triangles']} triangles at the end, {r['backend']}): "
+                f"{r['steps']} steps, t = {r['t']:g} s, stopped = {r['stopped']}, max displacement "
+                f"{r['max_displacement']:.1f} m, {r['s_per_step']} s/step.",
+                "",
+            ]
     failed = [r for r in rows if r["stage"] == "dynamic" and r["exit"] != 0]
-    md += [""] + [f"{r['backend']}: stopped by signal {-r['exit']} after {r.get('steps', 0)} steps (timed above).\n"
-                  if r["exit"] < 0 else
-                  f"{r['backend']} exited {r['exit']} after {r.get('steps', 0)} of the steps asked (timed above where any): "
-                  f"`{r.get('error', '')}`\n" for r in failed]
+    md += [""] + [
+        f"{r['backend']}: stopped by signal {-r['exit']} after {r.get('steps', 0)} steps (timed above).\n"
+        if r["exit"] < 0
+        else f"{r['backend']} exited {r['exit']} after {r.get('steps', 0)} of the steps asked (timed above where any): "
+        f"`{r.get('error', '')}`\n"
+        for r in failed
+    ]
     # a numerical failure (exit 3) is no basis for an estimate; an interrupted run's finished steps are
     full = [r for r in rows if r["stage"] == "dynamic" and r.get("s_per_step") is not None and r["exit"] != 3]
     if full and steps_per_run:
         n, why = steps_per_run
-        md += ["## Estimate: the seed's Fig. 13/14 grid (121 runs, RFC x RFF = 1:2:0.1)", "",
-               f"Assumed steps per run: {n:.1f} ({why}; coarse-mesh steps taken for the full mesh). Per run = gravity balance + steps x s/step, "
-               "as measured above (one job of ours on the shared machine); runs of equal length in waves of the "
-               "concurrent slots; a Dask machine is assumed like this one (2 worker processes). "
-               "Two workers on 2 cores each get one core, so they run slower than the single measured job: "
-               f"the last column multiplies by the slow-down {contention:.2f} measured as s/step of the coarse sweep's "
-               "points (2 workers) over s/step of the coarse run alone (1.00: not measured).", "",
-               "| backend | triangles | per run | where | concurrent runs | wall time | with slow-down |",
-               "|---|---|---|---|---|---|---|"]
+        md += [
+            "## Estimate: the seed's Fig. 13/14 grid (121 runs, RFC x RFF = 1:2:0.1)",
+            "",
+            f"Assumed steps per run: {n:.1f} ({why}; coarse-mesh steps taken for the full mesh). Per run = gravity balance + steps x s/step, "
+            "as measured above (one job of ours on the shared machine); runs of equal length in waves of the "
+            "concurrent slots; a Dask machine is assumed like this one (2 worker processes). "
+            "Two workers on 2 cores each get one core, so they run slower than the single measured job: "
+            f"the last column multiplies by the slow-down {contention:.2f} measured as s/step of the coarse sweep's "
+            "points (2 workers) over s/step of the coarse run alone (1.00: not measured).",
+            "",
+            "| backend | triangles | per run | where | concurrent runs | wall time | with slow-down |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for r in full:
             per_run = r["gravity_s"] + n * r["s_per_step"]
             for where, slots, wall in estimate(per_run):
-                md.append(f"| {r['backend']} | {r['n_triangles']} | {hours(per_run)} | {where} | {slots} | {hours(wall)} | "
-                          f"{hours(wall * contention)} |")
+                md.append(
+                    f"| {r['backend']} | {r['n_triangles']} | {hours(per_run)} | {where} | {slots} | {hours(wall)} | "
+                    f"{hours(wall * contention)} |"
+                )
     (out / "real_case.md").write_text("\n".join(md) + "\n")
 
 

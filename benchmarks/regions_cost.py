@@ -37,9 +37,20 @@ def run(name: str, ld: LoadedScene, mesh=None) -> None:
     model = build_model(ld, mesh)
     r = factor_of_safety(model)
     wall = time.perf_counter() - t0
-    print(name, json.dumps({"fos": round(r.fos, 4), "assoc": round(r.associated.fos, 4) if r.associated else None,
-                            "solves": r.solves, "triangles": model.mesh.n_triangles, "wall_s": round(wall, 1),
-                            "s_per_solve": round(wall / r.solves, 3)}), flush=True)
+    print(
+        name,
+        json.dumps(
+            {
+                "fos": round(r.fos, 4),
+                "assoc": round(r.associated.fos, 4) if r.associated else None,
+                "solves": r.solves,
+                "triangles": model.mesh.n_triangles,
+                "wall_s": round(wall, 1),
+                "s_per_solve": round(wall / r.solves, 3),
+            }
+        ),
+        flush=True,
+    )
 
 
 def main() -> None:
@@ -50,8 +61,12 @@ def main() -> None:
     stronger = [{"name": "foundation", "polygon": FOUNDATION, "material": {"c": 1.5e4}}]
     base = loaded(None)
     dom = base.scene.geometry.vertices()
-    mesh, _ = triangulate_regions(dom, clipped_regions(dom, [RegionSection(name="f", polygon=FOUNDATION)]),
-                                  base.scene.mesh.max_area, base.scene.mesh.min_angle)
+    mesh, _ = triangulate_regions(
+        dom,
+        clipped_regions(dom, [RegionSection(name="f", polygon=FOUNDATION)]),
+        base.scene.mesh.max_area,
+        base.scene.mesh.min_angle,
+    )
     if not a.associated_only:
         run("homogeneous, psi 0", base)
         run("two regions, same soil, psi 0", loaded(same))

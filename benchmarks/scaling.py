@@ -47,8 +47,12 @@ def worker(backend: str, max_area: float) -> dict:
     data = apply_overrides(data, ["material.psi=30.0", f"mesh.max_area={max_area:g}"])
     t0 = time.perf_counter()
     m = build_model(loaded_for_backend(data, "case2", backend))
-    out = {"backend": backend, "max_area": max_area, "n_triangles": m.mesh.n_triangles,
-           "build_s": time.perf_counter() - t0}
+    out = {
+        "backend": backend,
+        "max_area": max_area,
+        "n_triangles": m.mesh.n_triangles,
+        "build_s": time.perf_counter() - t0,
+    }
     try:
         t0 = time.perf_counter()
         r = m.backend.solve(m.increment(RF, RF))
@@ -114,19 +118,38 @@ def main(argv=None) -> int:
         for a in [float(x) for x in args.areas.split(",")]:
             t0 = time.perf_counter()
             try:
-                p = subprocess.run([sys.executable, __file__, "--worker", be, str(a)], capture_output=True, text=True,
-                                   timeout=args.timeout)
+                p = subprocess.run(
+                    [sys.executable, __file__, "--worker", be, str(a)],
+                    capture_output=True,
+                    text=True,
+                    timeout=args.timeout,
+                )
                 lines = p.stdout.strip().splitlines()
-                row = json.loads(lines[-1]) if p.returncode == 0 and lines else {
-                    "backend": be, "max_area": a, "error": (p.stderr.strip().splitlines() or ["?"])[-1][:300]}
+                row = (
+                    json.loads(lines[-1])
+                    if p.returncode == 0 and lines
+                    else {"backend": be, "max_area": a, "error": (p.stderr.strip().splitlines() or ["?"])[-1][:300]}
+                )
             except subprocess.TimeoutExpired:
                 row = {"backend": be, "max_area": a, "error": f"timeout after {args.timeout:g} s"}
             rows.append(row)
             print(json.dumps(row), flush=True)
             if "error" in row or time.perf_counter() - t0 > args.budget:
                 break
-    keys = ["backend", "max_area", "n_triangles", "build_s", "static_s", "static_iterations", "static_status",
-            "step_s", "step_iterations", "step_status", "peak_rss_mb", "error"]
+    keys = [
+        "backend",
+        "max_area",
+        "n_triangles",
+        "build_s",
+        "static_s",
+        "static_iterations",
+        "static_status",
+        "step_s",
+        "step_iterations",
+        "step_status",
+        "peak_rss_mb",
+        "error",
+    ]
     with open(out / "scaling.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()

@@ -54,8 +54,18 @@ def xslope_gl_ex1(target_size: float, tol: float) -> dict:
     slope = {
         "unit_system": "si",
         "gamma_water": 9.81,
-        "materials": [{"name": "soil", "gamma": gamma, "option": "mc", "c": m["c"] / 1e3, "phi": m["phi"],
-                       "u": "none", "E": m["E"] / 1e3, "nu": m["nu"]}],
+        "materials": [
+            {
+                "name": "soil",
+                "gamma": gamma,
+                "option": "mc",
+                "c": m["c"] / 1e3,
+                "phi": m["phi"],
+                "u": "none",
+                "E": m["E"] / 1e3,
+                "nu": m["nu"],
+            }
+        ],
         "polygons": [{"mat_id": 0, "polygon": Polygon(scene["geometry"]["polygon"])}],
     }
     t0 = time.perf_counter()
@@ -65,9 +75,15 @@ def xslope_gl_ex1(target_size: float, tol: float) -> dict:
     res = solve_ssrm(fem, F_min=1.0, F_max=2.0, tolerance=tol)
     t2 = time.perf_counter()
     lo, hi = res.get("final_interval", (None, None))
-    return {"fos": res.get("FS"), "bracket": [lo, hi], "converged": bool(res.get("converged")),
-            "n_triangles": len(mesh["elements"]), "n_nodes": len(mesh["nodes"]),
-            "setup_s": round(t1 - t0, 2), "solve_s": round(t2 - t1, 2)}
+    return {
+        "fos": res.get("FS"),
+        "bracket": [lo, hi],
+        "converged": bool(res.get("converged")),
+        "n_triangles": len(mesh["elements"]),
+        "n_nodes": len(mesh["nodes"]),
+        "setup_s": round(t1 - t0, 2),
+        "solve_s": round(t2 - t1, 2),
+    }
 
 
 def child(cmd: list[str]) -> tuple[subprocess.CompletedProcess, float, float, float]:
@@ -94,9 +110,16 @@ def pfemkit_fos(args: list[str]) -> dict:
     if proc.returncode != 0:
         return {"error": proc.stderr.strip().splitlines()[-1:], "command_s": round(wall, 2)}
     out = last_json(proc.stdout)
-    return {"fos": out["fos"], "bracket": out["bracket"], "solves": out["solves"], "solve_s": out["wall_s"],
-            "n_triangles": out["n_triangles"], "command_s": round(wall, 2), "cpu_s": round(cpu, 2),
-            "peak_mb": round(rss)}
+    return {
+        "fos": out["fos"],
+        "bracket": out["bracket"],
+        "solves": out["solves"],
+        "solve_s": out["wall_s"],
+        "n_triangles": out["n_triangles"],
+        "command_s": round(wall, 2),
+        "cpu_s": round(cpu, 2),
+        "peak_mb": round(rss),
+    }
 
 
 def pfemkit_run(scene: str, extra: list[str]) -> dict:
@@ -132,8 +155,15 @@ def main() -> None:
         if item == "gl_pfemkit":
             r = pfemkit_fos([str(CASE1), "--set", f"mesh.max_area={a.gl_area}"])
         elif item == "gl_xslope":
-            cmd = [sys.executable, __file__, "--xslope-child", "--xslope-size", str(a.xslope_size),
-                   "--xslope-tol", str(a.xslope_tol)]
+            cmd = [
+                sys.executable,
+                __file__,
+                "--xslope-child",
+                "--xslope-size",
+                str(a.xslope_size),
+                "--xslope-tol",
+                str(a.xslope_tol),
+            ]
             proc, wall, cpu, rss = child(cmd)
             if proc.returncode != 0:
                 r = {"error": proc.stderr.strip().splitlines()[-3:], "command_s": round(wall, 2)}
@@ -158,9 +188,11 @@ def main() -> None:
         results["gl_ratio_command"] = round(xs["command_s"] / max(gl["command_s"], 1e-9), 2)
         # CPU seconds of each child: on a shared machine wall time mostly measures the other jobs
         results["gl_ratio_cpu"] = round(xs["cpu_s"] / max(gl["cpu_s"], 1e-9), 2)
-        print(f"G&L Ex. 1: xslope {xs['fos']:.3f} in {xs['solve_s']:.1f} s ({xs['n_triangles']} tri6), pfemkit "
-              f"{gl['fos']:.3f} in {gl['solve_s']:.1f} s ({gl['n_triangles']} T6/3): {results['gl_ratio_solve']}x "
-              f"(whole commands {results['gl_ratio_command']}x, CPU {results['gl_ratio_cpu']}x)")
+        print(
+            f"G&L Ex. 1: xslope {xs['fos']:.3f} in {xs['solve_s']:.1f} s ({xs['n_triangles']} tri6), pfemkit "
+            f"{gl['fos']:.3f} in {gl['solve_s']:.1f} s ({gl['n_triangles']} T6/3): {results['gl_ratio_solve']}x "
+            f"(whole commands {results['gl_ratio_command']}x, CPU {results['gl_ratio_cpu']}x)"
+        )
     results["loadavg_end"] = Path("/proc/loadavg").read_text().split()[:3]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

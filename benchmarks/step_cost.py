@@ -59,7 +59,10 @@ def main() -> None:
             r = run_point(out, RF_CRIT, RF_CRIT, area, t_end=a.t_end, extra=extra, tag=f"cost_{name}_a{area:g}")
             p = per_step(r)
             rows.append({"variant": name, "max_area": area, **p, "load": r["load"]})
-            print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()), flush=True)
+            print(
+                " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in rows[-1].items()),
+                flush=True,
+            )
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "step_cost.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -76,9 +79,26 @@ def main() -> None:
                 s["dir"] = str(ref_dir)
             else:
                 s = run_point(out, RF_CRIT, RF_CRIT, FULL_AREA, t_end=a.full_t_end, extra=extra, tag=f"full_{name}")
-            full.append({"variant": name, **{k: s[k] for k in ("steps", "t", "stop_reason", "mean_displacement",
-                                                               "max_displacement", "peak_mean_velocity", "t_peak",
-                                                               "wall_s", "unconverged_steps")}, "dir": s["dir"]})
+            full.append(
+                {
+                    "variant": name,
+                    **{
+                        k: s[k]
+                        for k in (
+                            "steps",
+                            "t",
+                            "stop_reason",
+                            "mean_displacement",
+                            "max_displacement",
+                            "peak_mean_velocity",
+                            "t_peak",
+                            "wall_s",
+                            "unconverged_steps",
+                        )
+                    },
+                    "dir": s["dir"],
+                }
+            )
             print(full[-1], flush=True)
         with open(out / "step_cost_full.csv", "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(full[0]))

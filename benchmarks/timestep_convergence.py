@@ -46,14 +46,27 @@ def main() -> None:
     a = ap.parse_args()
     out = Path(a.out)
     dts = sorted((float(v) for v in a.dts.split(",")), reverse=True)
-    runs = [run_point(out, a.rfc, a.rff, a.area, dt=dt, t_end=a.t_end, tag=f"dt{dt:g}_rfc{a.rfc:g}_rff{a.rff:g}_a{a.area:g}")
-            for dt in dts]
+    runs = [
+        run_point(
+            out, a.rfc, a.rff, a.area, dt=dt, t_end=a.t_end, tag=f"dt{dt:g}_rfc{a.rfc:g}_rff{a.rff:g}_a{a.area:g}"
+        )
+        for dt in dts
+    ]
     ref = runs[-1]
     rows = []
     for r in runs:
-        row = {"dt": r["dt"], "steps": r["steps"], "stop_reason": r["stop_reason"], "wall_s": r["wall_s"],
-               "n_triangles": r["n_triangles"], "worst_area_change": r["worst_area_change"], "load": r["load"],
-               "peak_mean_velocity": r["peak_mean_velocity"], "t_peak": r["t_peak"], "unconverged_steps": r["unconverged_steps"]}
+        row = {
+            "dt": r["dt"],
+            "steps": r["steps"],
+            "stop_reason": r["stop_reason"],
+            "wall_s": r["wall_s"],
+            "n_triangles": r["n_triangles"],
+            "worst_area_change": r["worst_area_change"],
+            "load": r["load"],
+            "peak_mean_velocity": r["peak_mean_velocity"],
+            "t_peak": r["t_peak"],
+            "unconverged_steps": r["unconverged_steps"],
+        }
         for q, _ in QUANTITIES:
             row[q] = r[q]
             row[f"err_{q}"] = abs(r[q] - ref[q])
@@ -81,8 +94,12 @@ def main() -> None:
         pts = [p for p in pts if p[2] > 0]  # an exact match has no place on a log axis
         if not pts:
             continue
-        ax1.semilogy([p[1] for p in pts], [p[2] for p in pts], "o-",
-                   label=f"{label}" + (f", p = {orders[q]:.2f}" if orders[q] else ", not monotone"))
+        ax1.semilogy(
+            [p[1] for p in pts],
+            [p[2] for p in pts],
+            "o-",
+            label=f"{label}" + (f", p = {orders[q]:.2f}" if orders[q] else ", not monotone"),
+        )
         for r, x, y in pts:
             ax1.annotate(f"Δt {r['dt']:g}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
     ax1.set_xlabel("wall time of the run (s)")

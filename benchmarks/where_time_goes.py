@@ -69,6 +69,7 @@ def profile(scene: str, extra: list[str]) -> dict:
                 stack.pop()
                 stats[name]["wall_s"] += wall - inner
                 nested[-1] += wall
+
         return wrapper
 
     run = backend._run
@@ -85,8 +86,10 @@ def profile(scene: str, extra: list[str]) -> dict:
     backend.solve = phased(backend.solve, "gravity")
     backend.stability = phased(backend.stability, lambda p: "assoc" if p.law.associated else "passes")
     load_multiplier = backend.load_multiplier
-    backend.load_multiplier = phased(load_multiplier, lambda *a: "substitute" if stack and stack[-1] == "passes"
-                                     else (stack[-1] if stack else "assoc"))
+    backend.load_multiplier = phased(
+        load_multiplier,
+        lambda *a: "substitute" if stack and stack[-1] == "passes" else (stack[-1] if stack else "assoc"),
+    )
     t1, c1 = time.perf_counter(), time.process_time()
     res = factor_of_safety(model)
     search_wall, search_cpu = time.perf_counter() - t1, time.process_time() - c1
@@ -114,16 +117,23 @@ def profile(scene: str, extra: list[str]) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| scene | tree | triangles | FOS | bracket | conic solves | IPM iterations | search s (CPU s) | peak MB "
-            "| per phase: solves / IPM iterations / s in Clarabel / s building |")
+    head = (
+        "| scene | tree | triangles | FOS | bracket | conic solves | IPM iterations | search s (CPU s) | peak MB "
+        "| per phase: solves / IPM iterations / s in Clarabel / s building |"
+    )
     lines = [head, "|" + "---|" * 10]
     for r in rows:
-        phases = "; ".join(f"{p} {s['solves']} / {s['ipm_iterations']} / {s['solver_s']:.1f} / {s['build_s']:.1f}"
-                           for p, s in r["phases"].items() if s["solves"] or s["wall_s"] >= 0.05)
+        phases = "; ".join(
+            f"{p} {s['solves']} / {s['ipm_iterations']} / {s['solver_s']:.1f} / {s['build_s']:.1f}"
+            for p, s in r["phases"].items()
+            if s["solves"] or s["wall_s"] >= 0.05
+        )
         lo, hi = r["bracket"]
-        lines.append(f"| {r['scene']} | {r.get('tree', '')} | {r['n_triangles']} | {r['fos']:.4f} | [{lo:.4f}, {hi:.4f}] "
-                     f"| {r['conic_solves']} | {r['ipm_iterations']} | {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) "
-                     f"| {r['peak_rss_mb']:.0f} | {phases} |")
+        lines.append(
+            f"| {r['scene']} | {r.get('tree', '')} | {r['n_triangles']} | {r['fos']:.4f} | [{lo:.4f}, {hi:.4f}] "
+            f"| {r['conic_solves']} | {r['ipm_iterations']} | {r['search_s']:.1f} ({r['search_cpu_s']:.1f}) "
+            f"| {r['peak_rss_mb']:.0f} | {phases} |"
+        )
     return "\n".join(lines)
 
 
@@ -132,9 +142,13 @@ def main() -> None:
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--set", action="append", default=[], help="extra scene override for every scene")
     ap.add_argument("--out", default="bench-where-time-goes")
-    ap.add_argument("--src", action="append", default=[],
-                    help="LABEL=DIR: also run the scenes with the pfemkit source tree DIR first on the path "
-                    "(e.g. an exported older commit), interleaved with this tree, for before/after in one run")
+    ap.add_argument(
+        "--src",
+        action="append",
+        default=[],
+        help="LABEL=DIR: also run the scenes with the pfemkit source tree DIR first on the path "
+        "(e.g. an exported older commit), interleaved with this tree, for before/after in one run",
+    )
     ap.add_argument("--one", default=None, help=argparse.SUPPRESS)  # child process: one scene, JSON on stdout
     a = ap.parse_args()
     if a.one:
@@ -149,9 +163,11 @@ def main() -> None:
             out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env, cwd=src).stdout
             row = json.loads(out.strip().splitlines()[-1])
             row["tree"] = label
-            print(f"{scene} ({label}): FOS {row['fos']} {row['bracket']}, {row['conic_solves']} conic solves, "
-                  f"{row['ipm_iterations']} IPM iterations, {row['search_s']} s ({row['search_cpu_s']} s CPU)",
-                  flush=True)
+            print(
+                f"{scene} ({label}): FOS {row['fos']} {row['bracket']}, {row['conic_solves']} conic solves, "
+                f"{row['ipm_iterations']} IPM iterations, {row['search_s']} s ({row['search_cpu_s']} s CPU)",
+                flush=True,
+            )
             rows.append(row)
     out_dir = Path(a.out)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -48,8 +48,14 @@ def model_from(data: dict):
 def run_pfemkit(*args, cwd=None, timeout=300) -> subprocess.CompletedProcess:
     """`python -m pfemkit ARGS` in a fresh interpreter."""
     env = dict(os.environ, PYTHONWARNINGS="ignore")
-    return subprocess.run([sys.executable, "-m", "pfemkit", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "pfemkit", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=timeout,
+    )
 
 
 def last_json(stdout: str) -> dict:

@@ -56,8 +56,9 @@ def _toml(value: Any) -> str:
     return json.dumps(value) if isinstance(value, str) else str(value)
 
 
-def load_scene(source: SceneSource = None, overrides: Overrides = None, *,
-               base_dir: str | os.PathLike[str] | None = None) -> LoadedScene:
+def load_scene(
+    source: SceneSource = None, overrides: Overrides = None, *, base_dir: str | os.PathLike[str] | None = None
+) -> LoadedScene:
     """A validated scene from a TOML file, a dict shaped like one, or the embedded default (None).
 
     `overrides` are dotted keys with values, `{"material.c": 5e3}`, or `--set` strings,
@@ -96,8 +97,9 @@ def _mechanism(model: Model, result: strength_reduction.FosResult) -> tuple[np.n
     return du.reshape(-1, 2) / scale, nodal_average(model.mesh, eq)
 
 
-def factor_of_safety(scene: SceneSource = None, overrides: Overrides = None, *,
-                     progress: Progress | None = None) -> FactorOfSafety:
+def factor_of_safety(
+    scene: SceneSource = None, overrides: Overrides = None, *, progress: Progress | None = None
+) -> FactorOfSafety:
     """The factor of safety by strength reduction (`pfemkit fos`), with its failure mechanism.
 
     `progress` receives one line per trial. A solver breakdown raises `pfemkit.NumericalFailure`.
@@ -105,26 +107,45 @@ def factor_of_safety(scene: SceneSource = None, overrides: Overrides = None, *,
     loaded = load_scene(scene, overrides)
     model = build_model(loaded)
     if progress:
-        progress(f"{loaded.file}: {model.mesh.n_triangles} triangles, material {model.law.name} "
-                 f"({'associated' if model.law.associated else 'non-associated'}), backend {model.backend.name}")
+        progress(
+            f"{loaded.file}: {model.mesh.n_triangles} triangles, material {model.law.name} "
+            f"({'associated' if model.law.associated else 'non-associated'}), backend {model.backend.name}"
+        )
     result = strength_reduction.factor_of_safety(model, progress=progress)
     mech = _mechanism(model, result)
     cfg = loaded.scene.strength_reduction
     assoc = result.associated
     return FactorOfSafety(
-        fos=result.fos if result.found else None, bracket=(result.bracket[0], result.bracket[1]), solves=result.solves,
-        wall_s=result.wall_s, n_triangles=model.mesh.n_triangles, backend=model.backend.name,
-        material=model.law.name, associated=model.law.associated, mode=cfg.mode, tolerance=cfg.tolerance,
-        found=result.found, trials=result.trials, mesh=model.mesh, search=result,
+        fos=result.fos if result.found else None,
+        bracket=(result.bracket[0], result.bracket[1]),
+        solves=result.solves,
+        wall_s=result.wall_s,
+        n_triangles=model.mesh.n_triangles,
+        backend=model.backend.name,
+        material=model.law.name,
+        associated=model.law.associated,
+        mode=cfg.mode,
+        tolerance=cfg.tolerance,
+        found=result.found,
+        trials=result.trials,
+        mesh=model.mesh,
+        search=result,
         associated_fos=(assoc.fos if assoc.found else None) if assoc is not None else None,
         critical_rf=result.critical_rf,
-        mechanism=None if mech is None else mech[0], plastic_strain=None if mech is None else mech[1],
+        mechanism=None if mech is None else mech[0],
+        plastic_strain=None if mech is None else mech[1],
         pore_pressure=node_pore_pressure(loaded.scene, model.mesh),
     )
 
 
-def run(scene: SceneSource = None, overrides: Overrides = None, *, out: str | os.PathLike[str] | None = None,
-        progress: Progress | None = None, bar: bool = False) -> RunResult:
+def run(
+    scene: SceneSource = None,
+    overrides: Overrides = None,
+    *,
+    out: str | os.PathLike[str] | None = None,
+    progress: Progress | None = None,
+    bar: bool = False,
+) -> RunResult:
     """A PFEM run from the gravity balance to deposition (`pfemkit run`).
 
     With `out`, the outputs of `pfemkit run --out` are written there (history, ParaView frames,
@@ -136,8 +157,9 @@ def run(scene: SceneSource = None, overrides: Overrides = None, *, out: str | os
     return run_scene(load_scene(scene, overrides), out, progress=progress, bar=bar)
 
 
-def resume(out: str | os.PathLike[str], overrides: Overrides = None, *, progress: Progress | None = None,
-           bar: bool = False) -> RunResult:
+def resume(
+    out: str | os.PathLike[str], overrides: Overrides = None, *, progress: Progress | None = None, bar: bool = False
+) -> RunResult:
     """Continue the run checkpointed in `out` (e.g. to a later `time.t_end` given in `overrides`)."""
     from pfemkit.app.runner import Resumed, run_scene
     from pfemkit.engine import checkpoint
@@ -147,9 +169,18 @@ def resume(out: str | os.PathLike[str], overrides: Overrides = None, *, progress
     return run_scene(loaded, out, resumed=Resumed(state, frames), progress=progress, bar=bar)
 
 
-def sweep(scene: str | os.PathLike[str], grid: Mapping[str, Sequence[Any]], *, out: str | os.PathLike[str],
-          overrides: Overrides = None, command: str = "run", workers: int = 1, scheduler: str | None = None,
-          progress: bool = False, plots: bool = True) -> SweepResult:
+def sweep(
+    scene: str | os.PathLike[str],
+    grid: Mapping[str, Sequence[Any]],
+    *,
+    out: str | os.PathLike[str],
+    overrides: Overrides = None,
+    command: str = "run",
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool = False,
+    plots: bool = True,
+) -> SweepResult:
     """`command` ("run" or "fos") at every point of the cartesian grid of scene keys (`pfemkit sweep`).
 
     Returns a `SweepResult`; `OUT/sweep.csv` has one row per point. A rerun skips finished points.
@@ -157,5 +188,14 @@ def sweep(scene: str | os.PathLike[str], grid: Mapping[str, Sequence[Any]], *, o
     from pfemkit.app import sweep as sweeps
 
     grids = [(key, list(values)) for key, values in grid.items()]
-    return sweeps.sweep(scene, grids, out, _override_items(overrides), command=command, workers=workers,
-                        scheduler=scheduler, progress=progress, plots=plots)
+    return sweeps.sweep(
+        scene,
+        grids,
+        out,
+        _override_items(overrides),
+        command=command,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+        plots=plots,
+    )

@@ -27,8 +27,9 @@ def material_instance(loaded: LoadedScene) -> MaterialLaw:
     try:
         return plugin.instance()
     except TypeError as exc:
-        raise SceneError(f"material.law: plugin {plugin.cls.__name__} cannot be built: {exc}", key="material.law",
-                         file=loaded.file) from None
+        raise SceneError(
+            f"material.law: plugin {plugin.cls.__name__} cannot be built: {exc}", key="material.law", file=loaded.file
+        ) from None
 
 
 def check_bindings(loaded: LoadedScene) -> None:
@@ -45,8 +46,9 @@ def check_bindings(loaded: LoadedScene) -> None:
         for i, region_law in enumerate(materials.laws[1:]):
             reason = contract_reason(region_law)
             if reason:
-                raise SceneError(f"regions.{i}.material.law: {reason}", key=f"regions.{i}.material.law",
-                                 file=loaded.file)
+                raise SceneError(
+                    f"regions.{i}.material.law: {reason}", key=f"regions.{i}.material.law", file=loaded.file
+                )
         clipped_regions(loaded.scene.geometry.vertices(), loaded.scene.regions, loaded.file)
         # the model's law: every material on one stress node each
         law = MaterialField(materials.laws, np.arange(len(materials.laws)))
@@ -56,9 +58,12 @@ def check_bindings(loaded: LoadedScene) -> None:
         if reason:
             raise SceneError(f"solver.backend: {reason}", key="solver.backend", file=loaded.file)
         if materials is not None and backend.uniform_elasticity and not materials.uniform_elasticity:
-            raise SceneError(f"solver.backend: backend {backend.name!r} needs one E and nu for the whole model; "
-                             "the regions' materials give others (use backend 'clarabel')", key="solver.backend",
-                             file=loaded.file)
+            raise SceneError(
+                f"solver.backend: backend {backend.name!r} needs one E and nu for the whole model; "
+                "the regions' materials give others (use backend 'clarabel')",
+                key="solver.backend",
+                file=loaded.file,
+            )
     if "weakening" in plugins:
         try:
             factors, _ = weakening(plugins["weakening"].instance(), loaded.scene, law)

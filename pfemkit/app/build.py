@@ -22,8 +22,16 @@ def build_model(loaded: LoadedScene, mesh: Mesh | None = None, element_material:
     vertices = scene.geometry.vertices()
     materials = build_materials(loaded)
     regions = None if materials is None else clipped_regions(vertices, scene.regions, loaded.file)
-    return _engine_model(scene, material_instance(loaded), loaded.plugin("solver").instance(), vertices, mesh,
-                         materials=materials, regions=regions, element_material=element_material)
+    return _engine_model(
+        scene,
+        material_instance(loaded),
+        loaded.plugin("solver").instance(),
+        vertices,
+        mesh,
+        materials=materials,
+        regions=regions,
+        element_material=element_material,
+    )
 
 
 def build_loop(loaded: LoadedScene, mesh: Mesh | None = None, element_material: np.ndarray | None = None) -> Loop:
@@ -32,8 +40,9 @@ def build_loop(loaded: LoadedScene, mesh: Mesh | None = None, element_material: 
     mesh (a resumed run's)."""
     scene = loaded.scene
     if scene.time is None:
-        raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time",
-                         file=loaded.file)
+        raise SceneError(
+            "a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time", file=loaded.file
+        )
     model = build_model(loaded, mesh, element_material)
     weakening = loaded.plugin("weakening").instance()  # invalid keys are scene errors, "sudden" included
     remesher = mapper = None

@@ -34,10 +34,19 @@ class _Parser(argparse.ArgumentParser):
 
 
 def add_scene_arguments(p: argparse.ArgumentParser, scene_optional: bool = False) -> None:
-    p.add_argument("scene", nargs="?" if scene_optional else None, help="scene TOML file" +
-                   (" (default: the embedded default scene)" if scene_optional else ""))
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scene key by its dotted path (value parsed as TOML)")
+    p.add_argument(
+        "scene",
+        nargs="?" if scene_optional else None,
+        help="scene TOML file" + (" (default: the embedded default scene)" if scene_optional else ""),
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key by its dotted path (value parsed as TOML)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line of stdout")
 
 

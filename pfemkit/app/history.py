@@ -15,10 +15,27 @@ import os
 from pathlib import Path
 
 COLUMNS = (
-    "t", "step", "mean_velocity", "D", "max_displacement", "area", "solver_iterations",
-    "wall_s", "assembly_s", "solve_s", "remesh_s", "map_s", "n_triangles", "detached",
+    "t",
+    "step",
+    "mean_velocity",
+    "D",
+    "max_displacement",
+    "area",
+    "solver_iterations",
+    "wall_s",
+    "assembly_s",
+    "solve_s",
+    "remesh_s",
+    "map_s",
+    "n_triangles",
+    "detached",
     # beyond the seed's figures
-    "projected", "yield_violation", "below_base", "nonassociated_iterations", "converged", "elapsed_s",
+    "projected",
+    "yield_violation",
+    "below_base",
+    "nonassociated_iterations",
+    "converged",
+    "elapsed_s",
     "substeps",
 )
 

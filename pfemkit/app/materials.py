@@ -52,9 +52,12 @@ def build_materials(loaded: LoadedScene) -> Materials | None:
             _raise(exc, cls.Settings, loaded.file, prefix=("regions", str(i), "material"))
         law = _built(cls, settings, f"{key}.law", loaded.file)
         if law.n_components != laws[0].n_components:
-            raise SceneError(f"{key}.law: material {law.name!r} has {law.n_components} stress components, "
-                             f"[material] {laws[0].name!r} {laws[0].n_components}: the laws of one model must agree",
-                             key=f"{key}.law", file=loaded.file)
+            raise SceneError(
+                f"{key}.law: material {law.name!r} has {law.n_components} stress components, "
+                f"[material] {laws[0].name!r} {laws[0].n_components}: the laws of one model must agree",
+                key=f"{key}.law",
+                file=loaded.file,
+            )
         names.append(region.name)
         laws.append(law)
         E.append(base.E if m.E is None else m.E)
@@ -62,8 +65,9 @@ def build_materials(loaded: LoadedScene) -> Materials | None:
         rho.append(base.rho if m.rho is None else m.rho)
         # below the water: the region's own rho_sat, else [material]'s where the region keeps its rho
         rho_sat.append(m.rho_sat if m.rho_sat is not None else (rho_sat[0] if m.rho is None else m.rho))
-    return Materials(names, laws, np.array(E, float), np.array(nu, float), np.array(rho, float),
-                     np.array(rho_sat, float))
+    return Materials(
+        names, laws, np.array(E, float), np.array(nu, float), np.array(rho, float), np.array(rho_sat, float)
+    )
 
 
 def _built(cls, settings, key: str, file: str | None) -> MaterialLaw:

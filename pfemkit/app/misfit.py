@@ -34,7 +34,6 @@ class Misfit:
     base_y: float  # m
 
 
-
 def common_range(*profiles: np.ndarray) -> tuple[float, float]:
     x0 = max(float(p[0, 0]) for p in profiles)
     x1 = min(float(p[-1, 0]) for p in profiles)
@@ -60,6 +59,12 @@ def misfit_index(initial: np.ndarray, observed: np.ndarray, numerical: np.ndarra
     # the two changes are empty at once only when all three grounds coincide: define MI = 0
     scale = (x_range[1] - x_range[0]) * (hi - base)
     mi = 0.0 if union <= 1e-12 * scale else 1.0 - overlap / union
-    return Misfit(mi=float(min(max(mi, 0.0), 1.0)), area_changed_observed=float(d_obs.area),
-                  area_changed_numerical=float(d_num.area), area_overlap=float(overlap), area_union=float(union),
-                  x_range=x_range, base_y=float(base))
+    return Misfit(
+        mi=float(min(max(mi, 0.0), 1.0)),
+        area_changed_observed=float(d_obs.area),
+        area_changed_numerical=float(d_num.area),
+        area_overlap=float(overlap),
+        area_union=float(union),
+        x_range=x_range,
+        base_y=float(base),
+    )

@@ -81,9 +81,11 @@ class FolderLock:
             except FileExistsError:
                 pid = _holder(self.path)
                 if pid is not None and _alive(pid):
-                    raise SceneError(f"{self.key} {self.folder}: another pfemkit process (pid {pid}) is writing "
-                                     f"there; wait for it or choose another folder (a stale lock: {self.path})",
-                                     key=self.key) from None
+                    raise SceneError(
+                        f"{self.key} {self.folder}: another pfemkit process (pid {pid}) is writing "
+                        f"there; wait for it or choose another folder (a stale lock: {self.path})",
+                        key=self.key,
+                    ) from None
                 # the holder died (or the file is empty and old): take it over
                 try:
                     self.path.unlink()
@@ -91,8 +93,9 @@ class FolderLock:
                     pass
                 continue
             except OSError as exc:
-                raise SceneError(f"{self.key} {self.folder}: cannot lock the folder ({exc.strerror or exc})",
-                                 key=self.key) from None
+                raise SceneError(
+                    f"{self.key} {self.folder}: cannot lock the folder ({exc.strerror or exc})", key=self.key
+                ) from None
             with os.fdopen(fd, "w") as fh:
                 fh.write(f"{os.getpid()}\n")
             self.held = True

@@ -18,8 +18,16 @@ def _pyplot():
     return plt
 
 
-def plot_field(path: str | Path, mesh: Mesh, values: np.ndarray, title: str, label: str,
-               outline: np.ndarray | None = None, normalize: bool = False, cmap: str = "viridis") -> Path:
+def plot_field(
+    path: str | Path,
+    mesh: Mesh,
+    values: np.ndarray,
+    title: str,
+    label: str,
+    outline: np.ndarray | None = None,
+    normalize: bool = False,
+    cmap: str = "viridis",
+) -> Path:
     """A slope coloured by a nodal field (values at every mesh node or at the corners)."""
     import matplotlib.tri as mtri
 

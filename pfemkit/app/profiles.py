@@ -118,11 +118,11 @@ def upper_envelope(points: np.ndarray, edges: np.ndarray, x: np.ndarray | None =
     inv = np.where(sloped, 1.0 / np.where(sloped, dx, 1.0), 0.0)
     top = np.empty(len(x))
     for i in range(0, len(x), 256):  # chunks of x keep the (x, edge) table small
-        xc = x[i:i + 256, None]
+        xc = x[i : i + 256, None]
         span = (xc >= left[None, :, 0]) & (xc <= right[None, :, 0])
         y = left[None, :, 1] + (xc - left[None, :, 0]) * inv * (right[None, :, 1] - left[None, :, 1])
         y = np.where(sloped, y, np.maximum(left[:, 1], right[:, 1]))  # vertical edges: their top
-        top[i:i + 256] = np.max(np.where(span, y, -np.inf), axis=1)
+        top[i : i + 256] = np.max(np.where(span, y, -np.inf), axis=1)
     return np.column_stack([x, top])
 
 
@@ -172,7 +172,11 @@ def _checkpoint_mesh(run_dir: Path):
         return None
     try:
         with np.load(path, allow_pickle=False) as data:
-            return np.array(data["nodes"], float), np.array(data["triangles"]), float(data["t"]) if "t" in data else None
+            return (
+                np.array(data["nodes"], float),
+                np.array(data["triangles"]),
+                float(data["t"]) if "t" in data else None,
+            )
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):
         return None  # a truncated checkpoint: the frames are read instead
 

@@ -56,9 +56,17 @@ class FactorOfSafety:
     def summary(self) -> dict[str, Any]:
         """The figures of `pfemkit fos --json`."""
         out: dict[str, Any] = {
-            "fos": self.fos, "bracket": list(self.bracket), "solves": self.solves, "wall_s": round(self.wall_s, 3),
-            "n_triangles": self.n_triangles, "backend": self.backend, "material": self.material,
-            "associated": self.associated, "mode": self.mode, "tolerance": self.tolerance, "found": self.found,
+            "fos": self.fos,
+            "bracket": list(self.bracket),
+            "solves": self.solves,
+            "wall_s": round(self.wall_s, 3),
+            "n_triangles": self.n_triangles,
+            "backend": self.backend,
+            "material": self.material,
+            "associated": self.associated,
+            "mode": self.mode,
+            "tolerance": self.tolerance,
+            "found": self.found,
             "trials": self.trials,
         }
         if self.search.associated is not None:
@@ -89,9 +97,15 @@ class FactorOfSafety:
 
         if self.plastic_strain is None or self.critical_rf is None:
             return None
-        return plot_field(path, self.mesh, self.plastic_strain,
-                          f"failure mechanism at RF = {self.critical_rf:.4f} (FOS {self.search.fos:.3f})",
-                          "plastic strain (normalized)", normalize=True, cmap="inferno")
+        return plot_field(
+            path,
+            self.mesh,
+            self.plastic_strain,
+            f"failure mechanism at RF = {self.critical_rf:.4f} (FOS {self.search.fos:.3f})",
+            "plastic strain (normalized)",
+            normalize=True,
+            cmap="inferno",
+        )
 
 
 @dataclass(frozen=True)
@@ -137,8 +151,12 @@ class RunResult:
     def fields(self) -> dict[str, np.ndarray]:
         """Nodal fields of the final state: displacement and velocity (n, 2), PEEQ (n,), stress (n, ns)."""
         s = self.state
-        return {"displacement": s.displacement, "velocity": s.velocity, "PEEQ": nodal_average(s.mesh, s.peeq),
-                "stress": nodal_average(s.mesh, s.sigma)}
+        return {
+            "displacement": s.displacement,
+            "velocity": s.velocity,
+            "PEEQ": nodal_average(s.mesh, s.peeq),
+            "stress": nodal_average(s.mesh, s.sigma),
+        }
 
     def to_meshio(self) -> meshio.Mesh:
         return _meshio(self.state.mesh, self.fields())

@@ -63,8 +63,10 @@ def plot_profile(path: str | Path, state: RunState, threshold: float | None = No
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(f"deposit at t = {state.t:g} s (step {state.step}); max displacement {vmax:.3g} m"
-                 + (f", grey < {threshold:g} m" if vmin > 0 else ""))
+    ax.set_title(
+        f"deposit at t = {state.t:g} s (step {state.step}); max displacement {vmax:.3g} m"
+        + (f", grey < {threshold:g} m" if vmin > 0 else "")
+    )
     fig.colorbar(tc, ax=ax, label="displacement (m)", shrink=0.8, extend="min" if vmin > 0 else "neither")
     fig.tight_layout()
     path = Path(path)
@@ -76,9 +78,16 @@ def plot_profile(path: str | Path, state: RunState, threshold: float | None = No
 def plot_peeq(path: str | Path, state: RunState) -> Path:
     """PEEQ (nodal average) normalized to its peak, on the final profile."""
     peak = float(state.peeq.max()) if state.peeq.size else 0.0
-    return plot_field(path, state.mesh, nodal_average(state.mesh, state.peeq),
-                      f"PEEQ / PEEQ_m at t = {state.t:g} s (PEEQ_m = {peak:.3g})", "PEEQ / PEEQ_m",
-                      outline=state.initial_polygon, normalize=True, cmap="inferno")
+    return plot_field(
+        path,
+        state.mesh,
+        nodal_average(state.mesh, state.peeq),
+        f"PEEQ / PEEQ_m at t = {state.t:g} s (PEEQ_m = {peak:.3g})",
+        "PEEQ / PEEQ_m",
+        outline=state.initial_polygon,
+        normalize=True,
+        cmap="inferno",
+    )
 
 
 def plot_velocity(path: str | Path, history: dict[str, list[float]], stop_velocity: float | None = None) -> Path:

@@ -60,17 +60,25 @@ def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]], sce
 def _bar(loop: Loop, state: RunState, show: bool):
     from tqdm import tqdm
 
-    return tqdm(total=loop.time.t_end, initial=min(state.t, loop.time.t_end), unit="s", file=sys.stderr,
-                disable=not show, dynamic_ncols=True,
-                bar_format="{l_bar}{bar}| t={n:.2f}/{total:g} s [{elapsed}<{remaining}{postfix}]")
+    return tqdm(
+        total=loop.time.t_end,
+        initial=min(state.t, loop.time.t_end),
+        unit="s",
+        file=sys.stderr,
+        disable=not show,
+        dynamic_ncols=True,
+        bar_format="{l_bar}{bar}| t={n:.2f}/{total:g} s [{elapsed}<{remaining}{postfix}]",
+    )
 
 
 def _describe(loaded: LoadedScene, loop: Loop) -> str:
     m, sc = loop.model, loaded.scene
     remesh = f"{sc.remesh.method} every {sc.remesh.every}" if loop.remesher else "off"
-    return (f"{loaded.file}: {m.mesh.n_triangles} triangles, material {m.law.name} "
-            f"({'associated' if m.law.associated else 'non-associated'}), backend {m.backend.name}, "
-            f"weakening {loop.weakening_name}, remeshing {remesh}")
+    return (
+        f"{loaded.file}: {m.mesh.n_triangles} triangles, material {m.law.name} "
+        f"({'associated' if m.law.associated else 'non-associated'}), backend {m.backend.name}, "
+        f"weakening {loop.weakening_name}, remeshing {remesh}"
+    )
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -92,8 +100,15 @@ def already_stopped(out: Path, state: RunState) -> RunResult:
     return RunResult(summary=summary, state=state, history=[])
 
 
-def run_scene(loaded: LoadedScene, out: str | os.PathLike[str] | None = None, *, resumed: Resumed | None = None,
-              progress: Progress | None = None, bar: bool = False, key: str = "--out") -> RunResult:
+def run_scene(
+    loaded: LoadedScene,
+    out: str | os.PathLike[str] | None = None,
+    *,
+    resumed: Resumed | None = None,
+    progress: Progress | None = None,
+    bar: bool = False,
+    key: str = "--out",
+) -> RunResult:
     """Gravity balance (unless `resumed`), then dynamic steps until the slide stops or `time.t_end`.
 
     `out` is checked writable and locked against a second writer before the first solve (a
@@ -108,8 +123,9 @@ def run_scene(loaded: LoadedScene, out: str | os.PathLike[str] | None = None, *,
         return _run(loaded, folder, resumed, progress, bar)
 
 
-def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progress: Progress | None,
-         bar: bool) -> RunResult:
+def _run(
+    loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progress: Progress | None, bar: bool
+) -> RunResult:
     wall0 = time.perf_counter()
     say = progress or (lambda msg: None)
     sc = loaded.scene
@@ -147,8 +163,10 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
                 totals[k] += record[k]
             if record["below_base"] and not warned:
                 warned = True
-                say(f"warning: step {state.step}: {record['below_base']} particles below the fixed base "
-                    "(the remesher removed elements on it); results past this step are not physical")
+                say(
+                    f"warning: step {state.step}: {record['below_base']} particles below the fixed base "
+                    "(the remesher removed elements on it); results past this step are not physical"
+                )
             if out is not None:
                 if cfg.vtu and (state.step % cfg.every == 0 or state.stop_reason):
                     write_frame(out, state, frames, sc)
@@ -159,8 +177,10 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
     except KeyboardInterrupt:
         if out is not None:
             checkpoint.write(out, state, scene_store, frames)
-            say(f"interrupted after step {state.step} (t = {state.t:g} s); checkpoint written; "
-                f"resume with: pfemkit run --resume {out}")
+            say(
+                f"interrupted after step {state.step} (t = {state.t:g} s); checkpoint written; "
+                f"resume with: pfemkit run --resume {out}"
+            )
         raise RunInterrupted(state, steps_here) from None
     finally:
         progress_bar.close()
@@ -212,8 +232,10 @@ def _run(loaded: LoadedScene, out: Path | None, resumed: Resumed | None, progres
     if out is not None:
         output_folder.write_text_atomic(out / "run.json", json.dumps(summary, indent=1))
     per = f"{wall / steps_here:.2f} s/step" if steps_here else "no steps"
-    say(f"{state.stop_reason or 'ran'}: {state.step} steps, t = {state.t:g} s, max displacement "
+    say(
+        f"{state.stop_reason or 'ran'}: {state.step} steps, t = {state.t:g} s, max displacement "
         f"{summary['max_displacement']:.3g} m, D = {summary['mean_displacement']:.3g} m, "
         f"area {summary['area_initial']:.4g} -> {summary['area_final']:.4g} m², {wall:.1f} s ({per})"
-        + (f", out {out}" if out is not None else ""))
+        + (f", out {out}" if out is not None else "")
+    )
     return RunResult(summary=summary, state=state, history=history.records)

@@ -68,8 +68,11 @@ class SlopeBuilder(Section):
 class GeometrySection(Section):
     polygon: list[tuple[float, float]] | None = Field(None, description="closed ground profile, m")
     slope: SlopeBuilder | None = Field(None, description="the seed's Fig. 2 slope, built from its lengths")
-    profile: str | None = Field(None, description="ground-surface CSV (x,y), path relative to the scene file; "
-                                "the domain is the area under it down to base_y")
+    profile: str | None = Field(
+        None,
+        description="ground-surface CSV (x,y), path relative to the scene file; "
+        "the domain is the area under it down to base_y",
+    )
     base_y: float | None = Field(None, description="elevation of the horizontal base under 'profile', m")
     _profile_vertices: np.ndarray | None = PrivateAttr(None)
 
@@ -128,9 +131,11 @@ class MeshSection(Section):
     max_area: float = Field(gt=0, description="Triangle area constraint, m²")
     min_angle: float = Field(30.0, gt=0, le=34, description="Triangle minimum-angle constraint, degrees")
     max_triangles: int = Field(
-        1_000_000, ge=1, description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
+        1_000_000,
+        ge=1,
+        description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
         "lower bound of Triangle's count) exceeds this, before meshing: a huge polygon with a small max_area "
-        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 12,152 (meshes 19,284)"
+        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 12,152 (meshes 19,284)",
     )
 
 
@@ -139,8 +144,9 @@ class MaterialSection(PluginSection):
     E: float = Field(gt=0, description="Young's modulus, Pa")
     nu: float = Field(ge=0, lt=0.5, description="Poisson's ratio")
     rho: float = Field(gt=0, description="density, kg/m³ (bulk, above the phreatic line)")
-    rho_sat: float | None = Field(None, gt=0, description="density below the phreatic line, kg/m³, ≥ rho "
-                                  "(default: rho)")
+    rho_sat: float | None = Field(
+        None, gt=0, description="density below the phreatic line, kg/m³, ≥ rho (default: rho)"
+    )
 
     @field_validator("rho_sat")
     @classmethod
@@ -169,18 +175,24 @@ class TimeSection(Section):
     t_end: float = Field(60.0, gt=0, description="upper bound on simulated time, s")
     stop_velocity: float = Field(1e-4, gt=0, description="stop when the mean speed of moving nodes falls below it, m/s")
     split_area_change: float = Field(
-        1e-3, ge=0, description="a step whose second-order area change |Σ A_e det ∇Δu_e| / A (the area the finite "
-        "update adds beyond the volumetric strain, ∝ Δt²) exceeds this is redone as two half steps; 0 never splits"
+        1e-3,
+        ge=0,
+        description="a step whose second-order area change |Σ A_e det ∇Δu_e| / A (the area the finite "
+        "update adds beyond the volumetric strain, ∝ Δt²) exceeds this is redone as two half steps; 0 never splits",
     )
     max_splits: int = Field(3, ge=0, le=10, description="halvings of dt at most within one step (dt / 2^max_splits)")
     max_area_change: float = Field(
-        0.05, ge=0, description="stop with exit 3 when the domain's area differs from the initial one by more than "
+        0.05,
+        ge=0,
+        description="stop with exit 3 when the domain's area differs from the initial one by more than "
         "this fraction (the documented runs change it by 0.03-4.6 %; Case 2 with E = 1e3 Pa gained 7.5 % in its "
-        "first step and ended at 40 %); 0: no bound"
+        "first step and ended at 40 %); 0: no bound",
     )
     max_step_displacement: float = Field(
-        0.25, ge=0, description="stop with exit 3 when a particle moves more than this fraction of the initial "
-        "domain's extent (its larger side) in one step; 0: no bound"
+        0.25,
+        ge=0,
+        description="stop with exit 3 when a particle moves more than this fraction of the initial "
+        "domain's extent (its larger side) in one step; 0: no bound",
     )
 
 
@@ -195,9 +207,10 @@ class StrengthReductionSection(Section):
         True, description="non-associated laws: bound the search by the associated counterpart's FOS first"
     )
     warm_start: bool = Field(
-        False, description="non-associated laws: start a trial's fixed point from the stress of the nearest stable "
+        False,
+        description="non-associated laws: start a trial's fixed point from the stress of the nearest stable "
         "trial below it (a failed warm start is confirmed from the associated answer); off by default: it saved "
-        "5 of 57 solves on Case 1 at 343 triangles but cost 3 more (68 -> 71, IPM iterations 939 -> 1015) at 715"
+        "5 of 57 solves on Case 1 at 343 triangles but cost 3 more (68 -> 71, IPM iterations 939 -> 1015) at 715",
     )
 
 
@@ -205,12 +218,17 @@ class RemeshSection(PluginSection):
     method: str = Field("alpha-shape", description="remesher plugin name")
     every: int = Field(1, ge=1, description="remesh every this many steps")
     min_motion: float = Field(
-        1e-3, ge=0, description="skip a due remesh while no particle has moved more than this fraction of the "
+        1e-3,
+        ge=0,
+        description="skip a due remesh while no particle has moved more than this fraction of the "
         "element size √max_area since the last one: remeshing a body at rest only adds mapping noise (the coarse "
-        "real case crept at 3-8e-4 m/s with a remesh every step, and came to rest without); 0 remeshes always"
+        "real case crept at 3-8e-4 m/s with a remesh every step, and came to rest without); 0 remeshes always",
     )
-    enabled: bool = Field(True, description="remesh in dynamic runs; false keeps the initial connectivity "
-                          "(updated-Lagrangian FEM without PFEM remeshing)")
+    enabled: bool = Field(
+        True,
+        description="remesh in dynamic runs; false keeps the initial connectivity "
+        "(updated-Lagrangian FEM without PFEM remeshing)",
+    )
 
 
 class MappingSection(PluginSection):
@@ -261,7 +279,8 @@ def _plain_name(v: str | None) -> str | None:
 class WaterSection(Section):
     phreatic: list[tuple[float, float]] = Field(
         description="phreatic line [[x, y], ...], m: x strictly increasing, spanning the domain's x-range; "
-        "pore pressure ρw·g·(y_w(x) − y) below it, zero above")
+        "pore pressure ρw·g·(y_w(x) − y) below it, zero above"
+    )
     rho_w: float = Field(1000.0, ge=0, description="density of the pore water, kg/m³")
 
     @field_validator("phreatic")
@@ -277,8 +296,10 @@ class LoadSection(Section):
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
     from_: tuple[float, float] = Field(alias="from", description="a point on the boundary where the load starts, m")
-    to: tuple[float, float] = Field(description="a point on the boundary where the load ends, m (the load acts "
-                                    "on the shorter stretch of boundary between the two)")
+    to: tuple[float, float] = Field(
+        description="a point on the boundary where the load ends, m (the load acts "
+        "on the shorter stretch of boundary between the two)"
+    )
     q: float | None = Field(None, description="pressure normal to the surface, Pa, positive pushing into the ground")
     traction: tuple[float, float] | None = Field(None, description="traction (tx, ty) in global axes, Pa")
 
@@ -290,17 +311,17 @@ class LoadSection(Section):
 
 
 class SeismicSection(Section):
-    kh: float = Field(0.0, ge=-1, le=1, description="pseudo-static horizontal coefficient: body force kh·ρ·g "
-                      "along +x")
-    kv: float = Field(0.0, gt=-1, le=1, description="pseudo-static vertical coefficient: body force kv·ρ·g "
-                      "downward")
+    kh: float = Field(0.0, ge=-1, le=1, description="pseudo-static horizontal coefficient: body force kh·ρ·g along +x")
+    kv: float = Field(0.0, gt=-1, le=1, description="pseudo-static vertical coefficient: body force kv·ρ·g downward")
 
 
 class BoundarySection(Section):
-    sides: Literal["roller", "fixed"] = Field("roller", description="the vertical sides at the smallest and "
-                                              "largest x: 'roller' (u_x = 0) or 'fixed' (u = 0)")
-    base: Literal["fixed", "roller"] = Field("fixed", description="the base at the smallest y: 'fixed' (u = 0) "
-                                             "or 'roller' (u_y = 0)")
+    sides: Literal["roller", "fixed"] = Field(
+        "roller", description="the vertical sides at the smallest and largest x: 'roller' (u_x = 0) or 'fixed' (u = 0)"
+    )
+    base: Literal["fixed", "roller"] = Field(
+        "fixed", description="the base at the smallest y: 'fixed' (u = 0) or 'roller' (u_y = 0)"
+    )
 
 
 class RegionMaterial(PluginSection):
@@ -311,8 +332,12 @@ class RegionMaterial(PluginSection):
     E: float | None = Field(None, gt=0, description="Young's modulus, Pa")
     nu: float | None = Field(None, ge=0, lt=0.5, description="Poisson's ratio")
     rho: float | None = Field(None, gt=0, description="density, kg/m³")
-    rho_sat: float | None = Field(None, gt=0, description="density below the phreatic line, kg/m³ (default: "
-                                  "[material]'s where the region keeps its rho, else the region's rho)")
+    rho_sat: float | None = Field(
+        None,
+        gt=0,
+        description="density below the phreatic line, kg/m³ (default: "
+        "[material]'s where the region keeps its rho, else the region's rho)",
+    )
 
 
 class RegionSection(Section):
@@ -331,8 +356,11 @@ class RegionSection(Section):
 
 
 class Scene(Section):
-    name: str | None = Field(None, description="a label for outputs and the default output folder "
-                             "(./<name>-fos, ./<name>-run): a plain name, no folders")
+    name: str | None = Field(
+        None,
+        description="a label for outputs and the default output folder "
+        "(./<name>-fos, ./<name>-run): a plain name, no folders",
+    )
     geometry: GeometrySection
     mesh: MeshSection
     material: MaterialSection
@@ -394,7 +422,9 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
                 nxt = node[int(p)]
             else:
                 nxt = node.setdefault(p, {})
-            if not isinstance(nxt, (dict, list)) or (isinstance(nxt, list) and not all(isinstance(x, dict) for x in nxt)):
+            if not isinstance(nxt, (dict, list)) or (
+                isinstance(nxt, list) and not all(isinstance(x, dict) for x in nxt)
+            ):
                 raise SceneError(f"--set {key}: {p!r} is not a section", key=key)
             node = nxt
         if isinstance(node, list):
@@ -513,9 +543,13 @@ def _check_mesh_size(scene: Scene, file: str | None) -> None:
     m = scene.mesh
     estimate = estimated_triangles(scene.geometry.vertices(), m.max_area)
     if estimate > m.max_triangles:
-        raise SceneError(f"mesh.max_area = {m.max_area:g} m² gives at least {estimate:.3g} triangles for this "
-                         f"geometry, more than mesh.max_triangles = {m.max_triangles} (raise max_area, or "
-                         "max_triangles if the machine has the memory)", key="mesh.max_area", file=file)
+        raise SceneError(
+            f"mesh.max_area = {m.max_area:g} m² gives at least {estimate:.3g} triangles for this "
+            f"geometry, more than mesh.max_triangles = {m.max_triangles} (raise max_area, or "
+            "max_triangles if the machine has the memory)",
+            key="mesh.max_area",
+            file=file,
+        )
 
 
 def check_against_domain(scene: Scene, file: str | None = None) -> None:
@@ -596,8 +630,13 @@ def default_scene_data() -> dict:
     return tomllib.loads((files("pfemkit.app.scenes") / "default.toml").read_text())
 
 
-def load_data(data: dict, file: str | None = None, base_dir: str | os.PathLike[str] | None = None,
-              overrides: list[str] | None = None, kinds=("material", "solver")) -> LoadedScene:
+def load_data(
+    data: dict,
+    file: str | None = None,
+    base_dir: str | os.PathLike[str] | None = None,
+    overrides: list[str] | None = None,
+    kinds=("material", "solver"),
+) -> LoadedScene:
     """Override, validate and resolve scene data (a dict as TOML gives it; not modified).
 
     `file` names the scene in messages; relative paths in it are looked up in `base_dir`
@@ -618,7 +657,9 @@ def load_data(data: dict, file: str | None = None, base_dir: str | os.PathLike[s
     return resolve(loaded, kinds)
 
 
-def load_scene(path: str | Path | None, overrides: list[str] | None = None, kinds=("material", "solver")) -> LoadedScene:
+def load_scene(
+    path: str | Path | None, overrides: list[str] | None = None, kinds=("material", "solver")
+) -> LoadedScene:
     """Read, override, validate and resolve a scene; `path=None` is the embedded default."""
     if path is None:
         return load_data(default_scene_data(), "<default scene>", Path.cwd(), overrides, kinds)

@@ -27,8 +27,17 @@ from pfemkit.app.scene import apply_overrides, parse_value, read_scene_data
 from pfemkit.errors import NumericalFailure, SceneError
 
 COMMAND_FIGURES = {  # columns taken from each command's JSON summary
-    "run": ("max_displacement", "mean_displacement", "stopped", "steps", "t", "n_triangles", "area_initial",
-            "area_final", "wall_s"),
+    "run": (
+        "max_displacement",
+        "mean_displacement",
+        "stopped",
+        "steps",
+        "t",
+        "n_triangles",
+        "area_initial",
+        "area_final",
+        "wall_s",
+    ),
     "fos": ("fos", "found", "solves", "n_triangles", "wall_s"),
 }
 
@@ -119,15 +128,19 @@ def grid_points(grids: list[tuple[str, list]]) -> list[Point]:
     keys = [k for k, _ in grids]
     if len(set(keys)) != len(keys):
         raise SceneError("--grid: the same key is given twice", key="--grid")
-    points = [Point(point_id(dict(zip(keys, combo))), dict(zip(keys, combo)))
-              for combo in itertools.product(*(v for _, v in grids))]
+    points = [
+        Point(point_id(dict(zip(keys, combo))), dict(zip(keys, combo)))
+        for combo in itertools.product(*(v for _, v in grids))
+    ]
     if len({p.id for p in points}) != len(points):  # values that differ only in characters a folder name drops
-        raise SceneError("--grid: two points map to the same folder name; use values that differ in letters "
-                         "or digits", key="--grid")
+        raise SceneError(
+            "--grid: two points map to the same folder name; use values that differ in letters or digits", key="--grid"
+        )
     return points
 
 
 # --------------------------------------------------------------------------- one point
+
 
 def _atomic_json(path: Path, obj: dict) -> None:
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
@@ -178,8 +191,11 @@ def run_point(spec: dict) -> dict:
     t0 = time.perf_counter()
     row: dict[str, Any] = {"status": "done", "error": ""}
     with open(point_dir / "log.txt", "w") as fh:
-        fh.write(f"$ pfemkit {spec['command']} {spec['scene']} "
-                 + " ".join(f"--set {o}" for o in spec["overrides"]) + f" --out {point_dir}\n")
+        fh.write(
+            f"$ pfemkit {spec['command']} {spec['scene']} "
+            + " ".join(f"--set {o}" for o in spec["overrides"])
+            + f" --out {point_dir}\n"
+        )
 
         def log(msg: str) -> None:
             fh.write(msg + "\n")
@@ -195,8 +211,11 @@ def run_point(spec: dict) -> dict:
             row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
         except Exception as exc:  # a failed point must not stop the sweep
             log(traceback.format_exc())
-            row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                   "traceback": traceback.format_exc(limit=8)}
+            row = {
+                "status": "failed",
+                "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=8),
+            }
     row["point_wall_s"] = round(time.perf_counter() - t0, 3)
     record = {"spec": spec, "row": row}
     if row["status"] == "done":
@@ -213,6 +232,7 @@ def finished(spec: dict) -> dict | None:
         record = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
+
     def same(a):  # the folder may have moved; everything else must match
         return {k: v for k, v in (a or {}).items() if k != "dir"} == {k: v for k, v in spec.items() if k != "dir"}
 
@@ -234,8 +254,14 @@ class SweepResult:
     wall_s: float
 
     def summary(self) -> dict:
-        return {"points": self.points, "ran": self.ran, "skipped": self.skipped, "failed": self.failed,
-                "out": self.out, "wall_s": round(self.wall_s, 3)}
+        return {
+            "points": self.points,
+            "ran": self.ran,
+            "skipped": self.skipped,
+            "failed": self.failed,
+            "out": self.out,
+            "wall_s": round(self.wall_s, 3),
+        }
 
 
 def _executor(workers: int, scheduler: str | None):
@@ -244,8 +270,9 @@ def _executor(workers: int, scheduler: str | None):
         try:
             from distributed import Client, as_completed
         except ImportError:
-            raise SceneError("--scheduler needs Dask distributed (pip install 'pfemkit[dask]')",
-                             key="--scheduler") from None
+            raise SceneError(
+                "--scheduler needs Dask distributed (pip install 'pfemkit[dask]')", key="--scheduler"
+            ) from None
         try:
             client = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError) as exc:
@@ -256,7 +283,11 @@ def _executor(workers: int, scheduler: str | None):
         from concurrent.futures import as_completed as futures_completed
 
         pool = ProcessPoolExecutor(max_workers=workers)
-        return (lambda spec: pool.submit(run_point, spec)), futures_completed, (lambda: pool.shutdown(cancel_futures=True))
+        return (
+            (lambda spec: pool.submit(run_point, spec)),
+            futures_completed,
+            (lambda: pool.shutdown(cancel_futures=True)),
+        )
 
     class _Later:  # serial: run when the result is asked for (in order), like a future
         def __init__(self, spec):
@@ -290,10 +321,17 @@ def validate_points(scene: str, points: list[Point], command: str) -> None:
             raise
 
 
-def sweep(scene: str | os.PathLike[str], grids: list[tuple[str, list]], out: str | os.PathLike[str],
-          overrides: list[str] | None = None,
-          command: str = "run", workers: int = 2, scheduler: str | None = None, progress: bool = True,
-          plots: bool = True) -> SweepResult:
+def sweep(
+    scene: str | os.PathLike[str],
+    grids: list[tuple[str, list]],
+    out: str | os.PathLike[str],
+    overrides: list[str] | None = None,
+    command: str = "run",
+    workers: int = 2,
+    scheduler: str | None = None,
+    progress: bool = True,
+    plots: bool = True,
+) -> SweepResult:
     """Run `command` at every grid point; see the module docstring."""
     from tqdm import tqdm
 
@@ -313,8 +351,13 @@ def sweep(scene: str | os.PathLike[str], grids: list[tuple[str, list]], out: str
     points = grid_points(grids)
     keys = [k for k, _ in grids]
     for p in points:
-        p.spec = {"command": command, "scene": scene, "scene_sha1": scene_hash, "dir": str(out / "points" / p.id),
-                  "overrides": overrides + [f"{k}={_fmt(v)}" for k, v in p.values.items()]}
+        p.spec = {
+            "command": command,
+            "scene": scene,
+            "scene_sha1": scene_hash,
+            "dir": str(out / "points" / p.id),
+            "overrides": overrides + [f"{k}={_fmt(v)}" for k, v in p.values.items()],
+        }
     validate_points(scene, points, command)
     records: dict[str, dict] = {}
     todo = []
@@ -325,8 +368,15 @@ def sweep(scene: str | os.PathLike[str], grids: list[tuple[str, list]], out: str
         else:
             todo.append(p)
     skipped = len(points) - len(todo)
-    bar = tqdm(total=len(points), initial=skipped, unit="point", file=sys.stderr, disable=None if progress else True,
-               desc="sweep", dynamic_ncols=True)
+    bar = tqdm(
+        total=len(points),
+        initial=skipped,
+        unit="point",
+        file=sys.stderr,
+        disable=None if progress else True,
+        desc="sweep",
+        dynamic_ncols=True,
+    )
     if todo:
         submit, as_completed, close = _executor(workers, scheduler)
         try:
@@ -336,7 +386,10 @@ def sweep(scene: str | os.PathLike[str], grids: list[tuple[str, list]], out: str
                 try:
                     records[p.id] = fut.result()
                 except Exception as exc:  # the worker itself died (not a failed point)
-                    records[p.id] = {"spec": p.spec, "row": {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}}
+                    records[p.id] = {
+                        "spec": p.spec,
+                        "row": {"status": "failed", "error": f"{type(exc).__name__}: {exc}"},
+                    }
                 failed_now = sum(records[q.id]["row"]["status"] != "done" for q in todo if q.id in records)
                 bar.set_postfix(failed=failed_now)
                 bar.update(1)
@@ -352,8 +405,16 @@ def sweep(scene: str | os.PathLike[str], grids: list[tuple[str, list]], out: str
     if plots:
         heatmaps(out, rows, keys, command)
     failed = sum(r["status"] != "done" for r in rows)
-    return SweepResult(points=len(points), ran=len(todo), skipped=skipped, failed=failed, out=str(out), rows=rows,
-                       keys=keys, wall_s=time.perf_counter() - t0)
+    return SweepResult(
+        points=len(points),
+        ran=len(todo),
+        skipped=skipped,
+        failed=failed,
+        out=str(out),
+        rows=rows,
+        keys=keys,
+        wall_s=time.perf_counter() - t0,
+    )
 
 
 def write_csv(path: Path, rows: list[dict], keys: list[str], command: str) -> Path:
@@ -398,8 +459,18 @@ def heatmaps(out: Path, rows: list[dict], keys: list[str], command: str) -> list
         vals = [r.get(fig_key) for r in rows2]
         if not any(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
             continue
-        written.append(_heatmap(out / f"heatmap_{fig_key}.png", rows2, kx, ky, xs, ys, fig_key,
-                                "" if not first else "  (" + ", ".join(f"{k}={_fmt(v)}" for k, v in first.items()) + ")"))
+        written.append(
+            _heatmap(
+                out / f"heatmap_{fig_key}.png",
+                rows2,
+                kx,
+                ky,
+                xs,
+                ys,
+                fig_key,
+                "" if not first else "  (" + ", ".join(f"{k}={_fmt(v)}" for k, v in first.items()) + ")",
+            )
+        )
     return written
 
 
@@ -426,8 +497,15 @@ def _heatmap(path, rows, kx, ky, xs, ys, fig_key, note):
     if len(xs) * len(ys) <= 144:
         for (j, i), v in np.ndenumerate(grid):
             r, g, b, _ = im.cmap(im.norm(v)) if np.isfinite(v) else (1, 1, 1, 1)
-            ax.text(i, j, "failed" if np.isnan(v) else f"{v:.3g}", ha="center", va="center", fontsize=7,
-                    color="k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w")  # legible on the cell
+            ax.text(
+                i,
+                j,
+                "failed" if np.isnan(v) else f"{v:.3g}",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w",
+            )  # legible on the cell
     fig.colorbar(im, ax=ax, label=LABELS.get(fig_key, fig_key))
     ax.set_title(f"{LABELS.get(fig_key, fig_key)}{note}", fontsize=9)
     fig.tight_layout()

@@ -9,8 +9,13 @@ import numpy as np
 from pfemkit.fem.mesh import Mesh
 
 
-def write_vtu(path: str | Path, mesh: Mesh, point_data: dict | None = None, cell_data: dict | None = None,
-              displacement: np.ndarray | None = None) -> Path:
+def write_vtu(
+    path: str | Path,
+    mesh: Mesh,
+    point_data: dict | None = None,
+    cell_data: dict | None = None,
+    displacement: np.ndarray | None = None,
+) -> Path:
     """Write one .vtu frame; vectors given as (n, 2) are padded to 3-D for ParaView."""
     import meshio
 

@@ -45,18 +45,21 @@ def read(directory: str | os.PathLike[str]) -> tuple[RunState, dict, list[tuple[
     """(state, scene data, frames) of the checkpoint in `directory`."""
     path = Path(directory) / FILE
     if not path.is_file():
-        raise SceneError(f"--resume {directory}: no {FILE} there (was the run started with --out {directory}?)",
-                         key="--resume")
+        raise SceneError(
+            f"--resume {directory}: no {FILE} there (was the run started with --out {directory}?)", key="--resume"
+        )
     try:
         with np.load(path, allow_pickle=False) as data:
             if int(data["format"]) != FORMAT:
-                raise SceneError(f"{path}: checkpoint format {int(data['format'])}, this pfemkit reads {FORMAT}",
-                                 key="--resume")
+                raise SceneError(
+                    f"{path}: checkpoint format {int(data['format'])}, this pfemkit reads {FORMAT}", key="--resume"
+                )
             state = RunState.from_arrays(data)
             scene = json.loads(str(data["scene_json"]))
             frames = [(float(t), str(f)) for t, f in json.loads(str(data["frames_json"]))]
     except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         # a truncated or foreign file: name it, never a traceback
-        raise SceneError(f"{path}: not a readable pfemkit checkpoint ({type(exc).__name__}: {exc})",
-                         key="--resume") from None
+        raise SceneError(
+            f"{path}: not a readable pfemkit checkpoint ({type(exc).__name__}: {exc})", key="--resume"
+        ) from None
     return state, scene, frames

@@ -62,8 +62,9 @@ PROJECT_TOL = 1e-6
 class Factors(Protocol):
     """factors(t, peeq, material=None) -> (rfc, rff) per stress node (`weakening`)."""
 
-    def __call__(self, t: float, peeq: np.ndarray,
-                 material: MaterialLaw | None = None) -> tuple[np.ndarray, np.ndarray]: ...
+    def __call__(
+        self, t: float, peeq: np.ndarray, material: MaterialLaw | None = None
+    ) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 @dataclass
@@ -97,8 +98,9 @@ def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tupl
     try:
         plugin.bind(law)
     except (ValueError, AttributeError, TypeError) as exc:
-        raise SceneError(f"weakening.law: {plugin.name!r} cannot be used with material {law.name!r} ({exc})",
-                         key="weakening.law") from None
+        raise SceneError(
+            f"weakening.law: {plugin.name!r} cannot be used with material {law.name!r} ({exc})", key="weakening.law"
+        ) from None
     bound = [law]
 
     def factors(t: float, peeq: np.ndarray, material: MaterialLaw | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -108,20 +110,29 @@ def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tupl
             bound[0] = material
         n = peeq.shape[0]
         rfc, rff = plugin.factors(t, peeq, red.rfc, red.rff)
-        return (np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
-                np.broadcast_to(np.asarray(rff, float), (n,)).copy())
+        return (
+            np.broadcast_to(np.asarray(rfc, float), (n,)).copy(),
+            np.broadcast_to(np.asarray(rff, float), (n,)).copy(),
+        )
 
     return factors, float(plugin.changes_until())
 
 
-def make_loop(config: RunConfig, model: Model, weakening_law: WeakeningLaw, initial_polygon: np.ndarray,
-              remesher: Remesher | None = None, mapper: Mapper | None = None) -> Loop:
+def make_loop(
+    config: RunConfig,
+    model: Model,
+    weakening_law: WeakeningLaw,
+    initial_polygon: np.ndarray,
+    remesher: Remesher | None = None,
+    mapper: Mapper | None = None,
+) -> Loop:
     """A run of `model` weakened by `weakening_law`; without a remesher the connectivity is kept."""
     if config.time is None:
         raise SceneError("a dynamic run needs a [time] section (dt, t_end, stop_velocity)", key="time")
     factors, hold = weakening(weakening_law, config, model.law)
-    return Loop(config, model, factors, remesher, mapper, weakening_law.name,
-                np.asarray(initial_polygon, dtype=float), hold)
+    return Loop(
+        config, model, factors, remesher, mapper, weakening_law.name, np.asarray(initial_polygon, dtype=float), hold
+    )
 
 
 def fixed_dofs(mesh: Mesh, bounds: np.ndarray, config: SiteConfig | None = None) -> np.ndarray:
@@ -155,9 +166,11 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
     answer = gravity_answer(model)
     solve_s = time.perf_counter() - t0
     if answer is None:
-        raise NumericalFailure("gravity balance: the static problem at the unreduced strength (rfc = rff = 1) "
-                               "has no solution: the slope does not stand under its own weight, so there is no "
-                               "initial state to weaken")
+        raise NumericalFailure(
+            "gravity balance: the static problem at the unreduced strength (rfc = rff = 1) "
+            "has no solution: the slope does not stand under its own weight, so there is no "
+            "initial state to weaken"
+        )
     res = answer
     assert res.sigma is not None  # checked_answer
     mesh = model.mesh
@@ -193,8 +206,10 @@ def _initial_materials(model: Model) -> dict:
         return {}
     em = model.element_material
     assert em is not None  # a model with materials has its elements' (build_model)
-    return {"material": initial_masks(model.mesh.corner_triangles, em, model.mesh.n_corners),
-            "element_material": np.asarray(em, dtype=np.int64).copy()}
+    return {
+        "material": initial_masks(model.mesh.corner_triangles, em, model.mesh.n_corners),
+        "element_material": np.asarray(em, dtype=np.int64).copy(),
+    }
 
 
 def _record(state: RunState, res: IncrementResult, times: dict, detached: int, projected: int) -> dict:
@@ -216,8 +231,11 @@ def _record(state: RunState, res: IncrementResult, times: dict, detached: int, p
         "detached": detached,
         "projected": projected,
         # particles below the fixed base: only possible when a remesh removed the elements on it
-        "below_base": int(np.count_nonzero(state.particles[:, 1] < state.bounds[2] - 1e-9 * max(
-            float(np.ptp(state.initial_polygon[:, 0])), 1.0))),
+        "below_base": int(
+            np.count_nonzero(
+                state.particles[:, 1] < state.bounds[2] - 1e-9 * max(float(np.ptp(state.initial_polygon[:, 0])), 1.0)
+            )
+        ),
     }
 
 
@@ -233,8 +251,9 @@ def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.nd
     return kept, kept != points
 
 
-def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float,
-           tolerance: float) -> tuple[Mesh, dict, int, int, dict[str, float]]:
+def remesh(
+    loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float, tolerance: float
+) -> tuple[Mesh, dict, int, int, dict[str, float]]:
     """New mesh of the particles with the fields mapped onto it; returns (mesh, fields, detached, projected, times)."""
     t0 = time.perf_counter()
     # called for a loop with a remesher (advance), which build_loop gives a mapper with
@@ -260,8 +279,15 @@ def remesh(loop: Loop, mesh: Mesh, fixed: np.ndarray, fields: dict, t: float,
     if loop.model.materials is not None:
         masks = carried(mesh.nodes[: mesh.n_corners], fields["material"], result.mesh.nodes[: result.mesh.n_corners])
         masks = masks[keep[keep < result.mesh.n_corners]]
-        em = remeshed_materials(mesh.nodes, mesh.corner_triangles, fields["element_material"], new.nodes,
-                                new.corner_triangles, masks, len(loop.model.materials.laws))
+        em = remeshed_materials(
+            mesh.nodes,
+            mesh.corner_triangles,
+            fields["element_material"],
+            new.nodes,
+            new.corner_triangles,
+            masks,
+            len(loop.model.materials.laws),
+        )
         law = loop.model.materials.law(em)
         out = {"material": masks, "element_material": em}
     law = site_law(law, loop.config, new)  # the pore pressure where the new stress nodes are
@@ -298,8 +324,17 @@ def remesh_due(loop: Loop, s: RunState, corners: np.ndarray) -> bool:
     return moved > frac * np.sqrt(loop.element_size)
 
 
-_SUMMED = ("solver_iterations", "nonassociated_iterations", "assembly_s", "solve_s", "remesh_s", "map_s",
-           "detached", "projected", "substeps")
+_SUMMED = (
+    "solver_iterations",
+    "nonassociated_iterations",
+    "assembly_s",
+    "solve_s",
+    "remesh_s",
+    "map_s",
+    "detached",
+    "projected",
+    "substeps",
+)
 
 
 def advance(loop: Loop, s: RunState) -> tuple[RunState, dict]:
@@ -327,8 +362,9 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     model = replace(on_mesh(loop.model, s.mesh, ops, em), fixed=fixed, stress_scale=s.stress_scale)
     rfc, rff = loop.factors(t_new, s.peeq, model.law)
     t0 = time.perf_counter()
-    res = model.backend.solve(model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel(),
-                                              backend_state=s.backend_state))
+    res = model.backend.solve(
+        model.increment(rfc, rff, sigma0=s.sigma, dt=dt, v0=s.velocity.ravel(), backend_state=s.backend_state)
+    )
     times["solve_s"] = time.perf_counter() - t0
     res = checked_answer(res, f"step {step} (t = {t_new:g} s)")
     assert res.sigma is not None and res.du is not None  # checked_answer
@@ -358,8 +394,14 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     moved, velocity = du.copy(), du / dt
     moved[:k] = corners - s.mesh.nodes[:k]  # a particle's displacement is where it went
     velocity[:k][stopped] = 0.0
-    fields = {"velocity": velocity, "displacement": s.displacement + moved, "sigma": res.sigma, "peeq": peeq,
-              "material": s.material, "element_material": s.element_material}
+    fields = {
+        "velocity": velocity,
+        "displacement": s.displacement + moved,
+        "sigma": res.sigma,
+        "peeq": peeq,
+        "material": s.material,
+        "element_material": s.element_material,
+    }
     violation = max(float(np.max(model.law.yield_function(res.sigma, rfc, rff))), 0.0)
     detached = projected = 0
     remeshed_at = s.remeshed_at
@@ -371,10 +413,21 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
         remeshed_at = mesh.nodes[: mesh.n_corners].copy()
         after = "the remesh and mapping"
     new = replace(
-        s, mesh=mesh, sigma=fields["sigma"], velocity=fields["velocity"], displacement=fields["displacement"],
-        peeq=fields["peeq"], material=fields["material"], element_material=fields["element_material"], t=t_new,
-        step=step, detached=s.detached + detached, projected=s.projected + projected,
-        unconverged=s.unconverged + int(res.status != "solved"), stop_reason="", remeshed_at=remeshed_at,
+        s,
+        mesh=mesh,
+        sigma=fields["sigma"],
+        velocity=fields["velocity"],
+        displacement=fields["displacement"],
+        peeq=fields["peeq"],
+        material=fields["material"],
+        element_material=fields["element_material"],
+        t=t_new,
+        step=step,
+        detached=s.detached + detached,
+        projected=s.projected + projected,
+        unconverged=s.unconverged + int(res.status != "solved"),
+        stop_reason="",
+        remeshed_at=remeshed_at,
         backend_state=dict(res.backend_state),
     )
     guards.check_finite(new, after)

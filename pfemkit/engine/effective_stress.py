@@ -27,8 +27,11 @@ from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, Strength
 
 def mean_vector(n_components: int) -> np.ndarray:
     """m with σ' = σ + p·m: the normal stresses of the stress vector."""
-    return np.array([1.0, 1.0, 0.0, 1.0][:n_components]) if n_components in (3, 4) else np.array(
-        [1.0, 1.0] + [0.0] * (n_components - 2))
+    return (
+        np.array([1.0, 1.0, 0.0, 1.0][:n_components])
+        if n_components in (3, 4)
+        else np.array([1.0, 1.0] + [0.0] * (n_components - 2))
+    )
 
 
 class EffectiveStress(MaterialLaw):
@@ -56,8 +59,10 @@ class EffectiveStress(MaterialLaw):
     def yield_cones(self, rfc, rff) -> list[Cone]:
         n = self.p.shape[0]
         if np.shape(rfc)[0] != n:
-            raise ValueError(f"effective stress: {np.shape(rfc)[0]} stress nodes given, the pore pressure has {n} "
-                             "(use subset() for part of the nodes)")
+            raise ValueError(
+                f"effective stress: {np.shape(rfc)[0]} stress nodes given, the pore pressure has {n} "
+                "(use subset() for part of the nodes)"
+            )
         out = []
         for cone in self.inner.yield_cones(rfc, rff):
             G = cone.G_per_node(n)

@@ -41,8 +41,10 @@ class MaterialField(MaterialLaw):
 
     def __init__(self, laws: list[MaterialLaw], node_material: np.ndarray):
         if len({law.n_components for law in laws}) != 1:
-            raise ValueError("all materials of a model need the same number of stress components "
-                             f"({', '.join(f'{law.name}: {law.n_components}' for law in laws)})")
+            raise ValueError(
+                "all materials of a model need the same number of stress components "
+                f"({', '.join(f'{law.name}: {law.n_components}' for law in laws)})"
+            )
         self.laws = list(laws)
         self.node_material = np.asarray(node_material, dtype=int)
         self.groups = [(i, np.flatnonzero(self.node_material == i)) for i in range(len(laws))]
@@ -63,8 +65,9 @@ class MaterialField(MaterialLaw):
 
     def _check(self, rfc) -> None:
         if np.shape(rfc)[0] != self.node_material.size:
-            raise ValueError(f"material field of {self.node_material.size} stress nodes evaluated at "
-                             f"{np.shape(rfc)[0]}")
+            raise ValueError(
+                f"material field of {self.node_material.size} stress nodes evaluated at {np.shape(rfc)[0]}"
+            )
 
     def yield_cones(self, rfc, rff):
         self._check(rfc)

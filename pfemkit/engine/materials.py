@@ -45,5 +45,8 @@ class Materials:
 
     def elements(self, element_material: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(compliance (m, ns, ns), density (m,), saturated density (m,)) of the elements."""
-        return (self.compliance(element_material), self.density(element_material),
-                self.saturated_density(element_material))
+        return (
+            self.compliance(element_material),
+            self.density(element_material),
+            self.saturated_density(element_material),
+        )

@@ -39,9 +39,16 @@ class Model:
     def uniform(self, value: float) -> np.ndarray:
         return np.full(self.n_stress_nodes, float(value))
 
-    def increment(self, rfc: float | np.ndarray, rff: float | np.ndarray, sigma0: np.ndarray | None = None,
-                  dt: float | None = None, v0: np.ndarray | None = None, sigma_guess: np.ndarray | None = None,
-                  backend_state: dict[str, Any] | None = None) -> Increment:
+    def increment(
+        self,
+        rfc: float | np.ndarray,
+        rff: float | np.ndarray,
+        sigma0: np.ndarray | None = None,
+        dt: float | None = None,
+        v0: np.ndarray | None = None,
+        sigma_guess: np.ndarray | None = None,
+        backend_state: dict[str, Any] | None = None,
+    ) -> Increment:
         ns = self.ops.n_components
         return Increment(
             mesh=self.mesh,
@@ -69,9 +76,17 @@ def stress_scale(mesh: Mesh, rho: float, g: float, cohesion: float, E: float) ->
     return 1.0
 
 
-def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, vertices: np.ndarray,
-                mesh: Mesh | None = None, *, materials: Materials | None = None, regions: list | None = None,
-                element_material: np.ndarray | None = None) -> Model:
+def build_model(
+    config: ModelConfig,
+    law: MaterialLaw,
+    backend: SolverBackend,
+    vertices: np.ndarray,
+    mesh: Mesh | None = None,
+    *,
+    materials: Materials | None = None,
+    regions: list | None = None,
+    element_material: np.ndarray | None = None,
+) -> Model:
     """The model of `config` on the domain `vertices` (n, 2): on `mesh` when given (a moved mesh of
     that domain), else on a new mesh of it that has a vertex at the ends of every surface load.
 
@@ -83,8 +98,9 @@ def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, v
     try:
         if materials is not None:
             if mesh is None:
-                mesh, element_material = triangulate_regions(polygon, regions or [], config.mesh.max_area,
-                                                             config.mesh.min_angle)
+                mesh, element_material = triangulate_regions(
+                    polygon, regions or [], config.mesh.max_area, config.mesh.min_angle
+                )
             elif element_material is None:
                 element_material = element_materials(mesh, regions or [])
             law = materials.law(element_material)
@@ -104,12 +120,14 @@ def build_model(config: ModelConfig, law: MaterialLaw, backend: SolverBackend, v
     ops = site_operators(config, mesh, D_inv, polygon, rho=rho, rho_sat=rho_sat)
     law = site_law(law, config, mesh)
     S = stress_scale(mesh, float(np.max(rho)), config.gravity.g, law.cohesion, E)
-    return Model(config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon, materials,
-                 element_material)
+    return Model(
+        config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon, materials, element_material
+    )
 
 
-def material_arrays(model: Model, element_material: np.ndarray | None = None) -> tuple[
-        np.ndarray, float | np.ndarray, float | np.ndarray | None]:
+def material_arrays(
+    model: Model, element_material: np.ndarray | None = None
+) -> tuple[np.ndarray, float | np.ndarray, float | np.ndarray | None]:
     """(compliance, density, saturated density) of the model's elements: (ns, ns) and scalars for one
     material, (m, ns, ns) and (m,) arrays per element with regions (`element_material`: the current
     mesh's, default the model's)."""
@@ -130,8 +148,14 @@ def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarr
         return replace(model, mesh=mesh, ops=ops, law=site_law(model.law, model.config, mesh))
     assert element_material is not None  # with materials the caller passes the new mesh's
     law = site_law(model.materials.law(element_material), model.config, mesh)
-    return replace(model, mesh=mesh, ops=ops, law=law, compliance=model.materials.compliance(element_material),
-                   element_material=element_material)
+    return replace(
+        model,
+        mesh=mesh,
+        ops=ops,
+        law=law,
+        compliance=model.materials.compliance(element_material),
+        element_material=element_material,
+    )
 
 
 def checked_answer(res: IncrementResult, what: str) -> IncrementResult:
@@ -142,8 +166,10 @@ def checked_answer(res: IncrementResult, what: str) -> IncrementResult:
         raise NumericalFailure(f"{what}: the solver returned no usable answer ({detail})")
     if not res.certified:
         # what follows would be built on it: stop, saying what the backend tried
-        raise NumericalFailure(f"{what}: the solver's answer misses its own criterion: "
-                               f"{res.certificate or res.info.get('detail', res.status)}")
+        raise NumericalFailure(
+            f"{what}: the solver's answer misses its own criterion: "
+            f"{res.certificate or res.info.get('detail', res.status)}"
+        )
     return res
 
 

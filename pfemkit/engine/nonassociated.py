@@ -47,9 +47,15 @@ from pfemkit.plugin.contracts import Increment, IncrementResult, Stability
 AssociatedSolve = Callable[..., IncrementResult]
 
 
-def solve_nonassociated(problem: Increment, solve_associated: AssociatedSolve, tol: float, max_iter: int,
-                        anderson: int = 5, dynamic_passes: int = 0,
-                        inexact: bool = False) -> tuple[IncrementResult, list[float]]:
+def solve_nonassociated(
+    problem: Increment,
+    solve_associated: AssociatedSolve,
+    tol: float,
+    max_iter: int,
+    anderson: int = 5,
+    dynamic_passes: int = 0,
+    inexact: bool = False,
+) -> tuple[IncrementResult, list[float]]:
     """Iterate `solve_associated(problem, sigma_frozen) -> IncrementResult` to a fixed point.
 
     A `problem.sigma_guess` (say, the answer at a nearby RF) is tried first. A static iteration
@@ -79,8 +85,9 @@ def solve_nonassociated(problem: Increment, solve_associated: AssociatedSolve, t
     if result.status == "solved" or problem.dt is not None or problem.sigma_guess is None:
         return result, history
     # a static failure must not be an artifact of the warm start: confirm it from the associated answer
-    cold, cold_history = _iterate(replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson,
-                                  inexact)
+    cold, cold_history = _iterate(
+        replace(problem, sigma_guess=None), solve_associated, tol, max_iter, anderson, inexact
+    )
     cold.iterations += result.iterations
     return cold, history + cold_history
 
@@ -105,8 +112,14 @@ def pass_gap(change: float | None) -> float:
     return LOOSE_GAP if change is None else min(LOOSE_GAP, 0.1 * change**2)
 
 
-def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, max_iter: int, anderson: int,
-             inexact: bool = False) -> tuple[IncrementResult, list[float]]:
+def _iterate(
+    problem: Increment,
+    solve_associated: AssociatedSolve,
+    tol: float,
+    max_iter: int,
+    anderson: int,
+    inexact: bool = False,
+) -> tuple[IncrementResult, list[float]]:
     history: list[float] = []
     total_iterations = 0
 
@@ -178,8 +191,12 @@ def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, 
             else:
                 converged = True
                 break
-        if (problem.dt is None and k >= STALL_MIN_PASSES and change < STALL_CEILING * tol
-                and change > 0.8 * history[-1 - STALL_WINDOW]):
+        if (
+            problem.dt is None
+            and k >= STALL_MIN_PASSES
+            and change < STALL_CEILING * tol
+            and change > 0.8 * history[-1 - STALL_WINDOW]
+        ):
             break  # stalled: more passes would not settle it
         F_hist = (F_hist + [F])[-(anderson + 1) :]
         R_hist = (R_hist + [residual])[-(anderson + 1) :]
@@ -195,8 +212,10 @@ def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, 
         result.info["nonassociated_converged"] = False
         # the passes' last answer: not the fixed point to `tol` (a step built on it exits 3)
         result.certified = False
-        result.certificate = (f"non-associated iteration stopped at {len(history)} passes with a change of "
-                              f"{history[-1]:.2e} (nonassociated_tol {tol:g}, nonassociated_max_iter {max_iter})")
+        result.certificate = (
+            f"non-associated iteration stopped at {len(history)} passes with a change of "
+            f"{history[-1]:.2e} (nonassociated_tol {tol:g}, nonassociated_max_iter {max_iter})"
+        )
     elif not converged:
         result = replace(result, status="unstable")
         stalled = history[-1] < STALL_CEILING * tol
@@ -204,7 +223,7 @@ def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, 
             result.info,
             nonassociated_stalled=stalled,
             detail=f"non-associated iteration {'stalled' if stalled else 'did not converge'}: change "
-                   f"{history[-1]:.2e} after {len(history)} iterations",
+            f"{history[-1]:.2e} after {len(history)} iterations",
         )
         # as the answer of a static increment (a gravity balance) it is no answer; as a stability
         # verdict it is the iteration's collapse criterion (`iteration_stability`)
@@ -215,9 +234,13 @@ def _iterate(problem: Increment, solve_associated: AssociatedSolve, tol: float, 
     return result, history
 
 
-def iteration_stability(result: IncrementResult, history: list[float], default_detail: str,
-                        extra_info: dict | None = None,
-                        substitute_limit: Callable[[np.ndarray], Stability] | None = None) -> Stability:
+def iteration_stability(
+    result: IncrementResult,
+    history: list[float],
+    default_detail: str,
+    extra_info: dict | None = None,
+    substitute_limit: Callable[[np.ndarray], Stability] | None = None,
+) -> Stability:
     """The `Stability` of a static feasibility check that solved increments (non-associated or not).
 
     Stable means the last increment was solved; its Δu from the initial state is the mechanism forming.
@@ -252,9 +275,20 @@ def iteration_stability(result: IncrementResult, history: list[float], default_d
                     detail += f"; substitute load multiplier {lam:.5f}"
     # the verdict follows the criterion above (docs/formulation.md): a converged iteration, an
     # infeasible substitute, an iteration that does not settle, or a stalled one judged by λ*
-    certificate = detail + ("" if result.certified or stable else " (the non-associated iteration's collapse criterion)")
-    return Stability(stable, margin=margin, solves=solves, detail=detail, sigma=result.sigma,
-                     mechanism=result.du if stable else None, info=info, certified=True, certificate=certificate)
+    certificate = detail + (
+        "" if result.certified or stable else " (the non-associated iteration's collapse criterion)"
+    )
+    return Stability(
+        stable,
+        margin=margin,
+        solves=solves,
+        detail=detail,
+        sigma=result.sigma,
+        mechanism=result.du if stable else None,
+        info=info,
+        certified=True,
+        certificate=certificate,
+    )
 
 
 def solve_increment(problem: Increment, solve_associated, settings) -> IncrementResult:
@@ -264,8 +298,12 @@ def solve_increment(problem: Increment, solve_associated, settings) -> Increment
     if problem.law.associated:
         return solve_associated(problem)
     result, _ = solve_nonassociated(
-        problem, solve_associated, settings.nonassociated_tol, settings.nonassociated_max_iter,
-        settings.nonassociated_anderson, getattr(settings, "dynamic_passes", 0),
+        problem,
+        solve_associated,
+        settings.nonassociated_tol,
+        settings.nonassociated_max_iter,
+        settings.nonassociated_anderson,
+        getattr(settings, "dynamic_passes", 0),
         getattr(settings, "inexact_passes", False),
     )
     return result

@@ -73,9 +73,15 @@ def locate(nodes: np.ndarray, triangles: np.ndarray, points: np.ndarray, candida
     return np.where(found, cand[np.arange(points.shape[0]), first], -1).astype(np.int64)
 
 
-def remeshed_materials(old_nodes: np.ndarray, old_triangles: np.ndarray, old_element_material: np.ndarray,
-                       new_nodes: np.ndarray, new_triangles: np.ndarray, masks: np.ndarray,
-                       n_materials: int) -> np.ndarray:
+def remeshed_materials(
+    old_nodes: np.ndarray,
+    old_triangles: np.ndarray,
+    old_element_material: np.ndarray,
+    new_nodes: np.ndarray,
+    new_triangles: np.ndarray,
+    masks: np.ndarray,
+    n_materials: int,
+) -> np.ndarray:
     """(m_new,) element materials after a remesh: the old element at each centroid, else the corner vote."""
     where = locate(old_nodes, old_triangles, new_nodes[new_triangles].mean(axis=1))
     out = element_vote(new_triangles, masks, n_materials)

@@ -23,13 +23,20 @@ def _where(step: int, t: float) -> str:
 
 
 def check_finite(state: RunState, after: str) -> None:
-    fields = {"node positions": state.mesh.nodes, "stress": state.sigma, "velocity": state.velocity,
-              "displacement": state.displacement, "PEEQ": state.peeq}
+    fields = {
+        "node positions": state.mesh.nodes,
+        "stress": state.sigma,
+        "velocity": state.velocity,
+        "displacement": state.displacement,
+        "PEEQ": state.peeq,
+    }
     bad = [name for name, a in fields.items() if not np.all(np.isfinite(a))]
     if bad:
-        raise NumericalFailure(f"{_where(state.step, state.t)}: non-finite {', '.join(bad)} after {after}; "
-                               "the run stopped there (a softer material or a larger time.dt than the mesh can "
-                               "carry?)")
+        raise NumericalFailure(
+            f"{_where(state.step, state.t)}: non-finite {', '.join(bad)} after {after}; "
+            "the run stopped there (a softer material or a larger time.dt than the mesh can "
+            "carry?)"
+        )
 
 
 def check_area(state: RunState, bound: float) -> None:
@@ -38,10 +45,12 @@ def check_area(state: RunState, bound: float) -> None:
     area = state.mesh.area()
     change = area / state.area_initial - 1.0
     if not abs(change) <= bound:  # NaN fails too
-        raise NumericalFailure(f"{_where(state.step, state.t)}: the domain's area is {area:.6g} m², {100 * change:+.3g} % "
-                               f"of the initial {state.area_initial:.6g} m², beyond time.max_area_change = {bound:g}: "
-                               "the run left physical bounds (try a smaller time.dt or mesh.max_area, or check "
-                               "E and the strength)")
+        raise NumericalFailure(
+            f"{_where(state.step, state.t)}: the domain's area is {area:.6g} m², {100 * change:+.3g} % "
+            f"of the initial {state.area_initial:.6g} m², beyond time.max_area_change = {bound:g}: "
+            "the run left physical bounds (try a smaller time.dt or mesh.max_area, or check "
+            "E and the strength)"
+        )
 
 
 def check_jump(step: int, t: float, moved: np.ndarray, extent: float, bound: float) -> None:
@@ -50,9 +59,11 @@ def check_jump(step: int, t: float, moved: np.ndarray, extent: float, bound: flo
         return
     jump = float(np.max(np.linalg.norm(moved, axis=1)))
     if not jump <= bound * extent:
-        raise NumericalFailure(f"{_where(step, t)}: a particle moved {jump:.4g} m in one step, more than "
-                               f"time.max_step_displacement = {bound:g} of the domain's extent ({extent:.4g} m): the "
-                               "run left physical bounds (try a smaller time.dt, or check E and the strength)")
+        raise NumericalFailure(
+            f"{_where(step, t)}: a particle moved {jump:.4g} m in one step, more than "
+            f"time.max_step_displacement = {bound:g} of the domain's extent ({extent:.4g} m): the "
+            "run left physical bounds (try a smaller time.dt, or check E and the strength)"
+        )
 
 
 def domain_extent(state: RunState) -> float:

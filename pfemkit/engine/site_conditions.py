@@ -59,13 +59,21 @@ def site_law(law: MaterialLaw, scene: SiteConfig, mesh: Mesh) -> MaterialLaw:
 
 def site_fixed_dofs(scene: SiteConfig, mesh: Mesh, bounds: np.ndarray | None = None) -> np.ndarray:
     b = bounds_of(mesh) if bounds is None else bounds
-    return fixed_dofs(mesh, scene.boundary.sides, scene.boundary.base, x_bounds=(float(b[0]), float(b[1])),
-                      y_min=float(b[2]))
+    return fixed_dofs(
+        mesh, scene.boundary.sides, scene.boundary.base, x_bounds=(float(b[0]), float(b[1])), y_min=float(b[2])
+    )
 
 
-def site_operators(scene: SiteConfig, mesh: Mesh, compliance: np.ndarray, polygon: np.ndarray,
-                   bounds: np.ndarray | None = None, initial_corners: np.ndarray | None = None,
-                   rho: float | np.ndarray | None = None, rho_sat: float | np.ndarray | None = None) -> Operators:
+def site_operators(
+    scene: SiteConfig,
+    mesh: Mesh,
+    compliance: np.ndarray,
+    polygon: np.ndarray,
+    bounds: np.ndarray | None = None,
+    initial_corners: np.ndarray | None = None,
+    rho: float | np.ndarray | None = None,
+    rho_sat: float | np.ndarray | None = None,
+) -> Operators:
     """`assemble` with the per-element density, and `f` the whole external load: gravity, the seismic
     body force, the surface loads and the free water on the submerged surface (N).
     `polygon`: the domain (`domain_polygon`), along whose boundary the loads' stretches run;

@@ -61,8 +61,7 @@ class RunState:
         return self.mesh.nodes[: self.mesh.n_corners]
 
     def to_arrays(self) -> dict[str, np.ndarray]:
-        out = {"nodes": self.mesh.nodes, "triangles": self.mesh.triangles,
-               "n_corners": np.asarray(self.mesh.n_corners)}
+        out = {"nodes": self.mesh.nodes, "triangles": self.mesh.triangles, "n_corners": np.asarray(self.mesh.n_corners)}
         for f in fields(self):
             if f.name not in ("mesh", "backend_state"):
                 out[f.name] = np.asarray(getattr(self, f.name))
@@ -72,8 +71,11 @@ class RunState:
 
     @classmethod
     def from_arrays(cls, data: Mapping[str, Any]) -> RunState:
-        mesh = Mesh(nodes=np.array(data["nodes"], dtype=float), triangles=np.array(data["triangles"], dtype=np.int64),
-                    n_corners=int(data["n_corners"]))
+        mesh = Mesh(
+            nodes=np.array(data["nodes"], dtype=float),
+            triangles=np.array(data["triangles"], dtype=np.int64),
+            n_corners=int(data["n_corners"]),
+        )
         kw: dict[str, Any] = {}
         for f in fields(cls):
             has_default = f.default is not MISSING or f.default_factory is not MISSING

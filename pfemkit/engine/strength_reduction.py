@@ -54,8 +54,9 @@ class FosResult:
 def _secant_root(checks: dict[float, Stability]):
     """Root of log λ interpolated linearly in log RF through the two trials nearest it (λ falls
     roughly as a power of RF); None where margins do not allow it."""
-    known = [(r, c.margin) for r, c in checks.items()
-             if c.margin is not None and np.isfinite(c.margin) and c.margin > -1]
+    known = [
+        (r, c.margin) for r, c in checks.items() if c.margin is not None and np.isfinite(c.margin) and c.margin > -1
+    ]
     if len(known) < 2:
         return None
     (r1, m1), (r2, m2) = sorted(known, key=lambda rm: abs(math.log1p(rm[1])))[:2]
@@ -74,10 +75,12 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
     hi = f"{min(unstable):.4f}" if unstable else "none"
     name = model.backend.name
     flow = "associated" if model.law.associated else "non-associated"
-    return (f"{name} cannot certify its verdict at RF {rf:.4f} ({flow} flow, {'stable' if st.stable else 'unstable'}): "
-            f"{st.certificate or st.detail}; no factor of safety from it (certified so far: stable up to {lo}, "
-            f"unstable from {hi}, after {len(trials)} trials); try another solver.backend, a finer or coarser "
-            f"mesh, or the backend's iteration budget")
+    return (
+        f"{name} cannot certify its verdict at RF {rf:.4f} ({flow} flow, {'stable' if st.stable else 'unstable'}): "
+        f"{st.certificate or st.detail}; no factor of safety from it (certified so far: stable up to {lo}, "
+        f"unstable from {hi}, after {len(trials)} trials); try another solver.backend, a finer or coarser "
+        f"mesh, or the backend's iteration budget"
+    )
 
 
 # the step above a stable end near the non-associated limit (`_search`), in search tolerances: the
@@ -106,7 +109,9 @@ def _newton_root(checks: dict[float, Stability], mode: ReductionMode) -> tuple[f
     for r, c in checks.items():
         k = _log_slope(c, mode)
         if k is not None:
-            known.append((abs(math.log(c.info["load_multiplier"])), math.log(r), math.log(c.info["load_multiplier"]), k))
+            known.append(
+                (abs(math.log(c.info["load_multiplier"])), math.log(r), math.log(c.info["load_multiplier"]), k)
+            )
     if not known:
         return None
     known.sort()
@@ -174,13 +179,15 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         if not model.law.associated and cfg.warm_start:
             below = [r for r, c in checks.items() if c.stable and c.sigma is not None and r < rf]
             guess = checks[max(below)].sigma if below else None
-        st = model.backend.stability(model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess,
-                                                     backend_state=backend_state))
+        st = model.backend.stability(
+            model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess, backend_state=backend_state)
+        )
         solves += st.solves
         checks[rf] = st
         backend_state = dict(st.backend_state)
-        trials.append({"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail,
-                       "certified": st.certified})
+        trials.append(
+            {"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail, "certified": st.certified}
+        )
         if progress:
             progress(f"RF {rf:.4f}: {'stable' if st.stable else 'unstable'} ({st.detail})")
         if not st.certified:
@@ -239,15 +246,18 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             detail = f"unstable down to RF = {hi:.4g}"
             return FosResult(0.0, (0.0, hi), solves, wall, trials, None, None, False, detail, sigma0=sigma0)
         detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"
-        return FosResult(math.inf, (lo, math.inf), solves, wall, trials, checks[lo], lo, False, detail,
-                         sigma0=sigma0)
+        return FosResult(math.inf, (lo, math.inf), solves, wall, trials, checks[lo], lo, False, detail, sigma0=sigma0)
 
     last_end, repeats = None, 0
 
     def near_limit(rf: float) -> bool:
         m = checks[rf].margin
-        return (not model.law.associated and m is not None and 0 <= m < 0.5 * tol
-                and "substitute_load_multiplier" in checks[rf].info)
+        return (
+            not model.law.associated
+            and m is not None
+            and 0 <= m < 0.5 * tol
+            and "substitute_load_multiplier" in checks[rf].info
+        )
 
     def narrow(rf: float) -> str:
         nonlocal lo, hi

@@ -126,8 +126,9 @@ def mass_root(mesh: Mesh, rho) -> sp.csr_matrix:
         rows.append((np.arange(m)[:, None] * 12 + 6 * d + k_idx[None, :]).ravel())
         cols.append((2 * t[:, j_idx] + d).ravel())
         data.append(vals.ravel())
-    return sp.csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(12 * m, 2 * mesh.n_nodes))
+    return sp.csr_matrix(
+        (np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))), shape=(12 * m, 2 * mesh.n_nodes)
+    )
 
 
 def mass_and_gravity(mesh: Mesh, rho, g: float) -> tuple[sp.csr_matrix, np.ndarray]:

@@ -17,8 +17,14 @@ SIDES = ("roller", "fixed")
 BASES = ("fixed", "roller")
 
 
-def fixed_dofs(mesh: Mesh, sides: str = "roller", base: str = "fixed", tol: float | None = None,
-               x_bounds: tuple[float, float] | None = None, y_min: float | None = None) -> np.ndarray:
+def fixed_dofs(
+    mesh: Mesh,
+    sides: str = "roller",
+    base: str = "fixed",
+    tol: float | None = None,
+    x_bounds: tuple[float, float] | None = None,
+    y_min: float | None = None,
+) -> np.ndarray:
     """Boolean mask (2n,) of fixed dofs. Bounds default to the mesh's own extent."""
     if sides not in SIDES:
         raise ValueError(f"sides must be one of {SIDES}, got {sides!r}")
@@ -38,7 +44,8 @@ def fixed_dofs(mesh: Mesh, sides: str = "roller", base: str = "fixed", tol: floa
     return fixed
 
 
-def default_fixed_dofs(mesh: Mesh, tol: float | None = None, x_bounds: tuple[float, float] | None = None,
-                       y_min: float | None = None) -> np.ndarray:
+def default_fixed_dofs(
+    mesh: Mesh, tol: float | None = None, x_bounds: tuple[float, float] | None = None, y_min: float | None = None
+) -> np.ndarray:
     """The scene contract's default: roller sides, fixed base."""
     return fixed_dofs(mesh, "roller", "fixed", tol, x_bounds, y_min)

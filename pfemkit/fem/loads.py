@@ -56,8 +56,13 @@ def surface_edge_mask(mesh: Mesh, edges: np.ndarray, bounds: np.ndarray) -> np.n
     return ~(on_left | on_right | on_base)
 
 
-def edge_forces(mesh: Mesh, edges: np.ndarray, traction: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                n_gauss: int = 3, n_sub: int = 1) -> np.ndarray:
+def edge_forces(
+    mesh: Mesh,
+    edges: np.ndarray,
+    traction: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    n_gauss: int = 3,
+    n_sub: int = 1,
+) -> np.ndarray:
     """Consistent nodal forces (2n,) N of a traction on straight P2 edges (k, 3).
 
     `traction(points (k, q, 2), outward_normal (k, 2)) -> (k, q, 2)` in Pa at the Gauss points:
@@ -123,8 +128,9 @@ def check_on_boundary(polygon: np.ndarray, point: Point) -> None:
     a, b = _polygon_segments(polygon)
     gap = float(distance_to_polyline(np.asarray(point, dtype=float)[None], a, b)[0])
     if gap > boundary_tolerance(polygon):
-        raise ValueError(f"point ({point[0]:g}, {point[1]:g}) is {gap:.3g} m from the domain boundary "
-                         "(it must lie on it)")
+        raise ValueError(
+            f"point ({point[0]:g}, {point[1]:g}) is {gap:.3g} m from the domain boundary (it must lie on it)"
+        )
 
 
 def stretch(polygon: np.ndarray, start: Point, end: Point) -> np.ndarray:
@@ -153,7 +159,7 @@ def polygon_with_points(polygon: np.ndarray, points: list) -> np.ndarray:
         if np.min(np.linalg.norm(p - q, axis=1)) <= tol:
             continue
         a, b = _polygon_segments(p)
-        gaps = np.array([distance_to_polyline(q[None], a[i:i + 1], b[i:i + 1])[0] for i in range(len(p))])
+        gaps = np.array([distance_to_polyline(q[None], a[i : i + 1], b[i : i + 1])[0] for i in range(len(p))])
         i = int(np.argmin(gaps))
         p = np.insert(p, i + 1, q, axis=0)
     return p
@@ -162,8 +168,9 @@ def polygon_with_points(polygon: np.ndarray, points: list) -> np.ndarray:
 # ----------------------------------------------------------------------------- loads
 
 
-def loaded_edges(mesh: Mesh, edges: np.ndarray, initial_corners: np.ndarray, polyline: np.ndarray,
-                 tol: float) -> np.ndarray:
+def loaded_edges(
+    mesh: Mesh, edges: np.ndarray, initial_corners: np.ndarray, polyline: np.ndarray, tol: float
+) -> np.ndarray:
     """Mask (k,) of boundary edges whose two corners started on the stretch `polyline`, and whose
     midpoint did too (an edge that closes a gap across the stretch's corner is not on it)."""
     a, b = polyline[:-1], polyline[1:]

@@ -155,10 +155,13 @@ def triangulate_polygon(polygon: np.ndarray, max_area: float, min_angle: float =
     expected = abs(polygon_area(local))
     got = mesh_local.area()
     if not abs(got - expected) <= AREA_TOLERANCE * expected:
-        raise MeshError(f"the mesh covers {got * length**2:.12g} m² of the polygon's {expected * length**2:.12g} m² "
-                        f"(Triangle switches {switches!r})")
-    return Mesh(nodes=mesh_local.nodes * length + origin, triangles=mesh_local.triangles,
-                n_corners=mesh_local.n_corners)
+        raise MeshError(
+            f"the mesh covers {got * length**2:.12g} m² of the polygon's {expected * length**2:.12g} m² "
+            f"(Triangle switches {switches!r})"
+        )
+    return Mesh(
+        nodes=mesh_local.nodes * length + origin, triangles=mesh_local.triangles, n_corners=mesh_local.n_corners
+    )
 
 
 def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:

@@ -42,8 +42,9 @@ def _proper(corners: np.ndarray) -> np.ndarray:
     return twice_area > FLAT_TOL * longest
 
 
-def locate_in(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray,
-              candidates: int = 8) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def locate_in(
+    vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray, candidates: int = 8
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`locate` on plain arrays: triangles (m, 3) indexing vertices (v, 2)."""
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     tri = np.asarray(triangles)[:, :3]

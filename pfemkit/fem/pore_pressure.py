@@ -61,8 +61,8 @@ def pore_pressure(points: np.ndarray, phreatic: np.ndarray, rho_w: float, g: flo
 def _subtriangle_centroids(n: int) -> np.ndarray:
     """Barycentric centroids (n², 3) of the n² equal sub-triangles of a regular subdivision."""
     a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    up = (a + b <= n - 1)
-    down = (a + b <= n - 2)
+    up = a + b <= n - 1
+    down = a + b <= n - 2
     l1 = np.concatenate([(a[up] + 1 / 3), (a[down] + 2 / 3)]) / n
     l2 = np.concatenate([(b[up] + 1 / 3), (b[down] + 2 / 3)]) / n
     return np.column_stack([1 - l1 - l2, l1, l2])
@@ -79,8 +79,9 @@ def submerged_fraction(mesh: Mesh, phreatic: np.ndarray) -> np.ndarray:
     return below.mean(axis=1)
 
 
-def element_density(mesh: Mesh, rho: float | np.ndarray, rho_sat: float | np.ndarray | None,
-                    phreatic: np.ndarray | None) -> np.ndarray:
+def element_density(
+    mesh: Mesh, rho: float | np.ndarray, rho_sat: float | np.ndarray | None, phreatic: np.ndarray | None
+) -> np.ndarray:
     """Density per element (m,), kg/m³: ρ, or the area mean of ρ and ρ_sat about the phreatic line
     (`rho`, `rho_sat`: scalars, or one per element for several materials; `rho_sat` None: ρ)."""
     out = np.broadcast_to(np.asarray(rho, dtype=float), (mesh.n_triangles,)).copy()

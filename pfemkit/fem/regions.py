@@ -28,8 +28,12 @@ def clipped_regions(domain: np.ndarray, regions: Sequence[Any], file: str | None
     for i, region in enumerate(regions):
         clip = Polygon(normalize_polygon(region.polygon)).intersection(dom)
         if clip.area <= 1e-9 * dom.area:
-            raise SceneError(f"regions.{i}.polygon: region {region.name!r} lies outside the domain (no area in "
-                             "common with the geometry)", key=f"regions.{i}.polygon", file=file)
+            raise SceneError(
+                f"regions.{i}.polygon: region {region.name!r} lies outside the domain (no area in "
+                "common with the geometry)",
+                key=f"regions.{i}.polygon",
+                file=file,
+            )
         out.append(clip)
     return out
 
@@ -73,8 +77,9 @@ def element_materials(mesh: Mesh, clipped: list) -> np.ndarray:
     return out
 
 
-def triangulate_regions(domain: np.ndarray, clipped: list, max_area: float,
-                        min_angle: float = 30.0) -> tuple[Mesh, np.ndarray]:
+def triangulate_regions(
+    domain: np.ndarray, clipped: list, max_area: float, min_angle: float = 30.0
+) -> tuple[Mesh, np.ndarray]:
     """Quality mesh of the domain whose edges follow every region boundary, and its element materials."""
     import triangle
 

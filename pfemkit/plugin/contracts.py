@@ -56,8 +56,10 @@ class Cone:
 
     def slack(self, sigma: np.ndarray) -> np.ndarray:
         """s = h − Gσ for stresses (n, ns) -> (n, k)."""
-        return self.h - np.einsum("...kj,nj->nk", self.G, sigma) if self.G.ndim == 2 else self.h - np.einsum(
-            "nkj,nj->nk", self.G, sigma
+        return (
+            self.h - np.einsum("...kj,nj->nk", self.G, sigma)
+            if self.G.ndim == 2
+            else self.h - np.einsum("nkj,nj->nk", self.G, sigma)
         )
 
 
@@ -163,8 +165,9 @@ class MaterialLaw(ABC):
 
         return yield_function(self, sigma, rfc, rff)
 
-    def project(self, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray,
-                where: np.ndarray | None = None) -> np.ndarray:
+    def project(
+        self, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray, where: np.ndarray | None = None
+    ) -> np.ndarray:
         """Stresses outside K returned onto it (used after mapping); `where`: only these nodes."""
         from pfemkit.plugin.derived_cones import project
 
@@ -246,7 +249,9 @@ class SolverBackend(ABC):
     def check_material(self, law: MaterialLaw) -> str | None:
         """A reason why this backend cannot use `law`, or None (checked at validation)."""
         if self.requires not in law.forms:
-            return f"backend {self.name!r} needs the {self.requires!r} form, which material {law.name!r} does not provide"
+            return (
+                f"backend {self.name!r} needs the {self.requires!r} form, which material {law.name!r} does not provide"
+            )
         return None
 
     @abstractmethod

@@ -27,8 +27,9 @@ def _per_node(cone: Cone, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.array(cone.G_per_node(n)), np.array(np.broadcast_to(cone.h, (n, cone.dim)))
 
 
-def substitute(yield_cones: list[Cone], flow_cones: list[Cone], sigma_frozen: np.ndarray,
-               offset: np.ndarray | None = None) -> list[Cone]:
+def substitute(
+    yield_cones: list[Cone], flow_cones: list[Cone], sigma_frozen: np.ndarray, offset: np.ndarray | None = None
+) -> list[Cone]:
     """The associated substitute at frozen stresses σ̃ (n, ns): for each (yield, flow) pair the
     shifted flow cone, then each yield cone's apex plane (a `Cone` of dimension 1). With the
     cones declared at σ + `offset` (n, ns) the apex clip is taken in that frame."""
@@ -48,8 +49,9 @@ def substitute(yield_cones: list[Cone], flow_cones: list[Cone], sigma_frozen: np
     return shifted + planes
 
 
-def substitute_cones(Gy: np.ndarray, h: np.ndarray, Gf: np.ndarray, frozen: np.ndarray,
-                     offset: np.ndarray | None = None):
+def substitute_cones(
+    Gy: np.ndarray, h: np.ndarray, Gf: np.ndarray, frozen: np.ndarray, offset: np.ndarray | None = None
+):
     """`substitute` in the Newton backend's form: ((G_f, h', G_f) associated, apex plane `Cone`)."""
     shifted, plane = substitute([Cone(G=Gy, h=h)], [Cone(G=Gf, h=h)], frozen, offset)
     return (shifted.G, shifted.h, shifted.G), plane
@@ -75,8 +77,9 @@ def yield_function(law: MaterialLaw, sigma: np.ndarray, rfc: np.ndarray, rff: np
     return out
 
 
-def project(law: MaterialLaw, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray,
-            where: np.ndarray | None = None) -> np.ndarray:
+def project(
+    law: MaterialLaw, sigma: np.ndarray, rfc: np.ndarray, rff: np.ndarray, where: np.ndarray | None = None
+) -> np.ndarray:
     """Stresses outside K returned onto it along each cone's axis, cone after cone; `where` (n,)
     bool limits the return to those nodes (the law is evaluated at all nodes: a law bound to a mesh,
     such as a `MaterialField`, knows its nodes by position)."""
@@ -106,8 +109,10 @@ def return_cones_reason(law: MaterialLaw) -> str | None:
     one = np.ones(law_nodes(law))
     dims = [c.dim for c in law.yield_cones(one, one)]
     if len(dims) != 1 or dims[0] < 2:
-        return (f"backend 'newton' returns onto one second-order cone per stress node; material {law.name!r} "
-                f"declares {len(dims)} cone(s) of dimension {dims} (use backend 'clarabel' or 'cvxpy')")
+        return (
+            f"backend 'newton' returns onto one second-order cone per stress node; material {law.name!r} "
+            f"declares {len(dims)} cone(s) of dimension {dims} (use backend 'clarabel' or 'cvxpy')"
+        )
     return None
 
 
@@ -170,10 +175,17 @@ def contract_reason(law: MaterialLaw) -> str | None:
     for what, group in (("yield", yield_cones), ("flow", flow or [])):
         for i, cone in enumerate(group):
             G, h = np.asarray(cone.G), np.asarray(cone.h)
-            if h.ndim != 2 or h.shape[0] != n or G.shape[-2:] != (h.shape[1], ns) or G.ndim not in (2, 3) \
-                    or (G.ndim == 3 and G.shape[0] != n):
-                return (f"material {law.name!r}: {what} cone {i} has G {G.shape} and h {h.shape}; expected h "
-                        f"({n}, k) and G (k, {ns}) or ({n}, k, {ns})")
+            if (
+                h.ndim != 2
+                or h.shape[0] != n
+                or G.shape[-2:] != (h.shape[1], ns)
+                or G.ndim not in (2, 3)
+                or (G.ndim == 3 and G.shape[0] != n)
+            ):
+                return (
+                    f"material {law.name!r}: {what} cone {i} has G {G.shape} and h {h.shape}; expected h "
+                    f"({n}, k) and G (k, {ns}) or ({n}, k, {ns})"
+                )
     if flow is not None and [c.dim for c in flow] != [c.dim for c in yield_cones]:
         return f"material {law.name!r}: flow_cones must pair with yield_cones (same number, same dimensions)"
     return None

@@ -35,38 +35,52 @@ class ClarabelSettings(PluginSettings):
     )
     equilibrate: bool = Field(True, description="Clarabel's Ruiz equilibration")
     refinement: bool = Field(
-        True, description="Clarabel's iterative refinement of each KKT solve at the full tolerance (inexact "
+        True,
+        description="Clarabel's iterative refinement of each KKT solve at the full tolerance (inexact "
         "non-associated passes skip it): without it an elastic gravity balance was good to 2.6e-6 of the stress "
-        "scale instead of 7e-9; plastic answers, good to ~6e-5 at gap 1e-8 anyway, did not change"
+        "scale instead of 7e-9; plastic answers, good to ~6e-5 at gap 1e-8 anyway, did not change",
     )
     refinement_tol: float = Field(
-        1e-8, gt=0, description="with `refinement`: relative and absolute tolerance of Clarabel's iterative "
+        1e-8,
+        gt=0,
+        description="with `refinement`: relative and absolute tolerance of Clarabel's iterative "
         "refinement of each KKT solve: Clarabel's own 1e-13/1e-12 cost 15 % of a Case 2 dynamic step (3.16 s against 2.67 s) for "
-        "the same iterations and answer; 1e-6 was faster still but moved stresses by 5e-5 relative"
+        "the same iterations and answer; 1e-6 was faster still but moved stresses by 5e-5 relative",
     )
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
     verbose: bool = False
     retry_tol: float = Field(1e-6, gt=0, description="tolerance of the one retry after a stalled solve")
     stall_iter: int = Field(
-        50, ge=1, description="static solves: iterations after which the load multiplier decides whether the "
+        50,
+        ge=1,
+        description="static solves: iterations after which the load multiplier decides whether the "
         "problem is infeasible before any retry (a near-limit infeasible substitute took 139 iterations, "
-        "9 s, to its certificate on Case 1; feasible ones take 10-30)"
+        "9 s, to its certificate on Case 1; feasible ones take 10-30)",
     )
     limit_tol: float = Field(
-        1e-6, gt=0, description="duality-gap and feasibility tolerance of limit analyses (load multipliers, FOS "
+        1e-6,
+        gt=0,
+        description="duality-gap and feasibility tolerance of limit analyses (load multipliers, FOS "
         "trials): λ to about 1e-6 (Case 1 near the limit: λ within 7e-7 of the 1e-8 answer in 23-24 instead of "
-        "29-36 interior-point iterations, several of which ended AlmostSolved at 1e-8)"
+        "29-36 interior-point iterations, several of which ended AlmostSolved at 1e-8)",
     )
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     inexact_passes: bool = Field(
-        True, description="non-associated iteration: passes stop at a duality gap of 0.1·(last change)² "
-        "(at most 1e-4, at least the tolerances above) instead of the full tolerance"
+        True,
+        description="non-associated iteration: passes stop at a duality gap of 0.1·(last change)² "
+        "(at most 1e-4, at least the tolerances above) instead of the full tolerance",
     )
-    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+    nonassociated_anderson: int = Field(
+        5,
+        ge=0,
+        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
+    )
     dynamic_passes: int = Field(
-        0, ge=0, description="non-associated passes per dynamic step; 0 iterates to nonassociated_tol, "
-        "1 is the one-pass variant (σ̃ = stress at the start of the step)"
+        0,
+        ge=0,
+        description="non-associated passes per dynamic step; 0 iterates to nonassociated_tol, "
+        "1 is the one-pass variant (σ̃ = stress at the start of the step)",
     )
 
 
@@ -79,8 +93,15 @@ class _Reuse:
 
     @staticmethod
     def _signature(prog):
-        return (prog.A.shape, prog.P.nnz, prog.A.indptr.tobytes(), prog.A.indices.tobytes(), prog.A.data.tobytes(),
-                prog.P.data.tobytes(), prog.q.tobytes())
+        return (
+            prog.A.shape,
+            prog.P.nnz,
+            prog.A.indptr.tobytes(),
+            prog.A.indices.tobytes(),
+            prog.A.data.tobytes(),
+            prog.P.data.tobytes(),
+            prog.q.tobytes(),
+        )
 
     def matches(self, prog) -> bool:
         return self.solver is not None and self._key == self._signature(prog) and self.solver.is_data_update_allowed()
@@ -123,15 +144,23 @@ class ClarabelBackend(SolverBackend):
             gap = None  # as tight as the backend's own tolerance: a full solve
         if gap is not None:  # a looser solve: an inexact non-associated pass or a limit analysis (`limit_tol`)
             st.iterative_refinement_enable = False
-            st.tol_gap_abs, st.tol_gap_rel, st.tol_feas = (max(t, gap) for t in (s.tol_gap_abs, s.tol_gap_rel, s.tol_feas))
+            st.tol_gap_abs, st.tol_gap_rel, st.tol_feas = (
+                max(t, gap) for t in (s.tol_gap_abs, s.tol_gap_rel, s.tol_feas)
+            )
         if relaxed:
             st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = s.retry_tol
             st.max_iter = 2 * s.max_iter
             st.static_regularization_constant = 1e-7
         return st
 
-    def _run(self, prog: conic_program.ConicProgram, relaxed: bool = False, reuse: _Reuse | None = None,
-             max_iter: int | None = None, gap: float | None = None):
+    def _run(
+        self,
+        prog: conic_program.ConicProgram,
+        relaxed: bool = False,
+        reuse: _Reuse | None = None,
+        max_iter: int | None = None,
+        gap: float | None = None,
+    ):
         import clarabel
 
         t0 = time.perf_counter()
@@ -155,8 +184,9 @@ class ClarabelBackend(SolverBackend):
         return sol, _status_name(sol.status), wall
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None, reuse: _Reuse | None = None,
-                          gap: float | None = None) -> IncrementResult:
+    def _solve_associated(
+        self, problem: Increment, sigma_frozen=None, reuse: _Reuse | None = None, gap: float | None = None
+    ) -> IncrementResult:
         law = problem.law
         cones = law.cones(problem.rfc, problem.rff, sigma_frozen)
         kind = "static" if problem.dt is None else "dynamic"
@@ -187,7 +217,8 @@ class ClarabelBackend(SolverBackend):
         if status not in _SOLVED:
             raise NumericalFailure(
                 f"clarabel could not solve a {kind} increment ({prog.A.shape[1]} variables); tried: "
-                + "; ".join(tried) + "; scaled stresses and equilibration throughout"
+                + "; ".join(tried)
+                + "; scaled stresses and equilibration throughout"
             )
         x = np.asarray(sol.x)
         z = np.asarray(sol.z)
@@ -239,11 +270,19 @@ class ClarabelBackend(SolverBackend):
             return self.load_multiplier(problem)
         s = self.settings
         result, history = solve_nonassociated(
-            problem, functools.partial(self._solve_associated, reuse=_Reuse()), s.nonassociated_tol,
-            s.nonassociated_max_iter, s.nonassociated_anderson, inexact=s.inexact_passes,
+            problem,
+            functools.partial(self._solve_associated, reuse=_Reuse()),
+            s.nonassociated_tol,
+            s.nonassociated_max_iter,
+            s.nonassociated_anderson,
+            inexact=s.inexact_passes,
         )
-        return iteration_stability(result, history, f"non-associated iteration converged in {len(history)} iterations",
-                                   substitute_limit=lambda frozen: self.load_multiplier(problem, frozen))
+        return iteration_stability(
+            result,
+            history,
+            f"non-associated iteration converged in {len(history)} iterations",
+            substitute_limit=lambda frozen: self.load_multiplier(problem, frozen),
+        )
 
 
 @hookimpl

@@ -163,5 +163,11 @@ def limit_stability(lam: float | None, info: dict, sigma=None, mechanism=None, l
     if np.isinf(lam):
         return Stability(True, margin=np.inf, detail="load multiplier unbounded", info=info)
     info["load_multiplier"] = lam
-    return Stability(lam >= 1.0, margin=lam - 1.0, detail=f"load multiplier {lam:.5f}{label}",
-                     sigma=sigma, mechanism=mechanism, info=info)
+    return Stability(
+        lam >= 1.0,
+        margin=lam - 1.0,
+        detail=f"load multiplier {lam:.5f}{label}",
+        sigma=sigma,
+        mechanism=mechanism,
+        info=info,
+    )

@@ -35,8 +35,15 @@ DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     # qdldl explicitly: cvxpy's automatic choice switched to faer at larger sizes, which was
     # slower on 2 cores and ended optimal_inaccurate
     # and the clarabel backend's refinement tolerance, so that the two compare like for like
-    "CLARABEL": {"direct_solve_method": "qdldl", "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
-                 "max_iter": 200, "iterative_refinement_reltol": 1e-8, "iterative_refinement_abstol": 1e-8},
+    "CLARABEL": {
+        "direct_solve_method": "qdldl",
+        "tol_gap_abs": 1e-8,
+        "tol_gap_rel": 1e-8,
+        "tol_feas": 1e-8,
+        "max_iter": 200,
+        "iterative_refinement_reltol": 1e-8,
+        "iterative_refinement_abstol": 1e-8,
+    },
     "SCS": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 200000},
     "ECOS": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8, "max_iters": 200},
 }
@@ -48,7 +55,9 @@ def soc_solvers() -> list[str]:
     from cvxpy.constraints import SOC
     from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
 
-    return [s for s in cp.installed_solvers() if s in SOLVER_MAP_CONIC and SOC in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS]
+    return [
+        s for s in cp.installed_solvers() if s in SOLVER_MAP_CONIC and SOC in SOLVER_MAP_CONIC[s].SUPPORTED_CONSTRAINTS
+    ]
 
 
 class CvxpySettings(PluginSettings):
@@ -59,14 +68,21 @@ class CvxpySettings(PluginSettings):
     verbose: bool = False
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
-    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+    nonassociated_anderson: int = Field(
+        5,
+        ge=0,
+        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
+    )
     limit_tol: float = Field(
-        1e-6, gt=0, description="with solver CLARABEL: duality-gap and feasibility tolerance of limit analyses, "
-        "as in the clarabel backend; other solvers use their own tolerance"
+        1e-6,
+        gt=0,
+        description="with solver CLARABEL: duality-gap and feasibility tolerance of limit analyses, "
+        "as in the clarabel backend; other solvers use their own tolerance",
     )
     inexact_passes: bool = Field(
-        True, description="with solver CLARABEL: non-associated passes stop at a duality gap of 0.1·(last change)² "
-        "(at most 1e-4), as in the clarabel backend; other solvers solve every pass at their own tolerance"
+        True,
+        description="with solver CLARABEL: non-associated passes stop at a duality gap of 0.1·(last change)² "
+        "(at most 1e-4), as in the clarabel backend; other solvers solve every pass at their own tolerance",
     )
 
     @field_validator("solver")
@@ -75,7 +91,9 @@ class CvxpySettings(PluginSettings):
         name = v.upper()
         ok = soc_solvers()
         if name not in ok:
-            raise ValueError(f"{v!r} is not an installed cvxpy solver for second-order cones (installed: {', '.join(ok)})")
+            raise ValueError(
+                f"{v!r} is not an installed cvxpy solver for second-order cones (installed: {', '.join(ok)})"
+            )
         return name
 
 
@@ -224,11 +242,18 @@ class CvxpyBackend(SolverBackend):
         self._reset_clock()
         s = self.settings
         result, history = solve_nonassociated(
-            problem, self._solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson,
+            problem,
+            self._solve_associated,
+            s.nonassociated_tol,
+            s.nonassociated_max_iter,
+            s.nonassociated_anderson,
             inexact=s.inexact_passes,
         )
         return iteration_stability(
-            result, history, f"non-associated iteration converged in {len(history)} iterations", self._totals(),
+            result,
+            history,
+            f"non-associated iteration converged in {len(history)} iterations",
+            self._totals(),
             substitute_limit=lambda frozen: self.load_multiplier(problem, frozen),
         )
 

@@ -23,13 +23,14 @@ from pfemkit_plugins.conic import conic_program
 REL_STEP = 1e-6
 
 
-def load_multiplier_slopes(problem: Increment, prog: conic_program.ConicProgram, x: np.ndarray,
-                           z: np.ndarray) -> tuple[float, float]:
+def load_multiplier_slopes(
+    problem: Increment, prog: conic_program.ConicProgram, x: np.ndarray, z: np.ndarray
+) -> tuple[float, float]:
     """(dλ/d log RFC, dλ/d log RFF) at the solution (x, z) of the associated limit analysis `prog` of `problem`."""
     ns = problem.ops.n_components
     n_nodes = problem.ops.n_stress_nodes
     n_cols = prog.A.shape[1]
-    z_cone = np.asarray(z)[prog.n_eq:]
+    z_cone = np.asarray(z)[prog.n_eq :]
 
     def rows(rfc, rff):
         A, b, _ = conic_program.cone_rows(problem.law.cones(rfc, rff), n_nodes, ns, prog.S, 0, n_cols)

@@ -37,9 +37,13 @@ from pfemkit_plugins.conic.polygonal_cone import polygon_rows
 
 
 class OsqpSettings(PluginSettings):
-    n_sides: int = Field(24, ge=3, description="sides of the polygon inscribed in each Mohr–Coulomb disc; "
-                         "FOS low by at most 1 − r, r = min(cos(π/n), tanφ'/tanφ) with sinφ' = cos(π/n) sinφ "
-                         "(1.1 % for 24 sides at φ = 30°)")
+    n_sides: int = Field(
+        24,
+        ge=3,
+        description="sides of the polygon inscribed in each Mohr–Coulomb disc; "
+        "FOS low by at most 1 − r, r = min(cos(π/n), tanφ'/tanφ) with sinφ' = cos(π/n) sinφ "
+        "(1.1 % for 24 sides at φ = 30°)",
+    )
     eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance (scaled units)")
     eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
     eps_prim_inf: float = Field(1e-4, gt=0, description="OSQP primal-infeasibility tolerance")
@@ -53,16 +57,25 @@ class OsqpSettings(PluginSettings):
     scaling: int = Field(10, ge=0, description="OSQP Ruiz equilibration passes")
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
     stability: Literal["static", "limit"] = Field(
-        "static", description="how stability is judged for associated flow: 'static' = the static QP is feasible, "
-        "'limit' = the limit-analysis LP gives λ ≥ 1 (ADMM converges poorly on it: see docs/backends.md)")
+        "static",
+        description="how stability is judged for associated flow: 'static' = the static QP is feasible, "
+        "'limit' = the limit-analysis LP gives λ ≥ 1 (ADMM converges poorly on it: see docs/backends.md)",
+    )
     stability_max_iter: int = Field(
-        4000, ge=1, description="iteration limit of a stability check; a static QP that has not converged by then "
-        "is taken as unstable (safe side)")
+        4000,
+        ge=1,
+        description="iteration limit of a stability check; a static QP that has not converged by then "
+        "is taken as unstable (safe side)",
+    )
     warm_start: bool = Field(True, description="reuse the workspace and last answer when only bounds change")
     verbose: bool = False
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
-    nonassociated_anderson: int = Field(5, ge=0, description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)")
+    nonassociated_anderson: int = Field(
+        5,
+        ge=0,
+        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
+    )
 
 
 _SOLVED = ("solved", "solved inaccurate")
@@ -123,15 +136,29 @@ class OsqpBackend(SolverBackend):
         dims = sorted({c.dim for c in law.cones(one, one)})
         if law.n_components != 3 or dims != [3]:
             cones = " and ".join(f"Q^{k}" for k in dims)
-            return (f"backend 'osqp' replaces Q³ (Mohr–Coulomb) cones by polygons; material {law.name!r} "
-                    f"has {law.n_components} stress components and {cones} cones (use backend 'clarabel' or 'cvxpy')")
+            return (
+                f"backend 'osqp' replaces Q³ (Mohr–Coulomb) cones by polygons; material {law.name!r} "
+                f"has {law.n_components} stress components and {cones} cones (use backend 'clarabel' or 'cvxpy')"
+            )
         return None
 
     def _osqp_settings(self) -> dict:
         s = self.settings
-        out = dict(eps_abs=s.eps_abs, eps_rel=s.eps_rel, eps_prim_inf=s.eps_prim_inf, eps_dual_inf=s.eps_dual_inf,
-                   max_iter=s.max_iter, polishing=s.polish, rho=s.rho, adaptive_rho=s.adaptive_rho, sigma=s.sigma,
-                   alpha=s.alpha, scaling=s.scaling, warm_starting=s.warm_start, verbose=s.verbose)
+        out = dict(
+            eps_abs=s.eps_abs,
+            eps_rel=s.eps_rel,
+            eps_prim_inf=s.eps_prim_inf,
+            eps_dual_inf=s.eps_dual_inf,
+            max_iter=s.max_iter,
+            polishing=s.polish,
+            rho=s.rho,
+            adaptive_rho=s.adaptive_rho,
+            sigma=s.sigma,
+            alpha=s.alpha,
+            scaling=s.scaling,
+            warm_starting=s.warm_start,
+            verbose=s.verbose,
+        )
         if s.time_limit > 0:
             out["time_limit"] = s.time_limit
         return out
@@ -156,8 +183,14 @@ class OsqpBackend(SolverBackend):
         res = solver.solve(raise_error=False)
         wall = time.perf_counter() - t1
         status = res.info.status
-        info = {"osqp_status": status, "osqp_iterations": int(res.info.iter), "setup_s": setup, "solve_s": wall,
-                "n_sides": self.settings.n_sides, "polish": int(res.info.status_polish)}
+        info = {
+            "osqp_status": status,
+            "osqp_iterations": int(res.info.iter),
+            "setup_s": setup,
+            "solve_s": wall,
+            "n_sides": self.settings.n_sides,
+            "polish": int(res.info.status_polish),
+        }
         self._clock["setup_s"] += setup
         self._clock["solve_s"] += wall
         self._clock["osqp_iterations"] += int(res.info.iter)

@@ -50,8 +50,11 @@ def polygon_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, n_sides: in
         G = cone.G_per_node(n_nodes)  # (n, 3, ns)
         h = cone.h / S  # (n, 3)
         # (cos(π/n) G₀ − cos αⱼ G₁ − sin αⱼ G₂) σ̂ ≤ cos(π/n) ĥ₀ − cos αⱼ ĥ₁ − sin αⱼ ĥ₂
-        coef = (cos_half * G[:, None, 0, :] - np.cos(alpha)[None, :, None] * G[:, None, 1, :]
-                - np.sin(alpha)[None, :, None] * G[:, None, 2, :])  # (n, n_sides, ns)
+        coef = (
+            cos_half * G[:, None, 0, :]
+            - np.cos(alpha)[None, :, None] * G[:, None, 1, :]
+            - np.sin(alpha)[None, :, None] * G[:, None, 2, :]
+        )  # (n, n_sides, ns)
         rhs = cos_half * h[:, None, 0] - np.cos(alpha)[None, :] * h[:, None, 1] - np.sin(alpha)[None, :] * h[:, None, 2]
         norm = np.linalg.norm(coef, axis=2)
         blocks.append(coef / norm[..., None])

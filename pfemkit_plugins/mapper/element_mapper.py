@@ -37,6 +37,8 @@ from pfemkit.plugin.hookspecs import hookimpl
 # that overlaps the new one at that corner, so an unchanged mesh maps the discontinuous
 # stress field onto itself.
 CORNER_NUDGE = 1e-6
+
+
 class ElementMapperSettings(PluginSettings):
     candidates: int = Field(
         8, ge=1, le=64, description="number of nearest old element centroids tested for containing a point, 1"

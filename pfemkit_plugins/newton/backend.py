@@ -117,12 +117,18 @@ SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.
 class NewtonSettings(PluginSettings):
     tol: float = Field(1e-8, gt=0, lt=1, description="relative residual ‖R‖/‖f‖ to stop")
     du_tol: float = Field(1e-6, gt=0, lt=1, description="relative displacement correction ‖δ‖/‖Δu‖ to stop")
-    max_iter: int = Field(60, ge=1, description="Newton iteration limit per static increment (its non-convergence "
-                          "is the FOS failure criterion)")
+    max_iter: int = Field(
+        60,
+        ge=1,
+        description="Newton iteration limit per static increment (its non-convergence is the FOS failure criterion)",
+    )
     dynamic_max_iter: int = Field(
-        150, ge=1, description="iteration limit of a dynamic increment's direct attempt (the coarse real case's "
+        150,
+        ge=1,
+        description="iteration limit of a dynamic increment's direct attempt (the coarse real case's "
         "flowing steps took 14-110); with dynamic_nonassociated = 'auto' it also stops when ‖R‖ has not halved "
-        "in 30 iterations, the substitute path taking over")
+        "in 30 iterations, the substitute path taking over",
+    )
     ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
     line_search: Literal["auto", "energy", "residual"] = Field(
         "auto",
@@ -131,49 +137,75 @@ class NewtonSettings(PluginSettings):
     )
     ls_c: float = Field(1e-4, ge=0, lt=1, description="line search: Armijo constant on ‖R‖")
     stall_max: int = Field(8, ge=1, description="consecutive iterations without residual decrease that mean failure")
-    blowup: float = Field(1e3, gt=1, description="collapse when ‖Δu‖∞ exceeds this multiple of the elastic gravity displacement")
+    blowup: float = Field(
+        1e3, gt=1, description="collapse when ‖Δu‖∞ exceeds this multiple of the elastic gravity displacement"
+    )
     continuation: bool = Field(
         True, description="if Newton fails in `solve`, retry by continuation in the strength factors from 1"
     )
     direct_max_iter: int = Field(
-        20, ge=1, description="iteration limit of the direct attempt of a static increment (a dynamic one: "
-        "dynamic_max_iter) and of each continuation substep")
+        20,
+        ge=1,
+        description="iteration limit of the direct attempt of a static increment (a dynamic one: "
+        "dynamic_max_iter) and of each continuation substep",
+    )
     dynamic_nonassociated: Literal["auto", "direct", "substitute"] = Field(
-        "auto", description="dynamic increments of a non-associated law: 'direct': Newton on the true problem "
+        "auto",
+        description="dynamic increments of a non-associated law: 'direct': Newton on the true problem "
         "(non-symmetric tangent), with the continuations below as fallbacks; 'substitute': Krabbenhoft's sequence "
         "of associated substitutes (each a convex problem, Newton with the energy line search), then the direct "
         "Newton from its answer to `tol`; 'auto': direct, then the substitute path, then the continuations, and "
-        "once an increment needed the substitute path the next ones start there until one settles in 2 passes")
+        "once an increment needed the substitute path the next ones start there until one settles in 2 passes",
+    )
     nonassociated_tol: float = Field(
-        2e-3, gt=0, description="substitute path: relative stress change between passes to stop (as the conic "
-        "backends' key of that name); the direct Newton that follows takes the answer to `tol`")
+        2e-3,
+        gt=0,
+        description="substitute path: relative stress change between passes to stop (as the conic "
+        "backends' key of that name); the direct Newton that follows takes the answer to `tol`",
+    )
     nonassociated_max_iter: int = Field(30, ge=1, description="substitute path: pass limit")
     pass_max_iter: int = Field(
-        150, ge=1, description="substitute path: iteration limit of each pass (a convex problem: the real case's "
-        "first flowing step at 19,284 triangles took 38, 18 and 9)")
+        150,
+        ge=1,
+        description="substitute path: iteration limit of each pass (a convex problem: the real case's "
+        "first flowing step at 19,284 triangles took 38, 18 and 9)",
+    )
     nonassociated_anderson: int = Field(5, ge=0, description="substitute path: Anderson mixing depth of the passes")
     polish_max_iter: int = Field(
-        40, ge=1, description="substitute path: iteration limit of the direct Newton from the passes' answer (it "
-        "took 2-14 on Case 2 and the real case); beyond it the passes' answer is kept, as a conic backend's")
+        40,
+        ge=1,
+        description="substitute path: iteration limit of the direct Newton from the passes' answer (it "
+        "took 2-14 on Case 2 and the real case); beyond it the passes' answer is kept, as a conic backend's",
+    )
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
     )
     tangent_floor: float = Field(
-        1e-6, ge=0, lt=1, description="Jacobian rows whose consistent tangent vanishes (stress nodes returned to "
+        1e-6,
+        ge=0,
+        lt=1,
+        description="Jacobian rows whose consistent tangent vanishes (stress nodes returned to "
         "the cone apex, e.g. c = 0 at the free surface) get this fraction of the elastic tangent; the residual, "
-        "hence the answer, is unchanged (quasi-Newton there); 0: the exact, singular tangent"
+        "hence the answer, is unchanged (quasi-Newton there); 0: the exact, singular tangent",
     )
     local_tol: float = Field(1e-12, gt=0, description="return mapping: scaled residual to stop")
     local_max_iter: int = Field(60, ge=1, description="return mapping: semismooth-Newton iteration limit")
     max_total_iter: int = Field(
-        1500, ge=1, description="budget of one increment or stability check: Newton iterations of all its "
+        1500,
+        ge=1,
+        description="budget of one increment or stability check: Newton iterations of all its "
         "attempts, substitute passes and continuation substeps together; an answer not reached within it is "
-        "uncertified (exit 3)")
+        "uncertified (exit 3)",
+    )
     time_limit: float = Field(
-        0.0, ge=0, description="budget of one increment or stability check in seconds (0: none); as max_total_iter")
+        0.0, ge=0, description="budget of one increment or stability check in seconds (0: none); as max_total_iter"
+    )
     search_max_iter: int = Field(
-        6000, ge=1, description="budget of one strength reduction: Newton iterations of all its stability checks "
-        "together (coarse Case 2, ψ = 0: about 2,100); beyond it the check under way is uncertified (exit 3)")
+        6000,
+        ge=1,
+        description="budget of one strength reduction: Newton iterations of all its stability checks "
+        "together (coarse Case 2, ψ = 0: about 2,100); beyond it the check under way is uncertified (exit 3)",
+    )
 
 
 @dataclass
@@ -251,8 +283,10 @@ class NewtonBackend(SolverBackend):
         if b.iterations >= s.max_total_iter:
             return f"budget spent: {b.iterations} Newton iterations (max_total_iter = {s.max_total_iter})"
         if b.before is not None and b.before + b.iterations >= s.search_max_iter:
-            return (f"budget spent: {b.before + b.iterations} Newton iterations in this strength reduction "
-                    f"(search_max_iter = {s.search_max_iter})")
+            return (
+                f"budget spent: {b.before + b.iterations} Newton iterations in this strength reduction "
+                f"(search_max_iter = {s.search_max_iter})"
+            )
         if s.time_limit > 0 and time.perf_counter() - b.t0 > s.time_limit:
             return f"budget spent: {time.perf_counter() - b.t0:.0f} s (time_limit = {s.time_limit:g} s)"
         return ""
@@ -354,8 +388,9 @@ class NewtonBackend(SolverBackend):
         return st._u_el
 
     # ------------------------------------------------------------------ Newton
-    def _newton(self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False, frozen=None,
-                watch=False) -> IncrementResult:
+    def _newton(
+        self, problem: Increment, du0=None, max_iter=None, flow=1.0, substep=False, frozen=None, watch=False
+    ) -> IncrementResult:
         """Newton on one increment. `flow` in [0, 1] moves the flow cone from the yield cone (0,
         associated) to the law's plastic potential (1); only 1 is the increment's problem.
         `substep`: a continuation substep, which a dynamic increment abandons once it diverges.
@@ -375,8 +410,9 @@ class NewtonBackend(SolverBackend):
             associated = True
         else:
             associated = problem.law.associated or flow == 0.0
-            local_cones = self._local_cones(st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)),
-                                            associated)
+            local_cones = self._local_cones(
+                st, problem, (Gy, h, Gf if flow == 1.0 else Gy + flow * (Gf - Gy)), associated
+            )
         dynamic = problem.dt is not None
         if dynamic:
             mass_factor = 1.0 / problem.dt**2
@@ -451,7 +487,9 @@ class NewtonBackend(SolverBackend):
             # relative to Δu, or to the elastic gravity displacement when Δu is ~0 (RF ≤ 1)
             corr = alpha * np.linalg.norm(d) / max(np.linalg.norm(du[free]), u_el_norm)
             if np.max(np.abs(du)) > s.blowup * u_el:
-                reason = f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
+                reason = (
+                    f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
+                )
                 failure = "blow-up"
                 break
             if res <= s.tol and corr <= s.du_tol:
@@ -461,13 +499,18 @@ class NewtonBackend(SolverBackend):
                 reason, failure = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}", "stall"
                 break
             if watch and it > PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
-                reason = (f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} "
-                          f"{PROGRESS_WINDOW} iterations before")
+                reason = (
+                    f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} "
+                    f"{PROGRESS_WINDOW} iterations before"
+                )
                 failure = "no progress"
                 break
             if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
-                reason, failure = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}", "diverging"
+                reason, failure = (
+                    f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}",
+                    "diverging",
+                )
                 break
         else:
             reason = f"no convergence in {max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
@@ -484,8 +527,15 @@ class NewtonBackend(SolverBackend):
             "solve_s": time.perf_counter() - t0,
             "detail": reason,
         }
-        return IncrementResult(status=status, sigma=sigma, du=du, iterations=it, info=info,
-                               certified=status == "solved", certificate=reason)
+        return IncrementResult(
+            status=status,
+            sigma=sigma,
+            du=du,
+            iterations=it,
+            info=info,
+            certified=status == "solved",
+            certificate=reason,
+        )
 
     def solve(self, problem: Increment) -> IncrementResult:
         self._budget = _Budget(time.perf_counter())
@@ -517,7 +567,9 @@ class NewtonBackend(SolverBackend):
             result = self._substitute_path(problem)
         else:
             result = self._newton(problem, max_iter=direct, watch=auto and dynamic)
-        fallbacks = [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
+        fallbacks = (
+            [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
+        )
         if dynamic:
             # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
             # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
@@ -528,31 +580,44 @@ class NewtonBackend(SolverBackend):
             fallbacks.insert(0, self._substitute_path)
         elif auto:  # started on the substitute path: the direct attempt is its fallback
             fallbacks.insert(0, self._direct_attempt)
-        tried = [f"line search (≤ {s.ls_max} halvings), {direct} iterations" if mode != "substitute"
-                 else f"{s.nonassociated_max_iter} substitute passes"]
+        tried = [
+            f"line search (≤ {s.ls_max} halvings), {direct} iterations"
+            if mode != "substitute"
+            else f"{s.nonassociated_max_iter} substitute passes"
+        ]
         for fallback in fallbacks:
             if result.status == "solved" or self._spent():
                 break
-            tried.append({self._substitute_path: "the substitute path", self._direct_attempt: "the direct attempt",
-                          self._continuation:
-                          "continuation in the strength factors from 1",
-                          self._flow_continuation: "continuation in the flow rule"}[fallback])
+            tried.append(
+                {
+                    self._substitute_path: "the substitute path",
+                    self._direct_attempt: "the direct attempt",
+                    self._continuation: "continuation in the strength factors from 1",
+                    self._flow_continuation: "continuation in the flow rule",
+                }[fallback]
+            )
             result = fallback(problem, result)
         result.backend_state = dict(problem.backend_state)
         result.info["increment_iterations"] = self._budget.iterations if self._budget else result.iterations
         if auto and result.status == "solved":
             passes = result.info.get("substitute_passes")
-            result.backend_state[SUBSTITUTE_FIRST] = passes is not None and (mode != "substitute" or passes > EASY_PASSES)
+            result.backend_state[SUBSTITUTE_FIRST] = passes is not None and (
+                mode != "substitute" or passes > EASY_PASSES
+            )
             result.info["first_path"] = mode
         if self._spent():
             tried.append(self._spent())
         if result.status != "solved":
-            result.certified, result.certificate = False, f"not converged: {result.info['detail']}; tried: " + ", ".join(tried)
+            result.certified, result.certificate = (
+                False,
+                f"not converged: {result.info['detail']}; tried: " + ", ".join(tried),
+            )
         elif result.certified:  # (the substitute passes' own answer, when not converged to their tolerance, is not)
             result.certificate = result.info["detail"]
         if result.status != "solved" and dynamic:
             raise NumericalFailure(
-                f"Newton did not converge on a dynamic increment: {result.info['detail']}; tried: " + ", ".join(tried))
+                f"Newton did not converge on a dynamic increment: {result.info['detail']}; tried: " + ", ".join(tried)
+            )
         return result
 
     def _direct_attempt(self, problem: Increment, failed: IncrementResult) -> IncrementResult:
@@ -589,11 +654,11 @@ class NewtonBackend(SolverBackend):
             return r
 
         spent = 0 if failed is None else failed.iterations
-        sub, history = solve_nonassociated(problem, solve_associated, s.nonassociated_tol, s.nonassociated_max_iter,
-                                           s.nonassociated_anderson)
+        sub, history = solve_nonassociated(
+            problem, solve_associated, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
+        )
         spent += sum(passes)
-        info = {"substitute_passes": len(passes), "substitute_iterations": passes,
-                "nonassociated_history": history}
+        info = {"substitute_passes": len(passes), "substitute_iterations": passes, "nonassociated_history": history}
         if sub.status != "solved":
             out = failed if failed is not None else sub
             out.info = dict(out.info, **info)
@@ -609,8 +674,10 @@ class NewtonBackend(SolverBackend):
             # the passes' answer, to nonassociated_tol: what a conic backend returns
             result = sub
             result.info = dict(result.info, polish_residual_history=polish.info["residual_history"])
-            detail = (f"substitute passes to a change of {history[-1]:.1e} ({len(passes)} passes); the direct Newton "
-                      f"from there did not converge ({polish.info['detail']}): the passes' answer is kept")
+            detail = (
+                f"substitute passes to a change of {history[-1]:.1e} ({len(passes)} passes); the direct Newton "
+                f"from there did not converge ({polish.info['detail']}): the passes' answer is kept"
+            )
             info["polished"] = False
         result.info = dict(result.info, **info)
         result.info["detail"] = (polish.info["detail"] + detail) if polish.status == "solved" else detail
@@ -628,11 +695,18 @@ class NewtonBackend(SolverBackend):
             return failed
         return self._homotopy(
             lambda t, du: self._newton(problem, du0=du, max_iter=limit, flow=t, substep=True),
-            failed, r.du, 0.5, total, substeps, "flow-rule", "; flow-rule continuation stalled at t = {t:.3f}",
+            failed,
+            r.du,
+            0.5,
+            total,
+            substeps,
+            "flow-rule",
+            "; flow-rule continuation stalled at t = {t:.3f}",
         )
 
-    def _homotopy(self, solve_at, failed: IncrementResult, du, step: float, total: int, substeps: int, what: str,
-                  stalled: str) -> IncrementResult:
+    def _homotopy(
+        self, solve_at, failed: IncrementResult, du, step: float, total: int, substeps: int, what: str, stalled: str
+    ) -> IncrementResult:
         """Advance t from 0 to 1 by `solve_at(t, du)`, each solve from the last Δu: the step grows
         ×1.5 after a success and halves after a failure, giving up below 1/64 (or when the budget is spent)."""
         t = 0.0
@@ -683,13 +757,21 @@ class NewtonBackend(SolverBackend):
             return self._newton(sub, du0=du, max_iter=limit, substep=True)
 
         out = self._homotopy(
-            solve_at, failed, du, 0.25, failed.iterations, 0, "strength",
+            solve_at,
+            failed,
+            du,
+            0.25,
+            failed.iterations,
+            0,
+            "strength",
             "; continuation stalled at t = {t:.3f} of the strength path",
         )
         if out.status != "solved" and "continuation_t" in out.info:
             # how far below the increment's factors the path stopped (relative, the larger of c and φ)
             t = out.info["continuation_t"]
-            gaps = [float(np.max((b - (a + t * (b - a))) / b)) for a, b in ((start_c, problem.rfc), (start_f, problem.rff))]
+            gaps = [
+                float(np.max((b - (a + t * (b - a))) / b)) for a, b in ((start_c, problem.rfc), (start_f, problem.rff))
+            ]
             out.info["continuation_gap"] = max(gaps)
         return out
 
@@ -719,8 +801,13 @@ class NewtonBackend(SolverBackend):
         if not all(k in st for k in SOLVED):
             return None
         rfc, rff, du, sigma0 = (np.asarray(st[k]) for k in SOLVED)
-        if (sigma0.shape == problem.sigma0.shape and np.array_equal(sigma0, problem.sigma0) and rfc.shape ==
-                problem.rfc.shape and np.all(rfc <= problem.rfc) and np.all(rff <= problem.rff)):
+        if (
+            sigma0.shape == problem.sigma0.shape
+            and np.array_equal(sigma0, problem.sigma0)
+            and rfc.shape == problem.rfc.shape
+            and np.all(rfc <= problem.rfc)
+            and np.all(rff <= problem.rff)
+        ):
             return rfc, rff, du
         return None
 
@@ -800,8 +887,10 @@ class NewtonBackend(SolverBackend):
         if not nonassociated:
             why = "only a displacement blow-up certifies collapse with associated flow"
         elif failure == "continuation":
-            why = (f"the strength path stopped {gap:.1%} below the factors asked: the failure says where Newton "
-                   f"could not follow the path, not that the slope fails here (certified within {CONTINUATION_GAP:.0%})")
+            why = (
+                f"the strength path stopped {gap:.1%} below the factors asked: the failure says where Newton "
+                f"could not follow the path, not that the slope fails here (certified within {CONTINUATION_GAP:.0%})"
+            )
         else:
             why = "neither a blow-up nor a strength continuation that stops just below the factors asked"
         return False, f"{detail} ({why})"

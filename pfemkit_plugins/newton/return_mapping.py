@@ -77,8 +77,23 @@ def _block_diag_batch(G: np.ndarray) -> np.ndarray:
     return out.reshape(g, p * a, p * b)
 
 
-def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter=60, tangent=True, apex_flow=False,
-               prepared=None, sensitivity=False, half_space=None):
+def return_map(
+    sigma_trial,
+    D,
+    L,
+    Gy,
+    h,
+    Gf,
+    S=1.0,
+    z0=None,
+    tol=1e-12,
+    max_iter=60,
+    tangent=True,
+    apex_flow=False,
+    prepared=None,
+    sensitivity=False,
+    half_space=None,
+):
     """Coupled return of groups of p stress nodes.
 
     Groups whose trial stresses are all admissible and whose warm start is zero are elastic
@@ -125,8 +140,9 @@ def return_map(sigma_trial, D, L, Gy, h, Gf, S=1.0, z0=None, tol=1e-12, max_iter
     if a.size:
         sub_half = None if half_space is None else (half_space[0][a], half_space[1][a])
         prep = prepared.subset(a) if prepared is not None else prepare(D, L, Gy[a], h[a], Gf[a], S, apex_flow, sub_half)
-        sub = _return_groups(sigma_trial[a] / S, prep, S, None if z0 is None else z0.reshape(g, p, k)[a],
-                             tol, max_iter, tangent)
+        sub = _return_groups(
+            sigma_trial[a] / S, prep, S, None if z0 is None else z0.reshape(g, p, k)[a], tol, max_iter, tangent
+        )
         sigma[a], z[a], it = sub[0], sub[2], sub[3]
         if tangent:
             T[a] = sub[1]
@@ -231,8 +247,11 @@ def _return_groups(st, prep: Prepared, S, z0, tol, max_iter, tangent):
                 Phi_try = z_try - P.reshape(-1, p * k)
                 n_try = np.linalg.norm(Phi_try, axis=1).reshape(nb, idx.size)
                 # near the solution (and at round-off) the full semismooth-Newton step is taken
-                ok = ((n_try <= (1 - 1e-4 * batch[:, None]) * norm[idx][None]) | (norm[idx] <= 1e-6 * scale[idx])[None]
-                      | (batch < 1e-4)[:, None])
+                ok = (
+                    (n_try <= (1 - 1e-4 * batch[:, None]) * norm[idx][None])
+                    | (norm[idx] <= 1e-6 * scale[idx])[None]
+                    | (batch < 1e-4)[:, None]
+                )
                 found = ok.any(axis=0)
                 first = np.argmax(ok, axis=0)[found]
                 cols = np.flatnonzero(found)
@@ -285,7 +304,13 @@ def node_return(law, sigma_trial, compliance, rfc, rff):
     D = np.linalg.inv(compliance)
     S = max(float(np.max(np.abs(h[:, 0]))), float(np.max(np.abs(sigma_trial))), 1e-300)
     sigma, T, z, _ = return_map(
-        sigma_trial[:, None, :], D, np.ones((1, 1)), Gy[:, None], h[:, None], Gf[:, None], S=S,
+        sigma_trial[:, None, :],
+        D,
+        np.ones((1, 1)),
+        Gy[:, None],
+        h[:, None],
+        Gf[:, None],
+        S=S,
         apex_flow=not law.associated,
     )
     multiplier = z[:, 0, 0] * S / float(np.max(np.abs(D)))

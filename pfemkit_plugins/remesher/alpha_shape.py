@@ -171,7 +171,8 @@ def encroaching(x: np.ndarray, segments: np.ndarray, movable: np.ndarray, min_an
     a, b = x[segments[:, 0]], x[segments[:, 1]]
     length = np.linalg.norm(b - a, axis=1)
     pairs = cKDTree(0.5 * (a + b)).sparse_distance_matrix(
-        cKDTree(x[pts]), 0.5 * float(length.max()), output_type="ndarray")
+        cKDTree(x[pts]), 0.5 * float(length.max()), output_type="ndarray"
+    )
     seg, p = pairs["i"], pts[pairs["j"]]
     inside = pairs["v"] < 0.5 * length[seg]
     seg, p = seg[inside], p[inside]
@@ -389,8 +390,10 @@ class AlphaShapeRemesher(Remesher):
                 movable &= ~pinned
                 near_boundary = encroaching(x, segments, movable, s.min_angle)
                 movable[near_boundary] = False
-                dropped = np.union1d(near_boundary, coarsened(
-                    x, np.setdiff1d(np.unique(kept), near_boundary), movable, s.coarsen_distance * spacing))
+                dropped = np.union1d(
+                    near_boundary,
+                    coarsened(x, np.setdiff1d(np.unique(kept), near_boundary), movable, s.coarsen_distance * spacing),
+                )
             points, tris = self._refine(x, kept, segments, element_size, dropped)
         else:
             points, tris = x, kept
@@ -439,8 +442,7 @@ class AlphaShapeRemesher(Remesher):
         gone[drop] = True
         return np.flatnonzero(~gone)
 
-    def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float,
-                dropped: np.ndarray):
+    def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float, dropped: np.ndarray):
         """Triangle on the PSLG (the kept particles, alpha-shape boundary), no boundary Steiner points.
 
         Triangle sees only the particles of kept triangles that are not `dropped` (interior
@@ -456,7 +458,9 @@ class AlphaShapeRemesher(Remesher):
         inputs = np.setdiff1d(np.unique(kept), dropped)
         local = np.full(n, -1, dtype=np.int64)
         local[inputs] = np.arange(inputs.size)
-        extra, pslg = split_segments(x[inputs], local[segments], self.settings.split_length * element_spacing(element_size))
+        extra, pslg = split_segments(
+            x[inputs], local[segments], self.settings.split_length * element_spacing(element_size)
+        )
         from pfemkit.fem.triangle_switches import quality_switches
 
         flags = "p" + quality_switches(self.settings.min_angle, element_size) + "YYQ"

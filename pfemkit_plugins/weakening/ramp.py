@@ -33,8 +33,9 @@ class RampSettings(PluginSettings):
     def _increasing(cls, stages):
         for i in range(1, len(stages)):
             if stages[i].t <= stages[i - 1].t:
-                raise ValueError(f"stage times must increase: stage {i} has t = {stages[i].t:g} s "
-                                 f"after t = {stages[i - 1].t:g} s")
+                raise ValueError(
+                    f"stage times must increase: stage {i} has t = {stages[i].t:g} s after t = {stages[i - 1].t:g} s"
+                )
         return stages
 
 

@@ -43,7 +43,9 @@ class StrainSofteningSettings(PluginSettings):
             if getattr(self, a) is not None and getattr(self, b) is not None:
                 raise ValueError(f"give at most one of {a!r} and {b!r}")
         if all(getattr(self, k) is None for k in ("c_residual", "rfc_residual", "phi_residual", "rff_residual")):
-            raise ValueError("give a residual strength: c_residual or rfc_residual, and/or phi_residual or rff_residual")
+            raise ValueError(
+                "give a residual strength: c_residual or rfc_residual, and/or phi_residual or rff_residual"
+            )
         return self
 
 
@@ -72,8 +74,11 @@ class StrainSoftening(WeakeningLaw):
         elif getattr(s, abs_key) is not None:
             ref = self._c if kind == "c" else self._tan_phi
             if ref is None:
-                raise SceneError(f"weakening.{abs_key} needs the material strength: the run loop must call "
-                                 f"bind(material) (or give weakening.{rf_key})", key=f"weakening.{abs_key}")
+                raise SceneError(
+                    f"weakening.{abs_key} needs the material strength: the run loop must call "
+                    f"bind(material) (or give weakening.{rf_key})",
+                    key=f"weakening.{abs_key}",
+                )
             res = s.c_residual if kind == "c" else math.tan(math.radians(s.phi_residual))
             with np.errstate(divide="ignore", invalid="ignore"):
                 r = np.where(ref == 0.0, 1.0 if res == 0.0 else math.inf, res / np.where(ref == 0.0, 1.0, ref))
@@ -82,8 +87,9 @@ class StrainSoftening(WeakeningLaw):
         if np.any(r > 1.0 / rf * (1 + 1e-12)):
             peak = "c / rfc" if kind == "c" else "tan(phi) / rff"
             key = f"weakening.{abs_key if getattr(s, abs_key) is not None else rf_key}"
-            raise SceneError(f"{key}: the residual strength exceeds the peak ({peak} with the [reduction] factor "
-                             f"{rf:g})", key=key)
+            raise SceneError(
+                f"{key}: the residual strength exceeds the peak ({peak} with the [reduction] factor {rf:g})", key=key
+            )
         return r
 
     def _factor(self, s_frac: np.ndarray, kind: str, rf: float) -> np.ndarray:

@@ -36,15 +36,17 @@ def drifting(problem, frozen=None):
 
 
 def test_a_dynamic_iteration_stopped_at_its_pass_limit_is_uncertified():
-    result, history = solve_nonassociated(Problem(dt=0.5, sigma0=np.full_like(C, 3.0)), drifting,
-                                          tol=1e-6, max_iter=4, anderson=0)
+    result, history = solve_nonassociated(
+        Problem(dt=0.5, sigma0=np.full_like(C, 3.0)), drifting, tol=1e-6, max_iter=4, anderson=0
+    )
     assert result.status == "solved" and len(history) == 4 and history[-1] > 1e-6
     assert not result.certified and "stopped at 4 passes" in result.certificate
 
 
 def test_the_one_pass_variant_is_the_method_asked_for():
-    result, _ = solve_nonassociated(Problem(dt=0.5, sigma0=np.full_like(C, 3.0)), drifting,
-                                    tol=1e-6, max_iter=30, anderson=0, dynamic_passes=1)
+    result, _ = solve_nonassociated(
+        Problem(dt=0.5, sigma0=np.full_like(C, 3.0)), drifting, tol=1e-6, max_iter=30, anderson=0, dynamic_passes=1
+    )
     assert result.certified and "dynamic_passes" in result.certificate
 
 
@@ -56,8 +58,18 @@ def test_a_static_iteration_that_does_not_settle_is_no_answer_but_a_certified_ve
 
 
 def coarse_newton(*extra):
-    return build_model(load_scene(CASE2, ["mesh.max_area=2.0", "material.psi=30.0", "solver.backend=newton",
-                                          "strength_reduction.tolerance=0.01", *extra]))
+    return build_model(
+        load_scene(
+            CASE2,
+            [
+                "mesh.max_area=2.0",
+                "material.psi=30.0",
+                "solver.backend=newton",
+                "strength_reduction.tolerance=0.01",
+                *extra,
+            ],
+        )
+    )
 
 
 def test_newton_verdicts_say_what_certifies_them():
@@ -85,8 +97,21 @@ def test_newton_stops_at_its_budget_with_exit_3(capsys):
     st = m.backend.stability(m.increment(1.8, 1.8))
     assert not st.certified and "budget spent: 4 Newton iterations" in st.certificate
     assert st.info["check_iterations"] == 4
-    code = main(["fos", str(CASE2), "--set", "mesh.max_area=2.0", "--set", "material.psi=30.0", "--set",
-                 "solver.backend=newton", "--set", "solver.max_total_iter=4", "--no-files"])
+    code = main(
+        [
+            "fos",
+            str(CASE2),
+            "--set",
+            "mesh.max_area=2.0",
+            "--set",
+            "material.psi=30.0",
+            "--set",
+            "solver.backend=newton",
+            "--set",
+            "solver.max_total_iter=4",
+            "--no-files",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 3 and "max_total_iter = 4" in err and "no factor of safety" in err
 
@@ -102,9 +127,24 @@ def test_a_newton_dynamic_increment_over_its_budget_raises():
 def test_a_run_step_on_an_uncertified_answer_exits_3(tmp_path, capsys):
     """clarabel, ψ = 0, a non-associated iteration cut at 2 passes: the gravity balance's iteration
     does not settle, and the run stops there with exit 3 (it used to go on, counted unconverged)."""
-    code = main(["run", str(CASE2), "--set", "mesh.max_area=2.0", "--set", "solver.nonassociated_max_iter=2",
-                 "--set", "output.plots=false", "--set", "output.vtu=false", "--set", "time.t_end=0.5",
-                 "--out", str(tmp_path)])
+    code = main(
+        [
+            "run",
+            str(CASE2),
+            "--set",
+            "mesh.max_area=2.0",
+            "--set",
+            "solver.nonassociated_max_iter=2",
+            "--set",
+            "output.plots=false",
+            "--set",
+            "output.vtu=false",
+            "--set",
+            "time.t_end=0.5",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 3 and "gravity balance" in err and "misses its own criterion" in err
 
@@ -121,15 +161,18 @@ def test_a_strength_reduction_stops_at_its_newton_budget():
     assert spent == first.info["check_iterations"] + second.info["check_iterations"]
 
 
-@pytest.mark.parametrize(("failure", "gap", "nonassociated", "certified"), [
-    ("blow-up", None, False, True),
-    ("max_iter", None, False, False),  # associated: slow convergence is not collapse
-    ("stall", None, False, False),
-    ("blow-up", None, True, True),
-    ("continuation", 0.005, True, True),  # the path stopped just below the factors asked
-    ("continuation", 0.2, True, False),  # ... far below them: Newton lost the path there
-    ("budget", None, True, False),
-])
+@pytest.mark.parametrize(
+    ("failure", "gap", "nonassociated", "certified"),
+    [
+        ("blow-up", None, False, True),
+        ("max_iter", None, False, False),  # associated: slow convergence is not collapse
+        ("stall", None, False, False),
+        ("blow-up", None, True, True),
+        ("continuation", 0.005, True, True),  # the path stopped just below the factors asked
+        ("continuation", 0.2, True, False),  # ... far below them: Newton lost the path there
+        ("budget", None, True, False),
+    ],
+)
 def test_which_newton_failures_certify_collapse(failure, gap, nonassociated, certified):
     from pfemkit_plugins.newton.backend import CONTINUATION_GAP
 

@@ -14,8 +14,18 @@ from pfemkit.errors import SceneError
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 # weakened so that the body moves, remeshing every step: the checkpoint must carry the mesh
-SCENE = ["--set", "mesh.max_area=1.0", "--set", "reduction.rfc=3", "--set", "reduction.rff=3",
-         "--set", "output.plots=false", "--set", "output.vtu=false"]
+SCENE = [
+    "--set",
+    "mesh.max_area=1.0",
+    "--set",
+    "reduction.rfc=3",
+    "--set",
+    "reduction.rff=3",
+    "--set",
+    "output.plots=false",
+    "--set",
+    "output.vtu=false",
+]
 FIELDS = ("nodes", "triangles", "sigma", "velocity", "displacement", "peeq", "t", "step")
 
 

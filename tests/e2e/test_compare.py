@@ -22,8 +22,9 @@ def _json(capsys) -> dict:
 
 @pytest.mark.parametrize("mode", ["static", "steps"])
 def test_static_and_steps_agree_between_the_two_conic_backends(capsys, mode):
-    assert main(["compare", CASE2, "--backends", "clarabel,cvxpy", "--mode", mode, "--steps", "2", *COARSE,
-                 "--json"]) == 0
+    assert (
+        main(["compare", CASE2, "--backends", "clarabel,cvxpy", "--mode", mode, "--steps", "2", *COARSE, "--json"]) == 0
+    )
     out = _json(capsys)
     assert out["mode"] == mode and out["reference"] == "clarabel"
     ref, other = out["backends"]
@@ -47,8 +48,20 @@ def test_fos_mode_reports_fos_bracket_and_difference(capsys):
 
 def test_per_backend_override_and_failure_exit_3(capsys):
     # an interior-point limit of 2 iterations only for the second backend: it breaks down, the first still runs
-    code = main(["compare", CASE2, "--backends", "clarabel,cvxpy", "--mode", "static", *COARSE,
-                 "--set", "cvxpy:solver.solver_options={max_iter = 2}", "--json"])
+    code = main(
+        [
+            "compare",
+            CASE2,
+            "--backends",
+            "clarabel,cvxpy",
+            "--mode",
+            "static",
+            *COARSE,
+            "--set",
+            "cvxpy:solver.solver_options={max_iter = 2}",
+            "--json",
+        ]
+    )
     captured = capsys.readouterr()
     out = json.loads(captured.out.strip().splitlines()[-1])
     assert code == 3
@@ -57,12 +70,15 @@ def test_per_backend_override_and_failure_exit_3(capsys):
     assert "numerical failure in cvxpy" in captured.err
 
 
-@pytest.mark.parametrize("argv", [
-    ["--backends", "clarabel,no-such-backend"],
-    ["--backends", "clarabel", "--set", "osqp:solver.n_sides=8"],  # backend not compared
-    ["--backends", "clarabel,cvxpy", "--set", "cvxpy:solver.no_such_key=1"],
-    ["--backends", ","],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--backends", "clarabel,no-such-backend"],
+        ["--backends", "clarabel", "--set", "osqp:solver.n_sides=8"],  # backend not compared
+        ["--backends", "clarabel,cvxpy", "--set", "cvxpy:solver.no_such_key=1"],
+        ["--backends", ","],
+    ],
+)
 def test_bad_arguments_exit_2(capsys, argv):
     assert main(["compare", CASE2, "--mode", "static", *argv]) == 2
     assert "error" in capsys.readouterr().err

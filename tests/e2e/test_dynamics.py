@@ -43,8 +43,9 @@ def test_stable_slope_stays_put_and_stops_at_once(psi, rel):
 
 
 def test_weakened_slope_accelerates_kinematics_consistent():
-    loop, s0, _, steps = run_all(["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false",
-                                  "time.split_area_change=0"])  # one solve per step: Δu = v·Δt exactly
+    loop, s0, _, steps = run_all(
+        ["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false", "time.split_area_change=0"]
+    )  # one solve per step: Δu = v·Δt exactly
     assert [s.step for s, _ in steps] == [1, 2, 3]
     assert steps[-1][0].stop_reason == "t_end" and steps[-1][0].t == pytest.approx(1.5)
     v = [r["mean_velocity"] for _, r in steps]
@@ -59,8 +60,9 @@ def test_weakened_slope_accelerates_kinematics_consistent():
     np.testing.assert_allclose(last.particles, s0.particles + last.displacement[:k], rtol=0, atol=1e-12)
     # straight-sided elements: mid-side nodes halfway between the moved corners
     t = last.mesh.triangles
-    np.testing.assert_allclose(last.mesh.nodes[t[:, 3]], 0.5 * (last.mesh.nodes[t[:, 0]] + last.mesh.nodes[t[:, 1]]),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        last.mesh.nodes[t[:, 3]], 0.5 * (last.mesh.nodes[t[:, 0]] + last.mesh.nodes[t[:, 1]]), rtol=0, atol=1e-12
+    )
     # the base does not move, the walls only vertically
     fixed = dynamics.fixed_dofs(s0.mesh, s0.bounds)
     assert np.all(last.displacement.ravel()[fixed] == 0.0)
@@ -84,7 +86,9 @@ def test_second_order_area_change_is_the_exact_area_change_beyond_the_trace():
     assert np.sum(moved) - np.sum(area) == pytest.approx(np.sum(area * trace) + added, rel=1e-12)
     assert abs(added) > 1e-4 * np.sum(area)  # not trivially zero for this field
     # a rigid translation adds nothing; a uniform stretch (1 + a) adds a² per unit area
-    assert dynamics.second_order_area_change(mesh, np.tile([0.3, -0.2], (mesh.n_corners, 1))) == pytest.approx(0, abs=1e-12)
+    assert dynamics.second_order_area_change(mesh, np.tile([0.3, -0.2], (mesh.n_corners, 1))) == pytest.approx(
+        0, abs=1e-12
+    )
     stretch = 0.1 * mesh.nodes[: mesh.n_corners]
     assert dynamics.second_order_area_change(mesh, stretch) == pytest.approx(0.01 * mesh.area(), rel=1e-12)
 
@@ -155,8 +159,12 @@ def test_compact_drops_unused_nodes_keeping_corners_first():
 
 def test_no_velocity_stop_while_a_ramp_still_changes_the_factors():
     # a slope at rest under a ramp whose last stage is at 1.5 s: the velocity criterion waits for it
-    ramp = ['weakening.law="ramp"', "weakening.stages=[{t=0, rfc=1, rff=1}, {t=1.5, rfc=1, rff=1}]",
-            "time.t_end=10", "remesh.enabled=false"]
+    ramp = [
+        'weakening.law="ramp"',
+        "weakening.stages=[{t=0, rfc=1, rff=1}, {t=1.5, rfc=1, rff=1}]",
+        "time.t_end=10",
+        "remesh.enabled=false",
+    ]
     loop, _, _, steps = run_all(ramp)
     assert loop.hold_until == 1.5
     assert [s.step for s, _ in steps] == [1, 2, 3]
@@ -190,6 +198,7 @@ def test_a_slide_that_reaches_the_side_wall_piles_up_against_it():
 def test_a_body_at_rest_is_not_remeshed_until_it_has_moved():
     """RF = 1 (stable): the particles move by ~1e-7 of the element size, so no remesh is due with
     `remesh.min_motion` and the mesh is the initial one; with min_motion = 0 it is remeshed every step."""
+
     def three_steps(extra):
         loop = build_loop(load_scene(CASE2, COARSE + ["reduction.rfc=1", "reduction.rff=1"] + extra))
         state, _ = dynamics.gravity_balance(loop)

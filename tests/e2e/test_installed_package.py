@@ -36,8 +36,10 @@ def test_every_module_imports_from_the_installed_package(tmp_path):
 def test_cli_runs_the_embedded_default_scene_from_elsewhere(tmp_path):
     res = _run(["-m", "pfemkit", "validate", "--json", str(REPO / "examples" / "case2.toml")], tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
-    res = _run(["-m", "pfemkit", "fos", "--set", "mesh.max_area=2.0", "--set", "material.psi=30",
-                "--no-files", "--json"], tmp_path)
+    res = _run(
+        ["-m", "pfemkit", "fos", "--set", "mesh.max_area=2.0", "--set", "material.psi=30", "--no-files", "--json"],
+        tmp_path,
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["found"] and 1.5 < out["fos"] < 2.5

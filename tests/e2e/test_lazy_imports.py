@@ -37,8 +37,13 @@ def loaded_after_solve(backend: str, modules: list[str]) -> list[str]:
 
 @pytest.mark.slow
 def test_clarabel_loads_no_other_solver_or_plugin():
-    modules = ["cvxpy", "osqp", "pfemkit_plugins.conic.cvxpy_backend", "pfemkit_plugins.conic.osqp_backend",
-               *UNUSED_PLUGINS]
+    modules = [
+        "cvxpy",
+        "osqp",
+        "pfemkit_plugins.conic.cvxpy_backend",
+        "pfemkit_plugins.conic.osqp_backend",
+        *UNUSED_PLUGINS,
+    ]
     assert loaded_after_solve("clarabel", modules) == []
 
 

@@ -16,9 +16,22 @@ from pfemkit_plugins.newton.backend import SUBSTITUTE_FIRST
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 # coarse (71 triangles), weakened so that the body moves; a direct attempt cut at 5 iterations,
 # so that step 1 needs the substitute path and 'auto' starts step 2 there
-SCENE = ["--set", "mesh.max_area=2.0", "--set", "reduction.rfc=3", "--set", "reduction.rff=3",
-         "--set", "output.plots=false", "--set", "output.vtu=false", "--set", "solver.backend=newton",
-         "--set", "solver.dynamic_max_iter=5"]
+SCENE = [
+    "--set",
+    "mesh.max_area=2.0",
+    "--set",
+    "reduction.rfc=3",
+    "--set",
+    "reduction.rff=3",
+    "--set",
+    "output.plots=false",
+    "--set",
+    "output.vtu=false",
+    "--set",
+    "solver.backend=newton",
+    "--set",
+    "solver.dynamic_max_iter=5",
+]
 FIELDS = ("nodes", "triangles", "sigma", "velocity", "displacement", "peeq", "t", "step")
 
 pytestmark = pytest.mark.slow  # three short Newton runs: about 20 s on a quiet 2-core machine

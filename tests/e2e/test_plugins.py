@@ -38,7 +38,10 @@ def test_plugins_json_lists_five_kinds_with_the_built_ins():
 
 def python_modules_after(code: str) -> set[str]:
     """Run `code` in a fresh interpreter and return the pfemkit_plugins modules it imported."""
-    probe = code + "\nimport sys, json\nprint(json.dumps(sorted(m for m in sys.modules if m.startswith('pfemkit_plugins'))))"
+    probe = (
+        code
+        + "\nimport sys, json\nprint(json.dumps(sorted(m for m in sys.modules if m.startswith('pfemkit_plugins'))))"
+    )
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 0, proc.stderr
     return set(json.loads(proc.stdout.strip().splitlines()[-1]))
@@ -65,8 +68,14 @@ def test_static_fos_imports_no_remesher_mapper_or_other_backend():
     for kind in ("remesher", "mapper", "weakening"):
         assert not any(m.startswith(f"pfemkit_plugins.{kind}.") for m in mods), (kind, mods)
     assert "pfemkit_plugins.material.drucker_prager" not in mods
-    assert not {"pfemkit_plugins.conic.cvxpy_backend", "pfemkit_plugins.conic.osqp_backend",
-                "pfemkit_plugins.newton.backend"} & mods
+    assert (
+        not {
+            "pfemkit_plugins.conic.cvxpy_backend",
+            "pfemkit_plugins.conic.osqp_backend",
+            "pfemkit_plugins.newton.backend",
+        }
+        & mods
+    )
 
 
 def test_unknown_name_lists_what_is_installed():
@@ -170,8 +179,13 @@ def _scene(law="test-cone-only", backend="test-needs-return-mapping", **material
     }
 
 
-@pytest.mark.parametrize("law, words", [("test-no-strength", ["cannot be built", "reference_strength"]),
-                                         ("test-bad-shape", ["yield cone 0", "expected h"])])
+@pytest.mark.parametrize(
+    "law, words",
+    [
+        ("test-no-strength", ["cannot be built", "reference_strength"]),
+        ("test-bad-shape", ["yield cone 0", "expected h"]),
+    ],
+)
 def test_a_law_breaking_the_contract_is_refused_at_validation(law, words):
     _by_hand()
     data = _scene(law=law, backend="clarabel", c=1e4)
@@ -228,8 +242,14 @@ def test_scene_guide_documents_every_key_with_its_range():
 
     doc = (REPO / "docs" / "scenes.md").read_text()
     for section, info in Scene.model_fields.items():
-        model = next((a for a in (info.annotation, *getattr(info.annotation, "__args__", ()))
-                      if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        model = next(
+            (
+                a
+                for a in (info.annotation, *getattr(info.annotation, "__args__", ()))
+                if isinstance(a, type) and issubclass(a, BaseModel)
+            ),
+            None,
+        )
         if model is not None:
             _check_rows(_chunk(doc, f"## [{section}]", "##"), model, section)
     for kind, (section, key) in PLUGIN_SECTIONS.items():

@@ -29,14 +29,17 @@ def test_roundtrip(tmp_path):
     np.testing.assert_array_equal(read_profile(tmp_path / "p.csv"), xy)
 
 
-@pytest.mark.parametrize("text, where", [
-    ("a,b\n0,1\n1,2\n", "line 1: expected the header"),
-    ("x,y\n0,1\n1,zz\n", "line 3: not a number"),
-    ("x,y\n0,1\n\n2,2\n2,3\n", "line 5: x = 2 does not increase"),
-    ("x,y\n0,1,4\n", "line 2: expected 2 values"),
-    ("x,y\n0,1\n", "needs at least 2 points"),
-    ("", "empty file"),
-])
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("a,b\n0,1\n1,2\n", "line 1: expected the header"),
+        ("x,y\n0,1\n1,zz\n", "line 3: not a number"),
+        ("x,y\n0,1\n\n2,2\n2,3\n", "line 5: x = 2 does not increase"),
+        ("x,y\n0,1,4\n", "line 2: expected 2 values"),
+        ("x,y\n0,1\n", "needs at least 2 points"),
+        ("", "empty file"),
+    ],
+)
 def test_read_errors_name_file_and_line(tmp_path, text, where):
     f = tmp_path / "ground.csv"
     f.write_text(text)
@@ -156,14 +159,21 @@ def test_geometry_from_profile(tmp_path, monkeypatch):
     assert set(profiles) == {"initial", "observed"}
 
 
-@pytest.mark.parametrize("geometry, ground, key, text", [
-    ('profile = "ground.csv"', None, "geometry", "'base_y' goes with 'profile'"),
-    ('profile = "ground.csv"\nbase_y = 3.0', None, "geometry", "below the lowest"),
-    ('profile = "ground.csv"\nbase_y = 0.0\nslope = {La = 7.0, Lb = 20.0, Lc = 2.0, Ld = 5.0, Le = 5.0}', None,
-     "geometry", "exactly one of"),
-    ('profile = "ground.csv"\nbase_y = 0.0', "x,y\n0,8\n0,2\n", "geometry.profile", "line 3"),
-    ('profile = "missing.csv"\nbase_y = 0.0', None, "geometry.profile", "not found"),
-])
+@pytest.mark.parametrize(
+    "geometry, ground, key, text",
+    [
+        ('profile = "ground.csv"', None, "geometry", "'base_y' goes with 'profile'"),
+        ('profile = "ground.csv"\nbase_y = 3.0', None, "geometry", "below the lowest"),
+        (
+            'profile = "ground.csv"\nbase_y = 0.0\nslope = {La = 7.0, Lb = 20.0, Lc = 2.0, Ld = 5.0, Le = 5.0}',
+            None,
+            "geometry",
+            "exactly one of",
+        ),
+        ('profile = "ground.csv"\nbase_y = 0.0', "x,y\n0,8\n0,2\n", "geometry.profile", "line 3"),
+        ('profile = "missing.csv"\nbase_y = 0.0', None, "geometry.profile", "not found"),
+    ],
+)
 def test_geometry_profile_errors(tmp_path, geometry, ground, key, text):
     f = _scene(tmp_path, geometry, **({"ground": ground} if ground else {}))
     with pytest.raises(SceneError) as err:
@@ -177,7 +187,7 @@ def test_plot_profiles_adds_a_line_per_profile(tmp_path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    loaded = load_scene(_scene(tmp_path, 'polygon = [[0, 0], [14, 0], [14, 2], [0, 8]]'))
+    loaded = load_scene(_scene(tmp_path, "polygon = [[0, 0], [14, 0], [14, 2], [0, 8]]"))
     fig, ax = plt.subplots()
     plot_profiles(ax, scene_profiles(loaded))
     labels = sorted(line.get_label() for line in ax.get_lines())

@@ -36,10 +36,22 @@ TIME_LIMIT_S = 120  # one case; the slowest generated FOS takes a few seconds
 
 # no "explain" phase: it reruns a failing case hundreds of times to comment on it
 PHASES = [Phase.explicit, Phase.reuse, Phase.generate, Phase.shrink]
-FAST = settings(max_examples=10, derandomize=True, deadline=None, database=None, phases=PHASES,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-SLOW = settings(max_examples=150, derandomize=True, deadline=None, database=None, phases=PHASES,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FAST = settings(
+    max_examples=10,
+    derandomize=True,
+    deadline=None,
+    database=None,
+    phases=PHASES,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+SLOW = settings(
+    max_examples=150,
+    derandomize=True,
+    deadline=None,
+    database=None,
+    phases=PHASES,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 
 
 class Timeout(Exception):
@@ -81,13 +93,19 @@ def assert_clean(argv: list[str], code: int, out: str, err: str, scene: Path | N
         first = next((ln for ln in lines if ln.startswith("error:")), None)
         assert first is not None, where
         named = (scene is not None and str(scene) in first) or any(
-            tok in first for tok in ("--set", "--out", "[", ".", "usage"))
+            tok in first for tok in ("--set", "--out", "[", ".", "usage")
+        )
         assert named, where
     elif code == 3:
         failure = next((ln for ln in lines if ln.startswith("numerical failure:")), None)
         assert failure is not None and len(failure) > len("numerical failure: ") + 10, where
-        kinds = {"max_area_change": "area guard", "max_step_displacement": "displacement guard",
-                 "non-finite": "non-finite guard", "gravity balance": "gravity balance", "meshing": "meshing"}
+        kinds = {
+            "max_area_change": "area guard",
+            "max_step_displacement": "displacement guard",
+            "non-finite": "non-finite guard",
+            "gravity balance": "gravity balance",
+            "meshing": "meshing",
+        }
         event(f"{argv[0]}: exit 3, " + next((v for k, v in kinds.items() if k in failure), failure[19:60]))
     elif "--json" in argv:
         summary = json.loads(out.strip().splitlines()[-1])
@@ -99,6 +117,7 @@ def assert_clean(argv: list[str], code: int, out: str, err: str, scene: Path | N
 
 
 # --------------------------------------------------------------------------- strategies
+
 
 def log_uniform(lo: float, hi: float):
     return st.floats(math.log10(lo), math.log10(hi)).map(lambda e: 10.0**e)
@@ -133,8 +152,9 @@ def geometry(draw):
 
 
 # values at and beyond the ranges; booleans, infinities and text where numbers are asked
-odd_number = st.sampled_from([0.0, -0.0, -1.0, 1e-300, 1e308, -1e308, math.inf, -math.inf, math.nan, True, False,
-                              "abc", "", [1.0], {"a": 1}])
+odd_number = st.sampled_from(
+    [0.0, -0.0, -1.0, 1e-300, 1e308, -1e308, math.inf, -math.inf, math.nan, True, False, "abc", "", [1.0], {"a": 1}]
+)
 
 
 @st.composite
@@ -145,32 +165,99 @@ def scene_data(draw, extreme: bool):
         "name": "generated",
         "geometry": geom,
         "mesh": {"max_area": (L * L) * draw(log_uniform(0.02, 0.1))},  # about 10 to 250 triangles
-        "material": {"law": "mohr-coulomb", "E": rho * g * L * draw(log_uniform(10.0, 1e5)),
-                     "nu": draw(st.floats(0.0, 0.45)), "rho": rho, "c": rho * g * L * draw(st.floats(0.0, 1.0)),
-                     "phi": draw(st.floats(0.0, 45.0))},
+        "material": {
+            "law": "mohr-coulomb",
+            "E": rho * g * L * draw(log_uniform(10.0, 1e5)),
+            "nu": draw(st.floats(0.0, 0.45)),
+            "rho": rho,
+            "c": rho * g * L * draw(st.floats(0.0, 1.0)),
+            "phi": draw(st.floats(0.0, 45.0)),
+        },
         "gravity": {"g": g},
         "strength_reduction": {"tolerance": 0.02},
     }
     data["material"]["psi"] = data["material"]["phi"]  # associated: a few solves a search
     if extreme:
         for _ in range(draw(st.integers(1, 3))):
-            section, key = draw(st.sampled_from([
-                ("material", "E"), ("material", "nu"), ("material", "rho"), ("material", "c"), ("material", "phi"),
-                ("material", "psi"), ("mesh", "max_area"), ("mesh", "min_angle"), ("gravity", "g"),
-                ("strength_reduction", "tolerance"), ("strength_reduction", "rf_start"),
-                ("strength_reduction", "rf_max"), ("reduction", "rfc"), ("time", "dt")]))
+            section, key = draw(
+                st.sampled_from(
+                    [
+                        ("material", "E"),
+                        ("material", "nu"),
+                        ("material", "rho"),
+                        ("material", "c"),
+                        ("material", "phi"),
+                        ("material", "psi"),
+                        ("mesh", "max_area"),
+                        ("mesh", "min_angle"),
+                        ("gravity", "g"),
+                        ("strength_reduction", "tolerance"),
+                        ("strength_reduction", "rf_start"),
+                        ("strength_reduction", "rf_max"),
+                        ("reduction", "rfc"),
+                        ("time", "dt"),
+                    ]
+                )
+            )
             data.setdefault(section, {})[key] = draw(odd_number)
     return data
 
 
-KEYS = ["material.E", "material.nu", "material.rho", "material.c", "material.phi", "material.psi", "material.law",
-        "mesh.max_area", "mesh.min_angle", "mesh.max_triangles", "geometry.slope.La", "geometry.slope.Ld",
-        "geometry.polygon", "geometry.profile", "gravity.g", "solver.backend", "solver.tol_feas", "solver.max_iter",
-        "reduction.rfc", "time.dt", "time.t_end", "name", "output.every", "profiles.observed", "strength_reduction.mode",
-        "remesh.every", "weakening.law"]
+KEYS = [
+    "material.E",
+    "material.nu",
+    "material.rho",
+    "material.c",
+    "material.phi",
+    "material.psi",
+    "material.law",
+    "mesh.max_area",
+    "mesh.min_angle",
+    "mesh.max_triangles",
+    "geometry.slope.La",
+    "geometry.slope.Ld",
+    "geometry.polygon",
+    "geometry.profile",
+    "gravity.g",
+    "solver.backend",
+    "solver.tol_feas",
+    "solver.max_iter",
+    "reduction.rfc",
+    "time.dt",
+    "time.t_end",
+    "name",
+    "output.every",
+    "profiles.observed",
+    "strength_reduction.mode",
+    "remesh.every",
+    "weakening.law",
+]
 set_value = st.one_of(
-    st.sampled_from(["inf", "-inf", "nan", "true", "false", "0", "-1", "1e-300", "1e308", "1e16", "5e-5", "\"x\"",
-                     "[1, 2]", "[[0,0],[1,0],[1,1]]", "{a = 1}", "[[", "\"../../x\"", "\"/tmp\"", "'", "=", ""]),
+    st.sampled_from(
+        [
+            "inf",
+            "-inf",
+            "nan",
+            "true",
+            "false",
+            "0",
+            "-1",
+            "1e-300",
+            "1e308",
+            "1e16",
+            "5e-5",
+            '"x"',
+            "[1, 2]",
+            "[[0,0],[1,0],[1,1]]",
+            "{a = 1}",
+            "[[",
+            '"../../x"',
+            '"/tmp"',
+            "'",
+            "=",
+            "",
+        ]
+    ),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.text(max_size=12),
 )
@@ -310,8 +397,18 @@ def finished_run() -> Path:
     """One short run of the coarse Case 2, made once for the truncation cases."""
     if "dir" not in _FINISHED:
         tmp = Path(tempfile.mkdtemp(prefix="pfemkit-props-"))
-        argv = ["run", str(REPO / "examples" / "case2.toml"), "--set", "mesh.max_area=1.0", "--set", "time.t_end=1.0",
-                "--set", "output.plots=false", "--out", str(tmp / "run")]
+        argv = [
+            "run",
+            str(REPO / "examples" / "case2.toml"),
+            "--set",
+            "mesh.max_area=1.0",
+            "--set",
+            "time.t_end=1.0",
+            "--set",
+            "output.plots=false",
+            "--out",
+            str(tmp / "run"),
+        ]
         assert run_cli(argv)[0] == 0
         _FINISHED["dir"] = tmp / "run"
     return _FINISHED["dir"]
@@ -326,8 +423,11 @@ def check_truncated_run_files(cut: float, name: str, command: str) -> None:
         f = run / name
         data = f.read_bytes()
         f.write_bytes(data[: int(cut * len(data))])
-        argv = (["run", "--resume", str(run), "--set", "time.t_end=1.5", "--json"] if command == "resume"
-                else ["profile", str(run), "--json"])
+        argv = (
+            ["run", "--resume", str(run), "--set", "time.t_end=1.5", "--json"]
+            if command == "resume"
+            else ["profile", str(run), "--json"]
+        )
         code, out, err = run_cli(argv)
         assert_clean(argv, code, out, err, scene=f)
         if code == 2:
@@ -343,7 +443,10 @@ def test_one_step_runs_end_cleanly(data):
 
 @pytest.mark.slow
 @settings(SLOW, max_examples=40)
-@given(cut=st.floats(0.0, 0.999), name=st.sampled_from(["checkpoint.npz", "history.csv", "run.pvd"]),
-       command=st.sampled_from(["resume", "profile"]))
+@given(
+    cut=st.floats(0.0, 0.999),
+    name=st.sampled_from(["checkpoint.npz", "history.csv", "run.pvd"]),
+    command=st.sampled_from(["resume", "profile"]),
+)
 def test_truncated_run_files(cut, name, command):
     check_truncated_run_files(cut, name, command)

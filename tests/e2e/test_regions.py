@@ -21,8 +21,16 @@ def _data(regions, backend="clarabel", max_area=0.5, **material):
     return {
         "geometry": {"slope": dict(CASE2_SLOPE)},
         "mesh": {"max_area": max_area},
-        "material": {"law": "mohr-coulomb", "E": 3.0e7, "nu": 0.2, "rho": 1850.0, "c": 5.0e3, "phi": 30.0,
-                     "psi": 30.0, **material},
+        "material": {
+            "law": "mohr-coulomb",
+            "E": 3.0e7,
+            "nu": 0.2,
+            "rho": 1850.0,
+            "c": 5.0e3,
+            "phi": 30.0,
+            "psi": 30.0,
+            **material,
+        },
         "solver": {"backend": backend},
         "strength_reduction": {"tolerance": 0.01},
         "regions": regions,
@@ -84,8 +92,11 @@ def test_per_element_compliance_and_density_reach_the_operators():
     from pfemkit.fem.assembly import assemble
     from pfemkit.fem.elasticity import compliance
 
-    model = _model(_data([{"name": "stiff", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]],
-                           "material": {"E": 9.0e7, "rho": 2100.0}}]))
+    model = _model(
+        _data(
+            [{"name": "stiff", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"E": 9.0e7, "rho": 2100.0}}]
+        )
+    )
     em = model.element_material
     assert model.compliance.shape == (em.size, 3, 3)
     np.testing.assert_array_equal(model.compliance[em == 1][0], compliance(9.0e7, 0.2, 3))
@@ -110,8 +121,11 @@ def test_a_region_covering_the_domain_scales_an_undrained_fos_exactly():
     undrained = {"c": 1.0e4, "phi": 0.0, "psi": 0.0}
     base = _data([], max_area=1.0, **undrained)
     del base["regions"]
-    everywhere = _data([{"name": "all", "polygon": [[-5, -5], [30, -5], [30, 20], [-5, 20]],
-                         "material": {"c": 2.0e4}}], max_area=1.0, **undrained)
+    everywhere = _data(
+        [{"name": "all", "polygon": [[-5, -5], [30, -5], [30, 20], [-5, 20]], "material": {"c": 2.0e4}}],
+        max_area=1.0,
+        **undrained,
+    )
     a = factor_of_safety(build_model(_loaded(base)))
     model = build_model(_loaded(everywhere))
     assert np.all(model.element_material == 1)
@@ -145,9 +159,17 @@ def test_two_region_fos_lies_between_the_homogeneous_ones():
 def test_griffiths_lane_example_2_undrained_slope_on_a_foundation(lam, max_area, lo, hi):
     """G&L (1999) Example 2 type, φ = 0: c_u2 = λ c_u1 in the foundation. λ = 1 → 1.40–1.51 (FE 1.45,
     Taylor/Bishop 1.50), λ = 2 → within 3 % of 2.03 (the mechanism stays above the foundation)."""
-    proc = run_pfemkit("fos", REPO / "examples" / "layered_weak_foundation.toml", "--json", "--no-files",
-                       "--set", f"regions.0.material.c={49050.0 * lam}", "--set", f"mesh.max_area={max_area}",
-                       timeout=1800)
+    proc = run_pfemkit(
+        "fos",
+        REPO / "examples" / "layered_weak_foundation.toml",
+        "--json",
+        "--no-files",
+        "--set",
+        f"regions.0.material.c={49050.0 * lam}",
+        "--set",
+        f"mesh.max_area={max_area}",
+        timeout=1800,
+    )
     assert proc.returncode == 0, proc.stderr
     from conftest import last_json
 
@@ -158,16 +180,32 @@ def test_griffiths_lane_example_2_undrained_slope_on_a_foundation(lam, max_area,
 # ------------------------------------------------------------------ bad input
 
 
-@pytest.mark.parametrize("region, key, words", [
-    ({"name": "far", "polygon": [[100, 0], [110, 0], [110, 5]]}, "regions.0.polygon", ["outside the domain"]),
-    ({"name": "bowtie", "polygon": [[0, 0], [5, 5], [5, 0], [0, 5]]}, "regions.0.polygon", ["not simple"]),
-    ({"name": "typo", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"cohesion": 1e3}},
-     "regions.0.material.cohesion", ["unknown key regions.0.material.cohesion"]),
-    ({"name": "bad-law", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"law": "granite"}},
-     "regions.0.material.law", ["unknown material plugin 'granite'"]),
-    ({"name": "other-law", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]],
-      "material": {"law": "drucker-prager", "c": 1e3, "phi": 10.0}}, "regions.0.material.law", ["stress components"]),
-])
+@pytest.mark.parametrize(
+    "region, key, words",
+    [
+        ({"name": "far", "polygon": [[100, 0], [110, 0], [110, 5]]}, "regions.0.polygon", ["outside the domain"]),
+        ({"name": "bowtie", "polygon": [[0, 0], [5, 5], [5, 0], [0, 5]]}, "regions.0.polygon", ["not simple"]),
+        (
+            {"name": "typo", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"cohesion": 1e3}},
+            "regions.0.material.cohesion",
+            ["unknown key regions.0.material.cohesion"],
+        ),
+        (
+            {"name": "bad-law", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"law": "granite"}},
+            "regions.0.material.law",
+            ["unknown material plugin 'granite'"],
+        ),
+        (
+            {
+                "name": "other-law",
+                "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]],
+                "material": {"law": "drucker-prager", "c": 1e3, "phi": 10.0},
+            },
+            "regions.0.material.law",
+            ["stress components"],
+        ),
+    ],
+)
 def test_bad_region_input_exits_2_naming_the_key(tmp_path, region, key, words):
     data = _data([region])
     with pytest.raises(SceneError) as info:
@@ -202,11 +240,18 @@ def _regions_toml(regions) -> str:
 
 def test_newton_refuses_regions_that_change_the_elasticity():
     with pytest.raises(SceneError) as info:
-        _loaded(_data([{"name": "stiff", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"E": 9e7}}],
-                      backend="newton"))
+        _loaded(
+            _data(
+                [{"name": "stiff", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"E": 9e7}}],
+                backend="newton",
+            )
+        )
     assert info.value.key == "solver.backend" and "one E and nu" in str(info.value)
-    _loaded(_data([{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"c": 2e3}}],
-                  backend="newton"))
+    _loaded(
+        _data(
+            [{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2], [0, 2]], "material": {"c": 2e3}}], backend="newton"
+        )
+    )
 
 
 def test_set_reaches_a_region_entry_by_index():
@@ -239,8 +284,10 @@ def _run(data, steps=None):
 def test_particle_materials_survive_a_remesh_and_reach_the_frames(tmp_path):
     from pfemkit.engine.particle_materials import material_areas
 
-    data = _data([{"name": "weak", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]],
-                   "material": {"c": 3.0e3}}], max_area=0.5)
+    data = _data(
+        [{"name": "weak", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]], "material": {"c": 3.0e3}}],
+        max_area=0.5,
+    )
     data["material"]["psi"] = 0.0
     data["reduction"] = {"rfc": 1.953, "rff": 1.953}
     data["time"] = {"dt": 0.5, "t_end": 1.0}
@@ -260,8 +307,10 @@ def test_case2_with_a_weak_layer_conserves_each_material_area():
     area within 2 %."""
     from pfemkit.engine.particle_materials import material_areas
 
-    data = _data([{"name": "weak-layer", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]],
-                   "material": {"c": 3.0e3}}], max_area=0.16)
+    data = _data(
+        [{"name": "weak-layer", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]], "material": {"c": 3.0e3}}],
+        max_area=0.16,
+    )
     data["material"]["psi"] = 0.0
     data["reduction"] = {"rfc": 1.953, "rff": 1.953}
     data["time"] = {"dt": 0.5, "t_end": 60.0, "stop_velocity": 1e-4}
@@ -287,8 +336,12 @@ def test_a_resumed_regions_run_equals_the_uninterrupted_one(tmp_path):
     body["time"] = {"dt": 0.5, "t_end": 2.0}
     body["output"] = {"plots": False, "vtu": False}
     write_scene(scene, body)
-    scene.write_text(scene.read_text() + _regions_toml([
-        {"name": "weak", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]], "material": {"c": 3.0e3}}]))
+    scene.write_text(
+        scene.read_text()
+        + _regions_toml(
+            [{"name": "weak", "polygon": [[0, 2.0], [20, 2.0], [20, 3.0], [0, 3.0]], "material": {"c": 3.0e3}}]
+        )
+    )
     straight, split = tmp_path / "straight", tmp_path / "split"
     assert main(["run", str(scene), "--out", str(straight)]) == 0
     assert main(["run", str(scene), "--out", str(split), "--set", "time.t_end=1.0"]) == 0
@@ -307,8 +360,9 @@ def test_strain_softening_is_bound_to_each_material():
     fully softened, c/rfc_node = c_residual in both materials."""
     from pfemkit.app.build import build_loop
 
-    data = _data([{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]], "material": {"c": 3.0e3}}],
-                 max_area=1.0)
+    data = _data(
+        [{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]], "material": {"c": 3.0e3}}], max_area=1.0
+    )
     data["time"] = {"dt": 0.5, "t_end": 1.0}
     data["weakening"] = {"law": "strain-softening", "peeq_end": 0.1, "c_residual": 1.0e3}
     loop = build_loop(_loaded(data))
@@ -357,9 +411,15 @@ def test_newton_and_clarabel_agree_on_a_two_region_fos():
     from pfemkit.app.build import build_model
     from pfemkit.engine.strength_reduction import factor_of_safety
 
-    regions = [{"name": "weak", "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]],
-                "material": {"c": 2.0e3, "phi": 25.0, "psi": 25.0}}]
-    a, b = (factor_of_safety(build_model(_loaded(_data(regions, backend=k, max_area=1.0))))
-            for k in ("clarabel", "newton"))
+    regions = [
+        {
+            "name": "weak",
+            "polygon": [[0, 0], [20, 0], [20, 2.0], [0, 2.0]],
+            "material": {"c": 2.0e3, "phi": 25.0, "psi": 25.0},
+        }
+    ]
+    a, b = (
+        factor_of_safety(build_model(_loaded(_data(regions, backend=k, max_area=1.0)))) for k in ("clarabel", "newton")
+    )
     assert a.found and b.found
     assert b.bracket[0] <= a.bracket[1] and a.bracket[0] <= b.bracket[1]  # the brackets overlap

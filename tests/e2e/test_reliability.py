@@ -24,8 +24,16 @@ from pfemkit.fem.mesh import triangulate_polygon
 CASE2 = REPO / "examples" / "case2.toml"
 CASE2_DATA = tomllib.loads(CASE2.read_text())
 # one dynamic step of the coarse Case 2, no files but the ones a resume needs
-QUICK_RUN = ["--set", "mesh.max_area=1.0", "--set", "time.t_end=0.5", "--set", "output.vtu=false",
-             "--set", "output.plots=false"]
+QUICK_RUN = [
+    "--set",
+    "mesh.max_area=1.0",
+    "--set",
+    "time.t_end=0.5",
+    "--set",
+    "output.vtu=false",
+    "--set",
+    "output.plots=false",
+]
 
 
 def scene(tmp_path: Path, filename: str = "scene.toml", **sections) -> Path:
@@ -48,8 +56,16 @@ def one_line_error(err: str) -> str:
 # ------------------------------------------------------------------ 1. the area switch is never misread
 
 
-@pytest.mark.parametrize("value, text", [(5e-5, "0.00005"), (1e16, "10000000000000000"), (0.16, "0.16"),
-                                         (25.0, "25"), (1.0000000000000002e-07, "0.00000010000000000000002")])
+@pytest.mark.parametrize(
+    "value, text",
+    [
+        (5e-5, "0.00005"),
+        (1e16, "10000000000000000"),
+        (0.16, "0.16"),
+        (25.0, "25"),
+        (1.0000000000000002e-07, "0.00000010000000000000002"),
+    ],
+)
 def test_triangle_numbers_are_fixed_point_and_exact(value, text):
     from pfemkit.fem.triangle_switches import fixed_point
 
@@ -85,11 +101,12 @@ def test_polygon_far_from_the_origin_keeps_its_vertices_and_area(offset):
     assert mesh.area() == pytest.approx(90.0, rel=1e-9)
 
 
-@pytest.mark.parametrize("example, n", [("case1.toml", 2824), ("case2.toml", 898),
-                                        ("ca_mengoni_synthetic/static.toml", 19284)])
+@pytest.mark.parametrize(
+    "example, n", [("case1.toml", 2824), ("case2.toml", 898), ("ca_mengoni_synthetic/static.toml", 19284)]
+)
 def test_the_local_frame_keeps_the_examples_meshes(example, n):
-    from pfemkit.fem.mesh import local_frame
     from pfemkit.app.scene import load_scene
+    from pfemkit.fem.mesh import local_frame
 
     sc = load_scene(REPO / "examples" / example, kinds=()).scene
     v = sc.geometry.vertices()
@@ -126,8 +143,19 @@ def test_mesh_area_check_refuses_a_mesh_that_misses_its_polygon(monkeypatch):
 
 def test_very_soft_material_stops_with_exit_3_naming_the_step(tmp_path, capsys):
     # E = 1e3 Pa: the first step gains 7.5 % of area (it ran on to 40 % with NaNs from the mapper, exit 0)
-    code = cli.main(["run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=5", "--set", "material.E=1e3",
-                     "--out", str(tmp_path / "soft")])
+    code = cli.main(
+        [
+            "run",
+            str(CASE2),
+            *QUICK_RUN,
+            "--set",
+            "time.t_end=5",
+            "--set",
+            "material.E=1e3",
+            "--out",
+            str(tmp_path / "soft"),
+        ]
+    )
     assert code == 3
     msg = one_line_error(capsys.readouterr().err)
     assert "step 1 " in msg and "time.max_area_change" in msg
@@ -141,10 +169,19 @@ def test_guards_name_non_finite_fields_and_jumps():
 
     mesh = triangulate_polygon(np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float), 0.5)
     ns = 3 * mesh.n_triangles
-    state = RunState(mesh=mesh, sigma=np.zeros((ns, 3)), velocity=np.zeros((mesh.n_nodes, 2)),
-                     displacement=np.zeros((mesh.n_nodes, 2)), peeq=np.zeros(ns), t=1.5, step=3,
-                     initial_polygon=np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float),
-                     bounds=np.array([0, 1, 0.0]), area_initial=1.0, stress_scale=1.0)
+    state = RunState(
+        mesh=mesh,
+        sigma=np.zeros((ns, 3)),
+        velocity=np.zeros((mesh.n_nodes, 2)),
+        displacement=np.zeros((mesh.n_nodes, 2)),
+        peeq=np.zeros(ns),
+        t=1.5,
+        step=3,
+        initial_polygon=np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float),
+        bounds=np.array([0, 1, 0.0]),
+        area_initial=1.0,
+        stress_scale=1.0,
+    )
     guards.check_finite(state, "the solve")
     guards.check_area(state, 0.05)
     bad = RunState(**{**state.__dict__, "velocity": np.full((mesh.n_nodes, 2), np.nan)})
@@ -162,14 +199,25 @@ def test_guards_name_non_finite_fields_and_jumps():
 # ------------------------------------------------------------------ 5. finite numbers only, no booleans
 
 
-@pytest.mark.parametrize("override, key", [
-    ("material.E=inf", "material.E"), ("geometry.slope.La=inf", "geometry.slope.La"), ("time.dt=inf", "time.dt"),
-    ("time.t_end=inf", "time.t_end"), ("reduction.rfc=inf", "reduction.rfc"), ("mesh.max_area=inf", "mesh.max_area"),
-    ("material.c=nan", "material.c"), ("material.phi=-inf", "material.phi"), ("gravity.g=nan", "gravity.g"),
-    ("solver.tol_feas=inf", "solver.tol_feas"), ("material.E=true", "material.E"),
-    ("mesh.max_triangles=true", "mesh.max_triangles"), ("time.max_splits=false", "time.max_splits"),
-    ("geometry.polygon=[[0,0],[1,0],[1,true]]", "geometry.polygon"),
-])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("material.E=inf", "material.E"),
+        ("geometry.slope.La=inf", "geometry.slope.La"),
+        ("time.dt=inf", "time.dt"),
+        ("time.t_end=inf", "time.t_end"),
+        ("reduction.rfc=inf", "reduction.rfc"),
+        ("mesh.max_area=inf", "mesh.max_area"),
+        ("material.c=nan", "material.c"),
+        ("material.phi=-inf", "material.phi"),
+        ("gravity.g=nan", "gravity.g"),
+        ("solver.tol_feas=inf", "solver.tol_feas"),
+        ("material.E=true", "material.E"),
+        ("mesh.max_triangles=true", "mesh.max_triangles"),
+        ("time.max_splits=false", "time.max_splits"),
+        ("geometry.polygon=[[0,0],[1,0],[1,true]]", "geometry.polygon"),
+    ],
+)
 @pytest.mark.parametrize("command", ["validate", "fos"])
 def test_inf_nan_and_booleans_are_refused_naming_the_key(tmp_path, capsys, override, key, command):
     path = scene(tmp_path)
@@ -226,11 +274,11 @@ def test_second_writer_is_refused_naming_the_first_ones_pid(tmp_path, capsys):
 
 def test_two_concurrent_runs_never_mix_their_history(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "pfemkit", "run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=1.0",
-           "--out", str(out)]
+    cmd = [sys.executable, "-m", "pfemkit", "run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=1.0", "--out", str(out)]
     env = dict(os.environ, PYTHONWARNINGS="ignore")
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-             for _ in range(2)]
+    procs = [
+        subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)
+    ]
     results = [p.communicate(timeout=300) + (p.returncode,) for p in procs]
     codes = sorted(r[2] for r in results)
     assert codes in ([0, 0], [0, 2]), results  # [0, 0]: the second started after the first ended
@@ -249,8 +297,12 @@ def test_two_concurrent_runs_never_mix_their_history(tmp_path):
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("finished") / "run"
-    assert cli.main(["run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=1.0", "--set", "output.vtu=true",
-                     "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            ["run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=1.0", "--set", "output.vtu=true", "--out", str(out)]
+        )
+        == 0
+    )
     return out
 
 
@@ -307,9 +359,17 @@ def test_mesh_estimated_above_max_triangles_is_refused_before_meshing(tmp_path, 
     assert cli.main(["validate", str(path), "--set", "mesh.max_area=1.0"]) == 2
 
 
-@pytest.mark.parametrize("example", ["case1.toml", "case2.toml", "ramp_seed_4_2_4.toml",
-                                     "ca_mengoni_synthetic/dynamic.toml", "ca_mengoni_synthetic/ramp.toml",
-                                     "ca_mengoni_synthetic/static.toml"])
+@pytest.mark.parametrize(
+    "example",
+    [
+        "case1.toml",
+        "case2.toml",
+        "ramp_seed_4_2_4.toml",
+        "ca_mengoni_synthetic/dynamic.toml",
+        "ca_mengoni_synthetic/ramp.toml",
+        "ca_mengoni_synthetic/static.toml",
+    ],
+)
 def test_every_example_is_within_the_default_max_triangles(example):
     from pfemkit.app.scene import MeshSection, load_scene
     from pfemkit.fem.mesh import estimated_triangles
@@ -331,8 +391,10 @@ def test_validate_checks_the_profiles_files(tmp_path, capsys):
 
 def test_sweep_with_a_missing_profile_stops_before_any_point(tmp_path, capsys):
     path = scene(tmp_path, profiles={"observed": "missing.csv"})
-    assert cli.main(["sweep", str(path), "--grid", "reduction.rfc=1.5,2", "--out", str(tmp_path / "sw"),
-                     "--workers", "1"]) == 2
+    assert (
+        cli.main(["sweep", str(path), "--grid", "reduction.rfc=1.5,2", "--out", str(tmp_path / "sw"), "--workers", "1"])
+        == 2
+    )
     assert "profiles.observed" in one_line_error(capsys.readouterr().err)
     assert not any((tmp_path / "sw" / "points").iterdir())
 
@@ -386,8 +448,10 @@ def test_json_line_when_a_run_is_interrupted(tmp_path, capsys, monkeypatch):
             raise KeyboardInterrupt
 
     monkeypatch.setattr(run_cmd, "run", interrupted)
-    assert cli.main(["run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=2", "--out", str(tmp_path / "r"),
-                     "--json"]) == 130
+    assert (
+        cli.main(["run", str(CASE2), *QUICK_RUN, "--set", "time.t_end=2", "--out", str(tmp_path / "r"), "--json"])
+        == 130
+    )
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["interrupted"] is True and summary["steps"] == 1 and "--resume" in summary["resume"]
 
@@ -400,8 +464,17 @@ def test_sweep_exits_3_when_every_point_failed(tmp_path, capsys, monkeypatch):
         raise NumericalFailure("solver broke down (test)")
 
     monkeypatch.setattr(sweep_mod, "_run_command", fail)
-    argv = ["sweep", str(CASE2), "--grid", "reduction.rfc=1.5,2", "--out", str(tmp_path / "sw"), "--workers", "1",
-            "--no-plots"]
+    argv = [
+        "sweep",
+        str(CASE2),
+        "--grid",
+        "reduction.rfc=1.5,2",
+        "--out",
+        str(tmp_path / "sw"),
+        "--workers",
+        "1",
+        "--no-plots",
+    ]
     assert cli.main(argv) == 3
     assert "every point failed" in one_line_error(capsys.readouterr().err)
 

@@ -12,18 +12,58 @@ from pfemkit.app.history import COLUMNS
 from pfemkit.app.history import read as read_history
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
-CONTRACT_KEYS = {"steps", "t", "stopped", "max_displacement", "mean_displacement", "n_triangles", "wall_s",
-                 "backend", "out", "area_initial", "area_final"}
-SEED_COLUMNS = ("t", "step", "mean_velocity", "D", "max_displacement", "area", "solver_iterations", "wall_s",
-                "assembly_s", "solve_s", "remesh_s", "map_s", "n_triangles", "detached")
+CONTRACT_KEYS = {
+    "steps",
+    "t",
+    "stopped",
+    "max_displacement",
+    "mean_displacement",
+    "n_triangles",
+    "wall_s",
+    "backend",
+    "out",
+    "area_initial",
+    "area_final",
+}
+SEED_COLUMNS = (
+    "t",
+    "step",
+    "mean_velocity",
+    "D",
+    "max_displacement",
+    "area",
+    "solver_iterations",
+    "wall_s",
+    "assembly_s",
+    "solve_s",
+    "remesh_s",
+    "map_s",
+    "n_triangles",
+    "detached",
+)
 
 
 @pytest.fixture(scope="module")
 def weakened_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    cmd = [sys.executable, "-m", "pfemkit", "run", str(CASE2), "--set", "mesh.max_area=1.0",
-           "--set", "reduction.rfc=3", "--set", "reduction.rff=3", "--set", "time.t_end=1.5",
-           "--out", str(out), "--json"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pfemkit",
+        "run",
+        str(CASE2),
+        "--set",
+        "mesh.max_area=1.0",
+        "--set",
+        "reduction.rfc=3",
+        "--set",
+        "reduction.rff=3",
+        "--set",
+        "time.t_end=1.5",
+        "--out",
+        str(out),
+        "--json",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     return out, proc
 
@@ -77,7 +117,19 @@ def test_bad_scene_key_exits_2(tmp_path, capsys):
 
 def test_default_scene_runs(tmp_path):
     # no SCENE: the embedded default scene (coarsened here to keep the test short)
-    code = main(["run", "--set", "mesh.max_area=2.0", "--set", "time.t_end=0.5", "--set", "output.plots=false",
-                 "--out", str(tmp_path), "--json"])
+    code = main(
+        [
+            "run",
+            "--set",
+            "mesh.max_area=2.0",
+            "--set",
+            "time.t_end=0.5",
+            "--set",
+            "output.plots=false",
+            "--out",
+            str(tmp_path),
+            "--json",
+        ]
+    )
     assert code == 0
     assert json.loads((tmp_path / "run.json").read_text())["steps"] == 1

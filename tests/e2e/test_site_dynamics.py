@@ -30,8 +30,11 @@ def test_run_with_a_water_table_stops_and_conserves_area_like_the_dry_one():
     assert final.stop_reason == "velocity"
     assert dry[-1][0].stop_reason == "velocity"
     # the water weakens the slope: at the same factors it slides further than the dry one
-    assert final.displacement.max() > 0 and np.linalg.norm(final.displacement[: final.mesh.n_corners], axis=1).max() > \
-        np.linalg.norm(dry[-1][0].displacement[: dry[-1][0].mesh.n_corners], axis=1).max()
+    assert (
+        final.displacement.max() > 0
+        and np.linalg.norm(final.displacement[: final.mesh.n_corners], axis=1).max()
+        > np.linalg.norm(dry[-1][0].displacement[: dry[-1][0].mesh.n_corners], axis=1).max()
+    )
     loss_wet = abs(final.mesh.area() - s0.area_initial) / s0.area_initial
     loss_dry = abs(dry[-1][0].mesh.area() - s_dry.area_initial) / s_dry.area_initial
     assert loss_wet < 1e-3 and loss_dry < 1e-3

@@ -13,21 +13,36 @@ CREST = {"from": [0.0, 15.0], "to": [12.0, 15.0], "q": 20000.0}
 
 CASES = {
     # name: (sections added, --set overrides, substrings of the message)
-    "phreatic short of the domain": ({"water": {"phreatic": [[5, 12], [45, 5]]}}, [],
-                                     ["water.phreatic", "spans x = 5 to 45", "x = 0 to 45"]),
-    "phreatic x not increasing": ({"water": {"phreatic": [[0, 12], [20, 5], [10, 5], [45, 5]]}}, [],
-                                  ["water.phreatic", "x must increase"]),
+    "phreatic short of the domain": (
+        {"water": {"phreatic": [[5, 12], [45, 5]]}},
+        [],
+        ["water.phreatic", "spans x = 5 to 45", "x = 0 to 45"],
+    ),
+    "phreatic x not increasing": (
+        {"water": {"phreatic": [[0, 12], [20, 5], [10, 5], [45, 5]]}},
+        [],
+        ["water.phreatic", "x must increase"],
+    ),
     "phreatic one point": ({"water": {"phreatic": [[0, 12]]}}, [], ["water.phreatic", "at least two"]),
     "negative rho_w": ({"water": WATER}, ["water.rho_w=-1000"], ["water.rho_w must be in [0, inf)"]),
     "rho_sat below rho": ({}, ["material.rho_sat=1500"], ["material.rho_sat", "must not be below rho"]),
     "unknown water key": ({"water": WATER}, ["water.level=3"], ["unknown key water.level"]),
-    "load point off the boundary": ({"loads": [{**CREST, "from": [5.0, 10.0]}]}, [],
-                                    ["loads.0.from", "(5, 10)", "boundary"]),
+    "load point off the boundary": (
+        {"loads": [{**CREST, "from": [5.0, 10.0]}]},
+        [],
+        ["loads.0.from", "(5, 10)", "boundary"],
+    ),
     "second load point off": ({"loads": [CREST, {**CREST, "to": [12.0, 16.0]}]}, [], ["loads.1.to"]),
-    "load with q and traction": ({"loads": [{**CREST, "traction": [0.0, -1.0]}]}, [],
-                                 ["loads.0", "exactly one of 'q'"]),
-    "load without a value": ({"loads": [{"from": [0.0, 15.0], "to": [12.0, 15.0]}]}, [],
-                             ["loads.0", "exactly one of 'q'"]),
+    "load with q and traction": (
+        {"loads": [{**CREST, "traction": [0.0, -1.0]}]},
+        [],
+        ["loads.0", "exactly one of 'q'"],
+    ),
+    "load without a value": (
+        {"loads": [{"from": [0.0, 15.0], "to": [12.0, 15.0]}]},
+        [],
+        ["loads.0", "exactly one of 'q'"],
+    ),
     "load without to": ({"loads": [{"from": [0.0, 15.0], "q": 1.0}]}, [], ["missing key loads.0.to"]),
     "kh out of range": ({}, ["seismic.kh=1.5"], ["seismic.kh must be in [-1, 1]"]),
     "kv out of range": ({}, ["seismic.kv=-1"], ["seismic.kv must be in (-1, 1]"]),

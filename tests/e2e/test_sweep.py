@@ -30,7 +30,7 @@ def test_parse_grid():
     key, values = parse_grid("reduction.rff=1:2:0.1")
     assert key == "reduction.rff" and len(values) == 11
     assert values == [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.7, 1.8, 1.9, 2.0]  # the decimal values, no binary noise
-    assert parse_grid("solver.backend=clarabel,\"cvxpy\"") == ("solver.backend", ["clarabel", "cvxpy"])
+    assert parse_grid('solver.backend=clarabel,"cvxpy"') == ("solver.backend", ["clarabel", "cvxpy"])
     assert parse_grid("material.c=5e3, 6000") == ("material.c", [5000.0, 6000])
     for bad in ("material.c", "=1,2", "material.c=1:0:0.1", "material.c=0:1:0", "material.c=1,,2", "material.c=1,1"):
         with pytest.raises(SceneError):
@@ -61,12 +61,27 @@ def test_serial_points_are_the_fos_of_each_scene(serial):
 @pytest.mark.slow
 def test_two_workers_equal_serial_and_rerun_skips(serial, tmp_path, capsys):
     out = tmp_path / "sw"
-    argv = ["sweep", CASE2, "--command", "fos", *sum((["--set", s] for s in COARSE), []), *ARGS,
-            "--workers", "2", "--out", str(out), "--json"]
+    argv = [
+        "sweep",
+        CASE2,
+        "--command",
+        "fos",
+        *sum((["--set", s] for s in COARSE), []),
+        *ARGS,
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--json",
+    ]
     assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert {k: summary[k] for k in ("points", "ran", "skipped", "failed")} == {"points": 4, "ran": 4, "skipped": 0,
-                                                                             "failed": 0}
+    assert {k: summary[k] for k in ("points", "ran", "skipped", "failed")} == {
+        "points": 4,
+        "ran": 4,
+        "skipped": 0,
+        "failed": 0,
+    }
     rows = read_csv(out)
     assert list(rows[0])[:3] == ["point", "material.c", "material.phi"]
     for key, r in by_values(rows).items():
@@ -90,16 +105,18 @@ def test_two_workers_equal_serial_and_rerun_skips(serial, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_failed_point_is_recorded_and_the_others_finish(tmp_path):
-    res = sweep(CASE2, [("material.phi", [30, 95])], tmp_path, overrides=COARSE, command="fos", workers=2,
-                progress=False)
+    res = sweep(
+        CASE2, [("material.phi", [30, 95])], tmp_path, overrides=COARSE, command="fos", workers=2, progress=False
+    )
     assert (res.points, res.ran, res.failed) == (2, 2, 1)
     rows = {r["material.phi"]: r for r in read_csv(tmp_path)}
     assert rows["30"]["status"] == "done" and float(rows["30"]["fos"]) > 1
     assert rows["95"]["status"] == "failed" and "material.phi" in rows["95"]["error"] and rows["95"]["fos"] == ""
     assert not (tmp_path / "points" / rows["95"]["point"] / "result.json").exists()
     # a rerun retries the failed point only
-    res = sweep(CASE2, [("material.phi", [30, 95])], tmp_path, overrides=COARSE, command="fos", workers=1,
-                progress=False)
+    res = sweep(
+        CASE2, [("material.phi", [30, 95])], tmp_path, overrides=COARSE, command="fos", workers=1, progress=False
+    )
     assert (res.ran, res.skipped, res.failed) == (1, 1, 1)
 
 
@@ -114,10 +131,22 @@ def test_dask_cluster_gives_the_serial_results(serial, tmp_path, capsys):
     distributed = pytest.importorskip("distributed")
     cluster = None
     try:
-        cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                           dashboard_address=None)
-        argv = ["sweep", CASE2, "--command", "fos", *sum((["--set", s] for s in COARSE), []), *ARGS,
-                "--scheduler", cluster.scheduler_address, "--out", str(tmp_path), "--json"]
+        cluster = distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
+        argv = [
+            "sweep",
+            CASE2,
+            "--command",
+            "fos",
+            *sum((["--set", s] for s in COARSE), []),
+            *ARGS,
+            "--scheduler",
+            cluster.scheduler_address,
+            "--out",
+            str(tmp_path),
+            "--json",
+        ]
         assert main(argv) == 0
     finally:
         if cluster is not None:
@@ -134,8 +163,14 @@ def test_run_sweep_rows_carry_the_misfit_index(tmp_path):
     (tmp_path / "observed.csv").write_text("x,y\n0,8\n5,8\n15,3\n20,3\n")
     scene = tmp_path / "case2.toml"
     scene.write_text(Path(CASE2).read_text() + '\n[profiles]\nobserved = "observed.csv"\n')
-    res = sweep(scene, [("reduction.rff", [1.0, 2.5])], tmp_path / "sw", workers=1, progress=False,
-                overrides=["mesh.max_area=2.0", "time.t_end=1.0", "reduction.rfc=1.0", "output.plots=false"])
+    res = sweep(
+        scene,
+        [("reduction.rff", [1.0, 2.5])],
+        tmp_path / "sw",
+        workers=1,
+        progress=False,
+        overrides=["mesh.max_area=2.0", "time.t_end=1.0", "reduction.rfc=1.0", "output.plots=false"],
+    )
     assert res.failed == 0, res.rows
     rows = {r["reduction.rff"]: r for r in read_csv(tmp_path / "sw")}
     for r in rows.values():

@@ -20,8 +20,19 @@ N_CUT = 3.776
 
 
 def _pip(source, target, *extra):
-    cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-input", "--disable-pip-version-check",
-           "--target", str(target), *extra, str(source)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pip",
+        "install",
+        "--no-deps",
+        "--no-input",
+        "--disable-pip-version-check",
+        "--target",
+        str(target),
+        *extra,
+        str(source),
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
 
 
@@ -51,8 +62,13 @@ def installed(tmp_path_factory):
 def _environment() -> str:
     """The distributions of the environment running the tests (not counting PYTHONPATH)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    proc = subprocess.run([sys.executable, "-m", "pip", "list", "--format=freeze", "--disable-pip-version-check"],
-                          capture_output=True, text=True, env=env, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "list", "--format=freeze", "--disable-pip-version-check"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout
 
@@ -129,7 +145,9 @@ def test_case2_slope_matches_mohr_coulomb_at_phi_zero(installed, tmp_path):
         "solver": {"backend": "clarabel"},
     }
     soil = {"E": 3.0e7, "nu": 0.2, "rho": 1850.0, "c": 2.0e4}
-    tresca = write_scene(tmp_path / "tresca.toml", {**base, "material": {"law": "tresca-tension-cutoff", **soil, "tension_cutoff": 1e9}})
+    tresca = write_scene(
+        tmp_path / "tresca.toml", {**base, "material": {"law": "tresca-tension-cutoff", **soil, "tension_cutoff": 1e9}}
+    )
     mc = write_scene(tmp_path / "mc.toml", {**base, "material": {"law": "mohr-coulomb", **soil, "phi": 0.0}})
     a, b = fos(tresca), fos(mc)
     tol = a["tolerance"]

@@ -28,7 +28,9 @@ def test_mesh_mid_nodes_and_orientation(mesh):
     for m, (i, j) in enumerate([(0, 1), (1, 2), (2, 0)]):
         np.testing.assert_allclose(x[t[:, 3 + m]], 0.5 * (x[t[:, i]] + x[t[:, j]]), atol=1e-12)
     assert t[:, :3].max() < mesh.n_corners <= t[:, 3:].min()
-    assert mesh.area() == pytest.approx(0.5 * abs(np.sum(POLYGON[:, 0] * np.roll(POLYGON[:, 1], -1) - np.roll(POLYGON[:, 0], -1) * POLYGON[:, 1])))
+    assert mesh.area() == pytest.approx(
+        0.5 * abs(np.sum(POLYGON[:, 0] * np.roll(POLYGON[:, 1], -1) - np.roll(POLYGON[:, 0], -1) * POLYGON[:, 1]))
+    )
 
 
 @pytest.mark.parametrize("ns", [3, 4])
@@ -115,14 +117,20 @@ def test_consistent_mass_of_one_element():
     ops = assemble(m, compliance(1e7, 0.3, 3), 1.0, 0.0)
     t = m.triangles[0]  # global numbers of the local nodes 0..5
     Ms = ops.M.toarray()[0::2, 0::2][np.ix_(t, t)]
-    ref = np.array([
-        [6, -1, -1, 0, -4, 0],
-        [-1, 6, -1, 0, 0, -4],
-        [-1, -1, 6, -4, 0, 0],
-        [0, 0, -4, 32, 16, 16],
-        [-4, 0, 0, 16, 32, 16],
-        [0, -4, 0, 16, 16, 32],
-    ]) * m.area() / 180
+    ref = (
+        np.array(
+            [
+                [6, -1, -1, 0, -4, 0],
+                [-1, 6, -1, 0, 0, -4],
+                [-1, -1, 6, -4, 0, 0],
+                [0, 0, -4, 32, 16, 16],
+                [-4, 0, 0, 16, 32, 16],
+                [0, -4, 0, 16, 16, 32],
+            ]
+        )
+        * m.area()
+        / 180
+    )
     np.testing.assert_allclose(Ms, ref, atol=1e-12)
 
 

@@ -191,7 +191,9 @@ def test_dynamic_steps(backend, steps_reference):
     for k, ((s, du), (rs, rdu)) in enumerate(zip(got, steps_reference)):
         ds, dd = stress_error(m, s, rs), float(np.max(np.abs(du - rdu)) / u_scale)
         tol = CONIC_TOL * (k + 1)
-        assert ds <= tol and dd <= tol, f"{backend} step {k + 1}: max|Δσ|/S = {ds:.2e}, max|Δu| = {dd:.2e} (allowed {tol:.0e})"
+        assert ds <= tol and dd <= tol, (
+            f"{backend} step {k + 1}: max|Δσ|/S = {ds:.2e}, max|Δu| = {dd:.2e} (allowed {tol:.0e})"
+        )
 
 
 # --------------------------------------------------------------------------- factor of safety
@@ -239,6 +241,8 @@ def test_dynamic_steps_nonassociated(backend, nonassociated_steps_reference):
     for k, ((s, du), (rs, rdu)) in enumerate(zip(got, ref)):
         ds, dd = stress_error(m, s, rs), float(np.max(np.abs(du - rdu)) / u_scale)
         tol = CONIC_TOL * (k + 1)
-        assert ds <= tol and dd <= tol, f"{backend} step {k + 1}: max|Δσ|/S = {ds:.2e}, max|Δu| = {dd:.2e} (allowed {tol:.0e})"
+        assert ds <= tol and dd <= tol, (
+            f"{backend} step {k + 1}: max|Δσ|/S = {ds:.2e}, max|Δu| = {dd:.2e} (allowed {tol:.0e})"
+        )
     f = m.law.yield_function(got[-1][0], m.uniform(2.5), m.uniform(2.5))
     assert f.max() <= 1e-5 * m.stress_scale

@@ -84,8 +84,12 @@ def test_strain_operator_of_a_quadratic_field():
         return basis @ a.T
 
     def grad_u(x):  # (q, 2 components, 2 directions)
-        gx = np.column_stack([np.zeros(len(x)), np.ones(len(x)), np.zeros(len(x)), 2 * x[:, 0], x[:, 1], np.zeros(len(x))])
-        gy = np.column_stack([np.zeros(len(x)), np.zeros(len(x)), np.ones(len(x)), np.zeros(len(x)), x[:, 0], 2 * x[:, 1]])
+        gx = np.column_stack(
+            [np.zeros(len(x)), np.ones(len(x)), np.zeros(len(x)), 2 * x[:, 0], x[:, 1], np.zeros(len(x))]
+        )
+        gy = np.column_stack(
+            [np.zeros(len(x)), np.zeros(len(x)), np.ones(len(x)), np.zeros(len(x)), x[:, 0], 2 * x[:, 1]]
+        )
         return np.stack([gx @ a.T, gy @ a.T], axis=2)
 
     corners = TRIANGLE[0]

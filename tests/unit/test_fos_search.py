@@ -72,7 +72,7 @@ def test_warm_started_nonassociated_search_agrees_with_cold():
 def test_cohesion_only_reduction_fos_is_the_load_multiplier():
     # mode "c": λ is homogeneous of degree -1 in the cohesion factor, so λ(RF) = λ(1)/RF at the
     # scene's fixed friction factor and the FOS is λ(1) whatever the friction
-    m = model("material.psi=20", "strength_reduction.mode=\"c\"")
+    m = model("material.psi=20", 'strength_reduction.mode="c"')
     rff = m.scene.reduction.rff
     lam1 = m.backend.load_multiplier(m.increment(1.0, rff)).info["load_multiplier"]
     res = factor_of_safety(m)

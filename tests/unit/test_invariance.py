@@ -29,8 +29,15 @@ def case2(offset=(0.0, 0.0), k: float = 1.0, psi: float = 30.0, max_area: float 
     return {
         "geometry": {"polygon": poly.tolist()},
         "mesh": {"max_area": max_area * k * k},
-        "material": {"law": "mohr-coulomb", "E": 3.0e7 * k, "nu": 0.2, "rho": 1850.0, "c": 5.0e3 * k,
-                     "phi": 30.0, "psi": psi},
+        "material": {
+            "law": "mohr-coulomb",
+            "E": 3.0e7 * k,
+            "nu": 0.2,
+            "rho": 1850.0,
+            "c": 5.0e3 * k,
+            "phi": 30.0,
+            "psi": psi,
+        },
     }
 
 
@@ -47,8 +54,18 @@ def reference():
 
 
 # far from the origin (any offset), or near it with an offset that shifts back exactly
-@pytest.mark.parametrize("offset", [(-15.0, 6.5), (25.0, -3.0), (0.0, 1e6), (1e7 + 0.3, -5e6 + 0.7), (-1e7, 1e7),
-                                    (123456.789, 4321.5), (-7.3e6, -2.5e6)])
+@pytest.mark.parametrize(
+    "offset",
+    [
+        (-15.0, 6.5),
+        (25.0, -3.0),
+        (0.0, 1e6),
+        (1e7 + 0.3, -5e6 + 0.7),
+        (-1e7, 1e7),
+        (123456.789, 4321.5),
+        (-7.3e6, -2.5e6),
+    ],
+)
 def test_translation_leaves_the_fos_unchanged(reference, offset):
     f, n = fos(case2(offset=offset))
     assert n == reference[1]

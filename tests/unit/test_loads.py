@@ -52,8 +52,10 @@ def test_face_traction_and_pressure_on_a_part_of_the_face():
     length = float(np.linalg.norm(b - a))
     mid = 0.5 * (a + b)
     n_out = np.array([1.0, 2.0]) / np.sqrt(5.0)
-    for load, force in (({"traction": [3000.0, -5000.0]}, np.array([3000.0, -5000.0]) * length),
-                        ({"q": 7000.0}, -7000.0 * n_out * length)):
+    for load, force in (
+        ({"traction": [3000.0, -5000.0]}, np.array([3000.0, -5000.0]) * length),
+        ({"q": 7000.0}, -7000.0 * n_out * length),
+    ):
         entry = {"from": a.tolist(), "to": b.tolist(), **load}
         model = model_from(without_gravity(case1(loads=[entry])))
         fx, fy, mz = resultant(model, model.ops.f)
@@ -112,8 +114,9 @@ def test_saturated_weight_with_a_sloping_water_table():
     assert extra == pytest.approx(200.0 * G * area_below, rel=2e-3)
 
 
-@pytest.mark.parametrize("sides,base", [("roller", "fixed"), ("fixed", "fixed"), ("roller", "roller"),
-                                        ("fixed", "roller")])
+@pytest.mark.parametrize(
+    "sides,base", [("roller", "fixed"), ("fixed", "fixed"), ("roller", "roller"), ("fixed", "roller")]
+)
 def test_boundary_choices_fix_the_right_dofs(sides, base):
     mesh = triangulate_polygon(np.array([[0, 0], [4, 0], [4, 3], [0, 3]], float), 0.5)
     f = fixed_dofs(mesh, sides, base).reshape(-1, 2)
@@ -150,8 +153,7 @@ def test_a_load_stays_with_the_particles_it_was_put_on():
     moved = dc_replace(model.mesh, nodes=model.mesh.nodes @ R.T + np.array([0.4, -0.3]))
     initial = model.mesh.nodes[: model.mesh.n_corners]
     f = surface_load(moved, scene.loads[0], model.polygon, initial)
-    np.testing.assert_allclose([f[0::2].sum(), f[1::2].sum()], R @ np.array([0.0, -12 * q]), rtol=1e-12,
-                               atol=1e-9 * q)
+    np.testing.assert_allclose([f[0::2].sum(), f[1::2].sum()], R @ np.array([0.0, -12 * q]), rtol=1e-12, atol=1e-9 * q)
     # the particles that started elsewhere carry nothing
     loaded = np.flatnonzero(np.abs(f.reshape(-1, 2)).sum(axis=1) > 0)
     assert np.all(np.abs(model.mesh.nodes[loaded, 1] - 15.0) < 1e-9)

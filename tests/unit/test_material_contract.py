@@ -186,6 +186,9 @@ def test_a_region_may_use_another_law():
         results.append(factor_of_safety(model))
     assert results[0].found and results[0].fos == pytest.approx(results[1].fos, abs=1e-9)
     assert model.law.name == "mohr-coulomb"
-    assert build_model(_loaded(slope, regions=[{"name": "f", "polygon": foundation, "material": {"law": "tresca",
-                                                                                                 "c": C}}])).law.name \
+    assert (
+        build_model(
+            _loaded(slope, regions=[{"name": "f", "polygon": foundation, "material": {"law": "tresca", "c": C}}])
+        ).law.name
         == "mohr-coulomb+tresca"
+    )

@@ -50,6 +50,7 @@ def test_dp_collapses_like_mc_in_plane_strain(phi_deg, psi_deg):
     for scale, sign in ((1.0, 0), (0.9, -1)):
         planar = in_plane_mc_states(C, phi, np.array([-5e4, -1e4, 0.0, 0.5 * C]), np.linspace(0, np.pi, 7), scale)
         for sx, sy, txy in planar:
+
             def flow_z(sz):
                 s = np.array([sx, sy, txy, sz])  # noqa: B023 - brentq calls it in this iteration
                 return (2 * sz - sx - sy) / 3 + 2 * beta * sqrt_j2(s)  # noqa: B023 - likewise
@@ -103,8 +104,14 @@ def test_mc_nonassociated_substitute_is_exact_at_the_frozen_stress():
     assert apex.dim == 1 and np.all(apex.slack(on)[:, 0] >= 0)  # these states are below the apex
 
 
-@pytest.mark.parametrize("law", [MohrCoulomb(MohrCoulombSettings(c=C, phi=30.0, psi=0.0)),
-                                 DruckerPrager(DruckerPragerSettings(c=C, phi=30.0, psi=0.0))], ids=lambda l: l.name)
+@pytest.mark.parametrize(
+    "law",
+    [
+        MohrCoulomb(MohrCoulombSettings(c=C, phi=30.0, psi=0.0)),
+        DruckerPrager(DruckerPragerSettings(c=C, phi=30.0, psi=0.0)),
+    ],
+    ids=lambda l: l.name,
+)
 def test_nonassociated_substitute_stops_tension_at_the_true_apex(law):
     """The ψ = 0 substitute alone is a cylinder (any tension passes); its apex plane is that of the
     true cone, so a frozen state beyond the apex admits no stress beyond it either."""

@@ -78,8 +78,16 @@ def _csv(path, xy):
 
 
 def test_command_json(tmp_path, capsys):
-    args = ["misfit", "--initial", _csv(tmp_path / "i.csv", FLAT), "--observed", _csv(tmp_path / "o.csv", BUMP_LEFT),
-            "--numerical", _csv(tmp_path / "n.csv", BUMP_RIGHT), "--json"]
+    args = [
+        "misfit",
+        "--initial",
+        _csv(tmp_path / "i.csv", FLAT),
+        "--observed",
+        _csv(tmp_path / "o.csv", BUMP_LEFT),
+        "--numerical",
+        _csv(tmp_path / "n.csv", BUMP_RIGHT),
+        "--json",
+    ]
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["mi"] == pytest.approx(6 / 7, rel=1e-12)
@@ -91,8 +99,15 @@ def test_command_json(tmp_path, capsys):
 def test_command_bad_file_exits_2(tmp_path, capsys):
     bad = tmp_path / "o.csv"
     bad.write_text("x,y\n0,1\n0,2\n")
-    args = ["misfit", "--initial", _csv(tmp_path / "i.csv", FLAT), "--observed", str(bad),
-            "--numerical", _csv(tmp_path / "n.csv", FLAT)]
+    args = [
+        "misfit",
+        "--initial",
+        _csv(tmp_path / "i.csv", FLAT),
+        "--observed",
+        str(bad),
+        "--numerical",
+        _csv(tmp_path / "n.csv", FLAT),
+    ]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "o.csv, line 3" in err and "does not increase" in err

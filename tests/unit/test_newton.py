@@ -17,8 +17,13 @@ from pfemkit.errors import NumericalFailure
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 COARSE = ["mesh.max_area=1.0"]
 # clarabel well below the comparison tolerance, so that the difference is Newton's own
-TIGHT = ["solver.tol_gap_abs=1e-10", "solver.tol_gap_rel=1e-10", "solver.tol_feas=1e-10",
-         "solver.nonassociated_tol=1e-6", "solver.nonassociated_max_iter=300"]
+TIGHT = [
+    "solver.tol_gap_abs=1e-10",
+    "solver.tol_gap_rel=1e-10",
+    "solver.tol_feas=1e-10",
+    "solver.nonassociated_tol=1e-6",
+    "solver.nonassociated_max_iter=300",
+]
 TOL = 1e-5  # relative to the largest |σ| and |Δu|
 
 
@@ -70,9 +75,12 @@ def test_plastic_static_equals_clarabel(law, psi):
     assert rn.info["plastic_nodes"] > 0.2 * newton.n_stress_nodes
     assert_same(rc, rn)
     # the node-by-node return solves another (stress-node-lumped) problem
-    lumped = build_model(load_scene(CASE2, COARSE + [f"material.psi={psi}", f"material.law={law}",
-                                                     "solver.backend=newton", "solver.local=node"]),
-                         mesh=conic.mesh)
+    lumped = build_model(
+        load_scene(
+            CASE2, COARSE + [f"material.psi={psi}", f"material.law={law}", "solver.backend=newton", "solver.local=node"]
+        ),
+        mesh=conic.mesh,
+    )
     rl = lumped.backend.solve(lumped.increment(1.8, 1.8))
     assert np.abs(rl.sigma - rc.sigma).max() > 100 * TOL * np.abs(rc.sigma).max()
 
@@ -197,8 +205,14 @@ def test_auto_takes_the_substitute_path_when_the_direct_attempt_fails():
     assert r.status == "solved" and "substitute passes" in r.info["detail"] and "substeps" not in r.info["detail"]
     np.testing.assert_allclose(r.du, direct.du, rtol=0, atol=1e-6 * np.abs(direct.du).max())
     with pytest.raises(NumericalFailure, match="substitute path"):
-        off = first_weakened_step(["solver.dynamic_max_iter=5", "solver.polish_max_iter=1",
-                                   "solver.pass_max_iter=3", "solver.continuation=false"])
+        off = first_weakened_step(
+            [
+                "solver.dynamic_max_iter=5",
+                "solver.polish_max_iter=1",
+                "solver.pass_max_iter=3",
+                "solver.continuation=false",
+            ]
+        )
         off[0].backend.solve(off[1])
 
 

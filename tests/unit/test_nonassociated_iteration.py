@@ -89,8 +89,14 @@ def test_static_checks_iterate_damped_whatever_the_anderson_depth():
 
 def test_dynamic_increments_are_never_retried():
     calls = []
-    result, history = solve_nonassociated(Problem(dt=0.5, sigma0=np.full_like(C, 3.0)), reflecting_map(calls),
-                                          tol=1e-12, max_iter=3, anderson=5, dynamic_passes=1)
+    result, history = solve_nonassociated(
+        Problem(dt=0.5, sigma0=np.full_like(C, 3.0)),
+        reflecting_map(calls),
+        tol=1e-12,
+        max_iter=3,
+        anderson=5,
+        dynamic_passes=1,
+    )
     assert len(calls) == 1 and np.allclose(calls[0], 3.0)  # the one-pass variant: σ̃ = σ₀, once
     assert result.status == "solved"
 
@@ -124,15 +130,21 @@ def test_inexact_passes_ask_for_the_accuracy_the_last_change_needs():
         sigma = np.zeros_like(C) if frozen is None else 0.5 * (C + frozen)
         return IncrementResult(status="solved", sigma=sigma, du=np.zeros(2), iterations=1)
 
-    result, history = solve_nonassociated(Problem(dt=1.0, sigma0=np.zeros_like(C)), halving, tol=1e-4,
-                                          max_iter=40, anderson=0, inexact=True)
+    result, history = solve_nonassociated(
+        Problem(dt=1.0, sigma0=np.zeros_like(C)), halving, tol=1e-4, max_iter=40, anderson=0, inexact=True
+    )
     assert result.status == "solved" and history[-1] < 1e-4
     assert gaps[0] == LOOSE_GAP
     assert gaps[1:] == [pass_gap(c) for c in history[:-1]]
     assert gaps[-1] == 0.1 * history[-2] ** 2 < LOOSE_GAP
     # without `inexact` the backend is never asked
-    solve_nonassociated(Problem(dt=1.0, sigma0=np.zeros_like(C)), lambda p, f=None: halving(p, f, gap="unused"),
-                        tol=1e-4, max_iter=40, anderson=0)
+    solve_nonassociated(
+        Problem(dt=1.0, sigma0=np.zeros_like(C)),
+        lambda p, f=None: halving(p, f, gap="unused"),
+        tol=1e-4,
+        max_iter=40,
+        anderson=0,
+    )
     assert gaps[-1] == "unused"
 
 
@@ -152,18 +164,26 @@ def test_a_loose_pass_is_not_taken_as_converged():
         return IncrementResult(status="solved", sigma=frozen + 1e-6 * C / len(gaps), du=np.zeros(2), iterations=1)
 
     tol = 2e-5
-    result, history = solve_nonassociated(Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=tol, max_iter=40,
-                                          anderson=0, inexact=True)
+    result, history = solve_nonassociated(
+        Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=tol, max_iter=40, anderson=0, inexact=True
+    )
     assert result.status == "solved"
     assert history[0] < tol and len(history) == 2  # converged at pass 1 by its change, kept pass 2
     assert gaps == [LOOSE_GAP, pass_gap(history[0])] and gaps[1] <= 100 * tol**2
     gaps.clear()
-    result, history = solve_nonassociated(Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=2e-3, max_iter=40,
-                                          anderson=0, inexact=True)
+    result, history = solve_nonassociated(
+        Problem(dt=1.0, sigma0=C.copy()), near_rest, tol=2e-3, max_iter=40, anderson=0, inexact=True
+    )
     assert result.status == "solved" and len(history) == 2 and gaps == [LOOSE_GAP, None]
     gaps.clear()
-    result, history = solve_nonassociated(Problem(dt=None, sigma0=C.copy(), sigma_guess=C.copy()), near_rest,
-                                          tol=2e-3, max_iter=40, anderson=0, inexact=True)
+    result, history = solve_nonassociated(
+        Problem(dt=None, sigma0=C.copy(), sigma_guess=C.copy()),
+        near_rest,
+        tol=2e-3,
+        max_iter=40,
+        anderson=0,
+        inexact=True,
+    )
     assert result.status == "solved" and len(history) == 1 and gaps == [LOOSE_GAP]
 
 
@@ -207,6 +227,10 @@ def test_an_iteration_that_stays_above_the_stall_ceiling_is_unstable_without_a_l
     solve, calls = floor_map(amplitude=5e-2)  # change ~ 5e-2, far above 5 × tol
     result, history = solve_nonassociated(Problem(), solve, tol=1e-3, max_iter=20, anderson=0)
     assert len(history) == 20 and not result.info["nonassociated_stalled"]
-    st = iteration_stability(result, history, "converged",
-                             substitute_limit=lambda frozen: pytest.fail("no limit analysis for a non-stalled failure"))
+    st = iteration_stability(
+        result,
+        history,
+        "converged",
+        substitute_limit=lambda frozen: pytest.fail("no limit analysis for a non-stalled failure"),
+    )
     assert not st.stable and "did not converge" in st.detail

@@ -20,7 +20,9 @@ ASSOCIATED = ["material.psi=30"]  # case 2 has phi = 30
 
 
 def model(backend, extra=(), area=1.0):
-    return build_model(load_scene("examples/case2.toml", [f"mesh.max_area={area}", f'solver.backend="{backend}"', *extra]))
+    return build_model(
+        load_scene("examples/case2.toml", [f"mesh.max_area={area}", f'solver.backend="{backend}"', *extra])
+    )
 
 
 def rel(a, b):

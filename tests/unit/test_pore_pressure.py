@@ -31,20 +31,33 @@ def column(yw, phi=0.0, c=1.0e9, nu=0.3, solver_tol=None, backend="clarabel"):
     data = {
         "geometry": {"polygon": [[0, 0], [4, 0], [4, H], [0, H]]},
         "mesh": {"max_area": 0.5},
-        "material": {"law": "mohr-coulomb", "E": 1.0e7, "nu": nu, "rho": RHO, "rho_sat": RHO_SAT, "c": c,
-                     "phi": phi, "psi": phi},
+        "material": {
+            "law": "mohr-coulomb",
+            "E": 1.0e7,
+            "nu": nu,
+            "rho": RHO,
+            "rho_sat": RHO_SAT,
+            "c": c,
+            "phi": phi,
+            "psi": phi,
+        },
         "gravity": {"g": G},
         "water": {"phreatic": [[0, yw], [4, yw]], "rho_w": RHO_W},
     }
     if solver_tol is not None:
-        data["solver"] = {"backend": "clarabel", "tol_gap_abs": solver_tol, "tol_gap_rel": solver_tol,
-                          "tol_feas": solver_tol}
+        data["solver"] = {
+            "backend": "clarabel",
+            "tol_gap_abs": solver_tol,
+            "tol_gap_rel": solver_tol,
+            "tol_feas": solver_tol,
+        }
     if backend != "clarabel":
         data["solver"] = {"backend": backend}
     from pathlib import Path
 
     from pfemkit.app.build import build_model
     from pfemkit.app.scene import load_data
+
     return build_model(load_data(data, "<test>", Path.cwd()), grid_mesh())
 
 
@@ -75,7 +88,8 @@ def test_density_per_element_is_the_area_mean():
     half = submerged_fraction(mesh, np.array([[0.0, 4.5], [4.0, 4.5]]))
     row = (centroid_y > 4.0) & (centroid_y < 5.0)
     assert abs(np.sum(half[row] * mesh.areas()[row]) - 0.5 * np.sum(mesh.areas()[row])) < 0.02 * np.sum(
-        mesh.areas()[row])
+        mesh.areas()[row]
+    )
 
 
 @pytest.mark.parametrize("yw", [4.0, 10.0, 12.0])
@@ -151,16 +165,14 @@ def test_wrapper_is_the_law_at_effective_stress(law):
         inner_frozen = None if sf is None else sf + p[:, None] * mean_vector(ns)
         for a, b in zip(law_eff.cones(rfc, rff, sf), inner.cones(rfc, rff, inner_frozen)):
             np.testing.assert_allclose(a.slack(sigma), b.slack(eff), rtol=1e-12, atol=1e-6)
-    np.testing.assert_allclose(law_eff.yield_function(sigma, rfc, rff), inner.yield_function(eff, rfc, rff),
-                               atol=1e-6)
+    np.testing.assert_allclose(law_eff.yield_function(sigma, rfc, rff), inner.yield_function(eff, rfc, rff), atol=1e-6)
     proj = law_eff.project(sigma, rfc, rff)
     np.testing.assert_allclose(proj + p[:, None] * mean_vector(ns), inner.project(eff, rfc, rff), atol=1e-6)
     assert np.max(law_eff.yield_function(proj, rfc, rff)) < 1e-6 * 1e5
     from pfemkit.plugin.derived_cones import return_cones
 
     Gy, h, _ = return_cones(law_eff, rfc, rff)
-    np.testing.assert_allclose(Cone(Gy, h).slack(sigma), Cone(*return_cones(inner, rfc, rff)[:2]).slack(eff),
-                               atol=1e-6)
+    np.testing.assert_allclose(Cone(Gy, h).slack(sigma), Cone(*return_cones(inner, rfc, rff)[:2]).slack(eff), atol=1e-6)
     from pfemkit.fem.elasticity import compliance
     from pfemkit_plugins.newton.return_mapping import node_return
 
@@ -172,6 +184,7 @@ def test_wrapper_is_the_law_at_effective_stress(law):
     np.testing.assert_allclose(T1, T2, rtol=1e-9, atol=1e-11)
     # a subset of the nodes carries its own pore pressures
     sub = law_eff.subset(slice(5, 9))
-    np.testing.assert_allclose(sub.yield_function(sigma[5:9], rfc[5:9], rff[5:9]),
-                               law_eff.yield_function(sigma, rfc, rff)[5:9])
+    np.testing.assert_allclose(
+        sub.yield_function(sigma[5:9], rfc[5:9], rff[5:9]), law_eff.yield_function(sigma, rfc, rff)[5:9]
+    )
     assert with_pore_pressure(law_eff, None) is inner

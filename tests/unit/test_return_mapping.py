@@ -250,7 +250,9 @@ def test_substitute_cones_are_the_laws_own(name):
     rng = np.random.default_rng(12)
     for _ in range(4):
         sigma = rng.normal(size=(n, ns)) * C
-        laws = np.all([(cn.slack(sigma)[:, 0] >= np.linalg.norm(cn.slack(sigma)[:, 1:], axis=1)) for cn in cones], axis=0)
+        laws = np.all(
+            [(cn.slack(sigma)[:, 0] >= np.linalg.norm(cn.slack(sigma)[:, 1:], axis=1)) for cn in cones], axis=0
+        )
         np.testing.assert_array_equal(_in_substitute(sigma, G, h, plane, 0.0), laws)
         assert 0.05 < laws.mean() < 0.95  # both inside and outside are sampled
 
@@ -274,8 +276,9 @@ def test_half_space_return_minimizes_the_element_energy_over_the_substitute(name
     node_half = (plane.G[:, None], plane.h[:, None])
     rng = np.random.default_rng(15)
     for _ in range(5):  # admissible σ': node-by-node returns (p = 1) of random stresses, checked admissible
-        other = return_map(rng.normal(size=(n, 1, ns)) * 3 * C, *node_sets, S=C, half_space=node_half,
-                           tangent=False)[0][:, 0]
+        other = return_map(rng.normal(size=(n, 1, ns)) * 3 * C, *node_sets, S=C, half_space=node_half, tangent=False)[
+            0
+        ][:, 0]
         assert np.all(_in_substitute(other, G, h, plane, 1e-9 * C))
         slope = np.einsum("mi,mi->m", grad, other.reshape(m, -1) - sigma.reshape(m, -1))
         assert np.all(slope >= -1e-9 * np.abs(grad).max() * C)

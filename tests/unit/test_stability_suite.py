@@ -45,8 +45,9 @@ RHO, G, H = 2000.0, 9.81, 10.0
 def with_known(known: dict[str, str]):
     """BACKENDS with the known defects (docs/backends.md) as strict xfails: they are reported,
     not hidden, and the test says so the day one is fixed."""
-    return [pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=known[b])) if b in known else b
-            for b in BACKENDS]
+    return [
+        pytest.param(b, marks=pytest.mark.xfail(strict=True, reason=known[b])) if b in known else b for b in BACKENDS
+    ]
 
 
 class Clean(Exception):
@@ -63,8 +64,11 @@ def clean_exit_is_a_pass(fn):
         try:
             return fn(*a, **k)
         except Clean as exc:
-            warnings.warn(f"{fn.__name__}{k.get('backend', '')!s:>10}: clean numerical failure (exit 3): {exc}",
-                          UserWarning, stacklevel=2)
+            warnings.warn(
+                f"{fn.__name__}{k.get('backend', '')!s:>10}: clean numerical failure (exit 3): {exc}",
+                UserWarning,
+                stacklevel=2,
+            )
 
     return wrapped
 
@@ -157,8 +161,9 @@ def test_bad_meshes(backend, kind):
 
 
 def case2(backend, *overrides, tight=False, max_area=1.0):
-    data, file = scene_data(str(REPO / "examples" / "case2.toml"), [f"mesh.max_area={max_area}", "material.psi=30.0",
-                                                                   *overrides])
+    data, file = scene_data(
+        str(REPO / "examples" / "case2.toml"), [f"mesh.max_area={max_area}", "material.psi=30.0", *overrides]
+    )
     extra = []
     if tight and backend == "clarabel":
         extra = ["solver.tol_gap_abs=1e-10", "solver.tol_gap_rel=1e-10", "solver.tol_feas=1e-10"]
@@ -253,7 +258,8 @@ def fos_of():
             over, area = FOS_CASES[case]
             try:
                 cache[backend, case] = factor_of_safety(
-                    case2(backend, *over, f"strength_reduction.tolerance={FOS_TOL}", max_area=area))
+                    case2(backend, *over, f"strength_reduction.tolerance={FOS_TOL}", max_area=area)
+                )
             except NumericalFailure as exc:
                 cache[backend, case] = exc
         return cache[backend, case]
@@ -272,9 +278,9 @@ def clean(r):
 # cases a backend cannot decide: it must end in exit 3 (a NumericalFailure saying so), not print a FOS
 EXIT3_STRENGTH = {
     ("newton", "cohesionless"): "c = 0: at the stress-free apex the consistent tangent vanishes; with "
-                                "`tangent_floor` Newton converges there but slowly, so its non-convergence near "
-                                "the limit is no certificate of collapse (it bracketed 1.129 against clarabel's "
-                                "1.152 when it was taken as one; 0.908 on the 898-triangle mesh)",
+    "`tangent_floor` Newton converges there but slowly, so its non-convergence near "
+    "the limit is no certificate of collapse (it bracketed 1.129 against clarabel's "
+    "1.152 when it was taken as one; 0.908 on the 898-triangle mesh)",
 }
 
 

@@ -54,5 +54,6 @@ def test_scatter_tangent_equals_sparse_products_and_its_lu_solves():
         np.testing.assert_allclose(expected @ x, rhs, atol=1e-8 * np.abs(rhs).max())
     # in the reordered numbering the matrix is the permuted tangent
     P = asm.position
-    np.testing.assert_allclose(asm.matrix(G, 4.0).toarray()[np.ix_(P, P)], expected, rtol=1e-12,
-                               atol=1e-9 * np.abs(expected).max())
+    np.testing.assert_allclose(
+        asm.matrix(G, 4.0).toarray()[np.ix_(P, P)], expected, rtol=1e-12, atol=1e-9 * np.abs(expected).max()
+    )

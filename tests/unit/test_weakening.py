@@ -49,12 +49,15 @@ def test_ramp_seed_schedule_interpolates_and_holds():
     assert law.changes_until() == 4000.0
 
 
-@pytest.mark.parametrize("stages, key", [
-    ("[{t = 0, rfc = 1.5, rff = 1.5}, {t = 0, rfc = 2, rff = 2}]", "weakening.stages"),
-    ("[{t = 0, rfc = 0, rff = 1.5}]", "weakening.stages.0.rfc"),
-    ("[{t = 0, rfc = 1.5}]", "weakening.stages.0.rff"),
-    ("[]", "weakening.stages"),
-])
+@pytest.mark.parametrize(
+    "stages, key",
+    [
+        ("[{t = 0, rfc = 1.5, rff = 1.5}, {t = 0, rfc = 2, rff = 2}]", "weakening.stages"),
+        ("[{t = 0, rfc = 0, rff = 1.5}]", "weakening.stages.0.rfc"),
+        ("[{t = 0, rfc = 1.5}]", "weakening.stages.0.rff"),
+        ("[]", "weakening.stages"),
+    ],
+)
 def test_ramp_validation_names_the_key(stages, key):
     with pytest.raises(SceneError) as err:
         weakening(["weakening.law=ramp", f"weakening.stages={stages}"])
@@ -65,8 +68,15 @@ def test_ramp_validation_names_the_key(stages, key):
 def test_strain_softening_linear_in_peeq():
     c, phi = 5e3, 30.0  # case2 material
     rfc, rff = 1.25, 1.5
-    _, law = weakening(["weakening.law='strain-softening'", "weakening.peeq_start=0.1", "weakening.peeq_end=0.3",
-                        "weakening.c_residual=1000.0", "weakening.phi_residual=10.0"])
+    _, law = weakening(
+        [
+            "weakening.law='strain-softening'",
+            "weakening.peeq_start=0.1",
+            "weakening.peeq_end=0.3",
+            "weakening.c_residual=1000.0",
+            "weakening.phi_residual=10.0",
+        ]
+    )
     peeq = np.array([0.0, 0.1, 0.2, 0.3, 5.0])
     fc, ff = law.factors(3.0, peeq, rfc, rff)
     # peak c 4000 Pa; halfway (PEEQ 0.2) c = 2500 Pa -> factor 5000/2500 = 2; residual 1000 Pa -> 5
@@ -79,8 +89,7 @@ def test_strain_softening_linear_in_peeq():
 
 
 def test_strain_softening_factor_form_and_zero_residual():
-    _, law = weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.5",
-                        "weakening.rfc_residual=4.0"])
+    _, law = weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.5", "weakening.rfc_residual=4.0"])
     fc, ff = law.factors(0.0, np.array([0.0, 0.25, 0.5]), 2.0, 1.3)
     # c_peak = c/2, c_res = c/4: halfway c = 3c/8 -> factor 8/3; friction has no residual -> stays 1.3
     np.testing.assert_allclose(fc, [2.0, 8 / 3, 4.0], rtol=1e-13)
@@ -90,13 +99,16 @@ def test_strain_softening_factor_form_and_zero_residual():
     assert fc[0] == 1.0 and np.isinf(fc[1]) and 5e3 / fc[1] == 0.0
 
 
-@pytest.mark.parametrize("extra, key", [
-    (["weakening.peeq_end=0.1", "weakening.peeq_start=0.2", "weakening.rfc_residual=3.0"], "weakening"),
-    (["weakening.peeq_end=0.1", "weakening.c_residual=-1.0"], "weakening.c_residual"),
-    (["weakening.peeq_end=0.1", "weakening.phi_residual=95.0"], "weakening.phi_residual"),
-    (["weakening.peeq_end=0.1", "weakening.c_residual=1.0", "weakening.rfc_residual=2.0"], "weakening"),
-    (["weakening.peeq_end=0.1"], "weakening"),
-])
+@pytest.mark.parametrize(
+    "extra, key",
+    [
+        (["weakening.peeq_end=0.1", "weakening.peeq_start=0.2", "weakening.rfc_residual=3.0"], "weakening"),
+        (["weakening.peeq_end=0.1", "weakening.c_residual=-1.0"], "weakening.c_residual"),
+        (["weakening.peeq_end=0.1", "weakening.phi_residual=95.0"], "weakening.phi_residual"),
+        (["weakening.peeq_end=0.1", "weakening.c_residual=1.0", "weakening.rfc_residual=2.0"], "weakening"),
+        (["weakening.peeq_end=0.1"], "weakening"),
+    ],
+)
 def test_strain_softening_validation(extra, key):
     with pytest.raises(SceneError) as err:
         weakening(["weakening.law='strain-softening'", *extra])
@@ -108,8 +120,15 @@ def test_strain_softening_residual_above_peak_is_an_error():
     with pytest.raises(SceneError, match="exceeds the peak") as err:
         weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.1", "weakening.c_residual=1e9"])
     assert err.value.key == "weakening.c_residual" and "case2.toml" in str(err.value)
-    _, law = weakening(["weakening.law='strain-softening'", "weakening.peeq_end=0.1", "weakening.c_residual=4500.0",
-                        "reduction.rfc=1.0", "reduction.rff=1.0"])
+    _, law = weakening(
+        [
+            "weakening.law='strain-softening'",
+            "weakening.peeq_end=0.1",
+            "weakening.c_residual=4500.0",
+            "reduction.rfc=1.0",
+            "reduction.rff=1.0",
+        ]
+    )
     with pytest.raises(SceneError, match="exceeds the peak") as err:
         law.factors(0.0, np.zeros(2), 1.25, 1.0)  # peak 4000 Pa < 4500 Pa
     assert err.value.key == "weakening.c_residual"

@@ -36,8 +36,9 @@ MODES = ("fos", "static", "steps")
 
 def add_arguments(p) -> None:
     add_scene_arguments(p, scene_optional=True)
-    p.add_argument("--backends", required=True,
-                   help="comma-separated solver backends; differences are taken against the first")
+    p.add_argument(
+        "--backends", required=True, help="comma-separated solver backends; differences are taken against the first"
+    )
     p.add_argument("--mode", choices=MODES, default="fos", help="what to compare (default fos)")
     p.add_argument("--steps", type=int, default=3, help="dynamic steps in --mode steps (default 3)")
 
@@ -59,8 +60,9 @@ def split_overrides(overrides: list[str]) -> tuple[list[str], dict[str, list[str
     return common, per
 
 
-def loaded_for_backend(data: dict, file: str | None, backend: str, overrides: list[str] | None = None,
-                       base_dir: str | Path | None = None) -> LoadedScene:
+def loaded_for_backend(
+    data: dict, file: str | None, backend: str, overrides: list[str] | None = None, base_dir: str | Path | None = None
+) -> LoadedScene:
     """The scene `data` (already overridden) with `solver.backend = backend`, validated and resolved."""
     data = copy.deepcopy(data)
     solver = data.get("solver", {}) or {}
@@ -89,8 +91,14 @@ def run_fos(model: Model) -> dict:
     from pfemkit.engine.strength_reduction import factor_of_safety
 
     r = factor_of_safety(model)
-    return {"status": "solved" if r.found else "not found", "fos": r.fos if r.found else None,
-            "bracket": list(r.bracket), "solves": r.solves, "wall_s": r.wall_s, "detail": r.detail}
+    return {
+        "status": "solved" if r.found else "not found",
+        "fos": r.fos if r.found else None,
+        "bracket": list(r.bracket),
+        "solves": r.solves,
+        "wall_s": r.wall_s,
+        "detail": r.detail,
+    }
 
 
 def run_static(model: Model) -> dict:
@@ -122,8 +130,12 @@ def run_steps(model: Model, n_steps: int, dt: float | None = None) -> dict:
         res = model.backend.solve(model.increment(sc.reduction.rfc, sc.reduction.rff, sigma0=sigma, dt=dt, v0=v))
         iters += res.iterations
         if res.status != "solved":
-            return {"status": f"dynamic step {len(steps) + 1} {res.status}", "wall_s": time.perf_counter() - t0,
-                    "steps": steps, "iterations": iters}
+            return {
+                "status": f"dynamic step {len(steps) + 1} {res.status}",
+                "wall_s": time.perf_counter() - t0,
+                "steps": steps,
+                "iterations": iters,
+            }
         _finite(res.sigma, res.du)
         assert res.sigma is not None and res.du is not None  # a solved increment carries both
         sigma, v = res.sigma, res.du / dt
@@ -142,12 +154,25 @@ def differences(ref: dict, other: dict, mode: str, stress_scale: float) -> dict:
     ds = max(float(np.max(np.abs(a["sigma"] - b["sigma"]))) for a, b in pairs)
     du = max(float(np.max(np.abs(a["du"] - b["du"]))) for a, b in pairs)
     u_ref = max(float(np.max(np.abs(a["du"]))) for a, _ in pairs) or 1.0
-    return {"max_dsigma": ds, "max_dsigma_rel": ds / stress_scale, "max_du": du, "max_du_rel": du / u_ref,
-            "compared_steps": len(pairs)}
+    return {
+        "max_dsigma": ds,
+        "max_dsigma_rel": ds / stress_scale,
+        "max_du": du,
+        "max_du_rel": du / u_ref,
+        "compared_steps": len(pairs),
+    }
 
 
-def compare(data: dict, file: str | None, backends: list[str], mode: str = "fos", n_steps: int = 3,
-            per_backend: dict[str, list[str]] | None = None, say=None, mesh=None) -> dict:
+def compare(
+    data: dict,
+    file: str | None,
+    backends: list[str],
+    mode: str = "fos",
+    n_steps: int = 3,
+    per_backend: dict[str, list[str]] | None = None,
+    say=None,
+    mesh=None,
+) -> dict:
     """Run `mode` on every backend; the rows for the table and the JSON, plus the raw results.
 
     A NumericalFailure of one backend is recorded in its row (`status = "failed"`, `error`)."""
@@ -176,8 +201,10 @@ def compare(data: dict, file: str | None, backends: list[str], mode: str = "fos"
             row["dfos"] = res["fos"] - raw[0]["fos"]
         rows.append(row)
         if say:
-            say(f"{name}: {res.get('status')} in {res.get('wall_s', 0):.2f} s" +
-                (f" ({res['error']})" if "error" in res else ""))
+            say(
+                f"{name}: {res.get('status')} in {res.get('wall_s', 0):.2f} s"
+                + (f" ({res['error']})" if "error" in res else "")
+            )
     return {"mode": mode, "reference": backends[0], "rows": rows, "raw": raw}
 
 
@@ -197,12 +224,26 @@ def _fmt(v, spec="{:.4g}") -> str:
 def table(result: dict) -> str:
     mode = result["mode"]
     if mode == "fos":
-        cols = [("backend", "backend"), ("status", "status"), ("fos", "FOS"), ("bracket", "bracket"),
-                ("dfos", "dFOS"), ("solves", "solves"), ("wall_s", "wall_s")]
+        cols = [
+            ("backend", "backend"),
+            ("status", "status"),
+            ("fos", "FOS"),
+            ("bracket", "bracket"),
+            ("dfos", "dFOS"),
+            ("solves", "solves"),
+            ("wall_s", "wall_s"),
+        ]
     else:
-        cols = [("backend", "backend"), ("status", "status"), ("wall_s", "wall_s"), ("iterations", "iter"),
-                ("max_dsigma", "max|dsig| Pa"), ("max_dsigma_rel", "rel"), ("max_du", "max|du| m"),
-                ("max_du_rel", "rel")]
+        cols = [
+            ("backend", "backend"),
+            ("status", "status"),
+            ("wall_s", "wall_s"),
+            ("iterations", "iter"),
+            ("max_dsigma", "max|dsig| Pa"),
+            ("max_dsigma_rel", "rel"),
+            ("max_du", "max|du| m"),
+            ("max_du_rel", "rel"),
+        ]
     cells = [[h for _, h in cols]] + [[_fmt(r.get(k)) for k, _ in cols] for r in result["rows"]]
     widths = [max(len(c[i]) for c in cells) for i in range(len(cols))]
     lines = ["  ".join(c[i].ljust(widths[i]) for i in range(len(cols))) for c in cells]
@@ -228,8 +269,15 @@ def main(args) -> int:
     rows = result["rows"]
     print(table(result))
     if args.json:
-        emit_json({"mode": args.mode, "scene": file, "reference": backends[0],
-                   "steps": args.steps if args.mode == "steps" else None, "backends": rows})
+        emit_json(
+            {
+                "mode": args.mode,
+                "scene": file,
+                "reference": backends[0],
+                "steps": args.steps if args.mode == "steps" else None,
+                "backends": rows,
+            }
+        )
     failed = [r for r in rows if r.get("status") == "failed"]
     if failed:
         for r in failed:

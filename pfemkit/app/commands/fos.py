@@ -16,8 +16,9 @@ from pfemkit.app.vtk_output import write_vtu
 
 def add_arguments(p) -> None:
     add_scene_arguments(p, scene_optional=True)
-    p.add_argument("--out", default=None, help="folder for the mechanism .vtu/.png and fos.json "
-                   "(default: ./<scene name>-fos)")
+    p.add_argument(
+        "--out", default=None, help="folder for the mechanism .vtu/.png and fos.json (default: ./<scene name>-fos)"
+    )
     p.add_argument("--no-files", action="store_true", help="write no mechanism files")
 
 
@@ -29,8 +30,9 @@ def write_outputs(result: FactorOfSafety, out: Path, scene: Scene) -> None:
     if result.mechanism is not None:
         write_vtu(out / "mechanism.vtu", result.mesh, point_data=result.fields())
         result.plot(out / "mechanism.png")
-    output_folder.write_text_atomic(out / "fos.json",
-                                    json.dumps({**result.summary(), "out": str(out)}, default=str, indent=1))
+    output_folder.write_text_atomic(
+        out / "fos.json", json.dumps({**result.summary(), "out": str(out)}, default=str, indent=1)
+    )
 
 
 def main(args) -> int:

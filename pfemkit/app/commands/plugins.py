@@ -16,9 +16,7 @@ def main(args) -> int:
     listing = {kind: available(kind) for kind in KINDS}
     if args.json:
         out: dict[str, Any] = {kind: [p["name"] for p in items] for kind, items in listing.items()}
-        out["distributions"] = {
-            kind: {p["name"]: p["distribution"] for p in items} for kind, items in listing.items()
-        }
+        out["distributions"] = {kind: {p["name"]: p["distribution"] for p in items} for kind, items in listing.items()}
         emit_json(out)
         return 0
     for kind, items in listing.items():

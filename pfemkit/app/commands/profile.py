@@ -10,7 +10,11 @@ from pfemkit.errors import SceneError
 
 
 def add_arguments(p) -> None:
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a run's output folder (the later of its checkpoint.npz and its last .pvd/.vtu frame is read)")
+    p.add_argument(
+        "run_dir",
+        metavar="RUN_DIR",
+        help="a run's output folder (the later of its checkpoint.npz and its last .pvd/.vtu frame is read)",
+    )
     p.add_argument("--out", default=None, help="CSV to write (default: RUN_DIR/final_profile.csv)")
     p.add_argument("--json", action="store_true", help="print a JSON summary as the last line of stdout")
 
@@ -26,8 +30,16 @@ def main(args) -> int:
         raise SceneError(f"--out {out}: cannot write there ({exc.strerror or exc})", key="--out") from None
     progress(f"{source}: ground surface of {len(xy)} points, x in [{xy[0, 0]:g}, {xy[-1, 0]:g}] m -> {out}")
     if args.json:
-        emit_json({"out": str(out), "source": str(source), "points": len(xy),
-                   "x_min": float(xy[0, 0]), "x_max": float(xy[-1, 0]), "y_max": float(xy[:, 1].max())})
+        emit_json(
+            {
+                "out": str(out),
+                "source": str(source),
+                "points": len(xy),
+                "x_min": float(xy[0, 0]),
+                "x_max": float(xy[-1, 0]),
+                "y_max": float(xy[:, 1].max()),
+            }
+        )
     else:
         print(out)
     return 0

@@ -21,8 +21,12 @@ from pfemkit.errors import SceneError
 def add_arguments(p) -> None:
     add_scene_arguments(p, scene_optional=True)
     p.add_argument("--out", default=None, help="output folder (default: ./<scene name>-run)")
-    p.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the run checkpointed in DIR (its outputs are extended in place)")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue the run checkpointed in DIR (its outputs are extended in place)",
+    )
 
 
 def _changed_sections(a: dict, b: dict) -> list[str]:
@@ -34,29 +38,36 @@ def _resume_scene(args):
     try:
         data = apply_overrides(json.loads(json.dumps(stored["data"])), args.overrides)
     except (KeyError, TypeError) as exc:
-        raise SceneError(f"{Path(args.resume) / checkpoint.FILE}: no scene stored in this checkpoint ({exc})",
-                         key="--resume") from None
+        raise SceneError(
+            f"{Path(args.resume) / checkpoint.FILE}: no scene stored in this checkpoint ({exc})", key="--resume"
+        ) from None
     if args.scene:
         given = apply_overrides(read_scene_data(args.scene), args.overrides)
         diff = _changed_sections(given, data)
         if diff:
-            progress(f"warning: {args.scene} differs from the scene checkpointed in {args.resume} in "
-                     f"{', '.join('[' + k + ']' for k in diff)}; the checkpointed scene is used (change keys with --set)")
+            progress(
+                f"warning: {args.scene} differs from the scene checkpointed in {args.resume} in "
+                f"{', '.join('[' + k + ']' for k in diff)}; the checkpointed scene is used (change keys with --set)"
+            )
     return load_data(data, stored.get("file")), state, frames, data == stored["data"]
 
 
 def main(args) -> int:
     if args.resume:
         if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
-            raise SceneError("--out cannot be combined with --resume: the run continues in its own folder "
-                             f"({args.resume})", key="--out")
+            raise SceneError(
+                f"--out cannot be combined with --resume: the run continues in its own folder ({args.resume})",
+                key="--out",
+            )
         out, key = Path(args.resume), "--resume"
         if not out.is_dir():
             raise SceneError(f"--resume {out}: no such run folder", key="--resume")
         loaded, state, frames, unchanged = _resume_scene(args)
         if state.stop_reason and unchanged:
-            progress(f"{out}: the run already stopped ({state.stop_reason}) at step {state.step}, t = {state.t:g} s; "
-                     "nothing to do (change a key with --set, e.g. time.t_end or the reduction factors, to go on)")
+            progress(
+                f"{out}: the run already stopped ({state.stop_reason}) at step {state.step}, t = {state.t:g} s; "
+                "nothing to do (change a key with --set, e.g. time.t_end or the reduction factors, to go on)"
+            )
             return _report(args, already_stopped(out, state).summary, out)
         resumed: Resumed | None = Resumed(state, frames)
     else:
@@ -68,9 +79,18 @@ def main(args) -> int:
     except RunInterrupted as stop:
         if args.json:  # a script waiting for the last line gets one
             s = stop.state
-            emit_json({"interrupted": True, "steps": s.step, "t": round(s.t, 12), "out": str(out),
-                       "steps_this_run": stop.steps_this_run, "resume": f"pfemkit run --resume {out}",
-                       "max_displacement": max_displacement(s), "mean_displacement": mean_displacement(s)})
+            emit_json(
+                {
+                    "interrupted": True,
+                    "steps": s.step,
+                    "t": round(s.t, 12),
+                    "out": str(out),
+                    "steps_this_run": stop.steps_this_run,
+                    "resume": f"pfemkit run --resume {out}",
+                    "max_displacement": max_displacement(s),
+                    "mean_displacement": mean_displacement(s),
+                }
+            )
         return 130
     return _report(args, result.summary, out)
 
@@ -79,10 +99,14 @@ def _report(args, summary: dict, out: Path) -> int:
     if args.json:
         emit_json(summary)
     elif summary.get("already_stopped"):
-        print(f"steps {summary['steps']} t {summary['t']:g} stopped {summary.get('stop_reason') == 'velocity'} "
-              f"(already) out {out}")
+        print(
+            f"steps {summary['steps']} t {summary['t']:g} stopped {summary.get('stop_reason') == 'velocity'} "
+            f"(already) out {out}"
+        )
     else:
-        print(f"steps {summary['steps']} t {summary['t']:g} stopped {summary['stopped']} max_displacement "
-              f"{summary['max_displacement']:.4g} D {summary['mean_displacement']:.4g} wall_s {summary['wall_s']:.2f} "
-              f"out {out}")
+        print(
+            f"steps {summary['steps']} t {summary['t']:g} stopped {summary['stopped']} max_displacement "
+            f"{summary['max_displacement']:.4g} D {summary['mean_displacement']:.4g} wall_s {summary['wall_s']:.2f} "
+            f"out {out}"
+        )
     return 0

@@ -17,13 +17,28 @@ from pfemkit.errors import SceneError
 
 def add_arguments(p) -> None:
     p.add_argument("scene", help="scene TOML file")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...|KEY=START:STOP:STEP",
-                   help="a grid axis: TOML values, or a range with STOP included (repeat for more axes)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scene key at every point (value parsed as TOML)")
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...|KEY=START:STOP:STEP",
+        help="a grid axis: TOML values, or a range with STOP included (repeat for more axes)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key at every point (value parsed as TOML)",
+    )
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2; 1 runs in this process)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on a Dask distributed cluster at this address instead of local processes")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on a Dask distributed cluster at this address instead of local processes",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="sweep folder (points/, sweep.csv, heatmaps)")
     p.add_argument("--command", choices=("run", "fos"), default="run", help="what runs at each point (default run)")
     p.add_argument("--no-plots", action="store_true", help="write no heatmaps")
@@ -38,14 +53,26 @@ def main(args) -> int:
     for _, v in grids:
         n *= len(v)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.workers} local worker(s)"
-    progress(f"sweep of {args.scene}: {n} points ({' x '.join(f'{k}[{len(v)}]' for k, v in grids)}), "
-             f"'{args.command}' on {where}")
+    progress(
+        f"sweep of {args.scene}: {n} points ({' x '.join(f'{k}[{len(v)}]' for k, v in grids)}), "
+        f"'{args.command}' on {where}"
+    )
     folder = output_folder.prepare(args.out)
     with output_folder.FolderLock(folder):
-        res = sweep(args.scene, grids, args.out, overrides=args.overrides, command=args.command,
-                    workers=args.workers, scheduler=args.scheduler, plots=not args.no_plots)
-    progress(f"{res.points} points: {res.ran} ran, {res.skipped} skipped, {res.failed} failed, "
-             f"{res.wall_s:.1f} s -> {res.out}/sweep.csv")
+        res = sweep(
+            args.scene,
+            grids,
+            args.out,
+            overrides=args.overrides,
+            command=args.command,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            plots=not args.no_plots,
+        )
+    progress(
+        f"{res.points} points: {res.ran} ran, {res.skipped} skipped, {res.failed} failed, "
+        f"{res.wall_s:.1f} s -> {res.out}/sweep.csv"
+    )
     for r in res.rows:
         if r["status"] != "done":
             progress(f"  failed {r['point']}: {r.get('error', '')}")
