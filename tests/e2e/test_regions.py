@@ -323,6 +323,7 @@ def test_case2_with_a_weak_layer_conserves_each_material_area():
     np.testing.assert_allclose(a1, a0, rtol=0.02)
 
 
+@pytest.mark.slow
 def test_a_resumed_regions_run_equals_the_uninterrupted_one(tmp_path):
     """The element and particle materials are part of the checkpointed state."""
     from pfemkit.app.cli import main
@@ -374,6 +375,7 @@ def test_strain_softening_is_bound_to_each_material():
     assert set(np.unique(c)) == {3.0e3, 5.0e3}
 
 
+@pytest.mark.slow
 def test_every_conic_backend_takes_a_regions_model():
     """osqp's inscribed polygons give a FOS a little below clarabel's exact cones (safe side)."""
     from conftest import require_backend
@@ -406,6 +408,7 @@ def test_a_later_region_wins_where_two_overlap():
     np.testing.assert_allclose(areas, [dom.area - A.union(B).area, A.difference(B).area, B.area], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_newton_and_clarabel_agree_on_a_two_region_fos():
     """Per-node cones reach the Newton backend's return through the kernel (one E and ν)."""
     from pfemkit.app.build import build_model

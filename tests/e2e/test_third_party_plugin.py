@@ -73,6 +73,7 @@ def _environment() -> str:
     return proc.stdout
 
 
+@pytest.mark.slow
 def test_the_install_leaves_the_source_tree_and_the_environment_alone(installed):
     assert not (PACKAGE / "build").exists() and not list(PACKAGE.glob("*.egg-info"))
     assert _environment() == installed
@@ -98,6 +99,7 @@ def test_listed_with_its_distribution(installed):
     assert out["distributions"]["material"]["tresca-tension-cutoff"] == "pfemkit-tresca"
 
 
+@pytest.mark.slow
 def test_cones_are_tresca_and_the_cutoff(installed):
     from pfemkit_tresca.tresca_cutoff import TrescaTensionCutoff
 

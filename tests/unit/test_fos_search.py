@@ -73,9 +73,9 @@ def test_cohesion_only_reduction_fos_is_the_load_multiplier():
     # mode "c": λ is homogeneous of degree -1 in the cohesion factor, so λ(RF) = λ(1)/RF at the
     # scene's fixed friction factor and the FOS is λ(1) whatever the friction
     m = model("material.psi=20", 'strength_reduction.mode="c"')
-    rff = m.scene.reduction.rff
+    rff = m.config.reduction.rff
     lam1 = m.backend.load_multiplier(m.increment(1.0, rff)).info["load_multiplier"]
     res = factor_of_safety(m)
     lo, hi = res.bracket
-    assert res.found and lo <= lam1 <= hi and hi - lo <= m.scene.strength_reduction.tolerance
+    assert res.found and lo <= lam1 <= hi and hi - lo <= m.config.strength_reduction.tolerance
     assert res.solves <= 3
