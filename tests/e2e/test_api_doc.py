@@ -41,3 +41,23 @@ def test_the_api_names_are_exported():
     for name in pfemkit.__all__:
         assert hasattr(pfemkit, name), name
     assert {"load_scene", "factor_of_safety", "run", "resume", "sweep"} <= set(pfemkit.__all__)
+
+
+def test_overrides_given_as_python_values_reach_the_scene_exactly():
+    import pfemkit
+
+    polygon = [[0.0, 0.0], [10.0, 0.0], [10.0, 5.0], [0.0, 5.0]]
+    scene = pfemkit.load_scene(
+        REPO / "examples" / "case2.toml",
+        {
+            "geometry": {"polygon": polygon},
+            "material.c": 5.0e3 + 0.1,
+            "mesh.max_area": 2,
+            "strength_reduction.associated_bound": False,
+            "name": "from-python",
+        },
+    )
+    sc = scene.scene
+    assert sc.geometry.polygon == [tuple(p) for p in polygon] and sc.geometry.slope is None
+    assert sc.material.plugin_keys()["c"] == 5000.1 and sc.mesh.max_area == 2.0
+    assert sc.strength_reduction.associated_bound is False and sc.name == "from-python"
