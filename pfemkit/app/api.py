@@ -167,12 +167,18 @@ def run(
 def resume(
     out: str | os.PathLike[str], overrides: Overrides = None, *, progress: Progress | None = None, bar: bool = False
 ) -> RunResult:
-    """Continue the run checkpointed in `out` (e.g. to a later `time.t_end` given in `overrides`)."""
-    from pfemkit.app.runner import Resumed, run_scene
+    """Continue the run checkpointed in `out` (e.g. to a later `time.t_end` given in `overrides`).
+
+    A run that had stopped, resumed with nothing changed, takes no step and writes nothing
+    (`summary["already_stopped"]`), as `pfemkit run --resume` does."""
+    from pfemkit.app.runner import Resumed, already_stopped, run_scene
     from pfemkit.engine import checkpoint
 
     state, stored, frames = checkpoint.read(out)
-    loaded = load_data(stored["data"], stored.get("file"), overrides=_override_items(overrides))
+    items = _override_items(overrides)
+    if state.stop_reason and not items:
+        return already_stopped(Path(out), state)
+    loaded = load_data(stored["data"], stored.get("file"), overrides=items)
     return run_scene(loaded, out, resumed=Resumed(state, frames), progress=progress, bar=bar)
 
 

@@ -61,3 +61,17 @@ def test_overrides_given_as_python_values_reach_the_scene_exactly():
     assert sc.geometry.polygon == [tuple(p) for p in polygon] and sc.geometry.slope is None
     assert sc.material.plugin_keys()["c"] == 5000.1 and sc.mesh.max_area == 2.0
     assert sc.strength_reduction.associated_bound is False and sc.name == "from-python"
+
+
+@pytest.mark.slow
+def test_resume_of_a_stopped_run_takes_no_step_and_writes_nothing(tmp_path):
+    import pfemkit
+
+    out = tmp_path / "run"
+    first = pfemkit.run(REPO / "examples" / "case2.toml", {"mesh.max_area": 2.0}, out=out)
+    assert first.stopped
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    again = pfemkit.resume(out)
+    assert again.summary["already_stopped"] and again.summary["steps_this_run"] == 0
+    assert again.steps == first.steps
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
