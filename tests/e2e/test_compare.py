@@ -82,3 +82,16 @@ def test_per_backend_override_and_failure_exit_3(capsys):
 def test_bad_arguments_exit_2(capsys, argv):
     assert main(["compare", CASE2, "--mode", "static", *argv]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_steps_mode_without_a_time_section_exits_2_naming_it(tmp_path, capsys):
+    import tomllib
+
+    from conftest import write_scene
+
+    data = tomllib.loads((REPO / "examples" / "case2.toml").read_text())
+    del data["time"]
+    scene = write_scene(tmp_path / "no_time.toml", data)
+    assert main(["compare", str(scene), "--mode", "steps", "--backends", "clarabel"]) == 2
+    err = capsys.readouterr().err
+    assert "[time]" in err and "no_time.toml" in err

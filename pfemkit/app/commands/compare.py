@@ -264,7 +264,9 @@ def main(args) -> int:
     data, file = scene_data(args.scene, common)
     # validate every backend's scene before the first (possibly long) solve
     for name in backends:
-        loaded_for_backend(data, file, name, per.get(name))
+        loaded = loaded_for_backend(data, file, name, per.get(name))
+        if args.mode == "steps" and loaded.scene.time is None:
+            raise SceneError("--mode steps needs a [time] section (the time step dt)", key="time", file=file)
     result = compare(data, file, backends, args.mode, args.steps, per, say=progress)
     rows = result["rows"]
     print(table(result))
