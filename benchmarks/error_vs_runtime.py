@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from pfemkit.app.build import build_model
-from pfemkit.app.commands.compare import loaded_for_backend
+from pfemkit.app.scene import loaded_for_backend
 from pfemkit.engine.strength_reduction import factor_of_safety
 from pfemkit.errors import NumericalFailure, SceneError
 

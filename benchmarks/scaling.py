@@ -39,8 +39,7 @@ def worker(backend: str, max_area: float) -> dict:
     import tomllib
 
     from pfemkit.app.build import build_model
-    from pfemkit.app.commands.compare import loaded_for_backend
-    from pfemkit.app.scene import apply_overrides
+    from pfemkit.app.scene import apply_overrides, loaded_for_backend
     from pfemkit.errors import NumericalFailure
 
     data = tomllib.loads((REPO / "examples" / "case2.toml").read_text())

@@ -7,6 +7,7 @@ A scene resolves only the plugins it needs: `resolve(scene, kinds)`.
 
 from __future__ import annotations
 
+import copy
 import os
 import tomllib
 from collections.abc import Iterable
@@ -642,8 +643,6 @@ def load_data(
     `file` names the scene in messages; relative paths in it are looked up in `base_dir`
     (default: the folder of `file` when it is a path, else the working directory).
     """
-    import copy
-
     data = copy.deepcopy(data)
     try:
         data = apply_overrides(data, overrides or [])
@@ -664,3 +663,22 @@ def load_scene(
     if path is None:
         return load_data(default_scene_data(), "<default scene>", Path.cwd(), overrides, kinds)
     return load_data(read_scene_data(path), str(path), Path(path).resolve().parent, overrides, kinds)
+
+
+def loaded_for_backend(
+    data: dict, file: str | None, backend: str, overrides: list[str] | None = None, base_dir: str | Path | None = None
+) -> LoadedScene:
+    """The scene `data` (already overridden) with `solver.backend = backend`, validated and resolved."""
+    data = copy.deepcopy(data)
+    solver = data.get("solver", {}) or {}
+    own = solver.get("backend", "clarabel") == backend
+    data["solver"] = dict(solver) if own else {"backend": backend}
+    data["solver"]["backend"] = backend
+    return load_data(data, file, base_dir, overrides)
+
+
+def scene_data(path: str | None, overrides: list[str]) -> tuple[dict, str]:
+    """(overridden scene data, its name in messages) of a scene file, or of the embedded default."""
+    if path is None:
+        return apply_overrides(default_scene_data(), overrides), "<default scene>"
+    return apply_overrides(read_scene_data(path), overrides), str(path)

@@ -35,7 +35,7 @@ from conftest import REPO, ngon_bound
 from conftest import require_backend as require
 
 from pfemkit.app.build import build_model
-from pfemkit.app.commands.compare import loaded_for_backend, scene_data
+from pfemkit.app.scene import loaded_for_backend, scene_data
 from pfemkit.engine.strength_reduction import factor_of_safety
 
 BACKENDS = ["clarabel", "cvxpy", "newton", "osqp"]

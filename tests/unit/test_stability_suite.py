@@ -32,8 +32,7 @@ from conftest import REPO, model_from, ngon_bound
 from conftest import require_backend as require
 
 from pfemkit.app.build import build_model
-from pfemkit.app.commands.compare import loaded_for_backend, scene_data
-from pfemkit.app.scene import load_data
+from pfemkit.app.scene import load_data, loaded_for_backend, scene_data
 from pfemkit.engine.strength_reduction import factor_of_safety
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.mesh import quadratic_mesh

@@ -17,16 +17,14 @@ the exit status is then 3.
 
 from __future__ import annotations
 
-import copy
 import time
-from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 
 from pfemkit.app.build import build_model
 from pfemkit.app.cli import add_scene_arguments, emit_json, progress
-from pfemkit.app.scene import LoadedScene, apply_overrides, default_scene_data, load_data, read_scene_data
+from pfemkit.app.scene import loaded_for_backend, scene_data
 from pfemkit.engine.config import RunConfig
 from pfemkit.engine.model import Model
 from pfemkit.errors import NumericalFailure, SceneError
@@ -58,24 +56,6 @@ def split_overrides(overrides: list[str]) -> tuple[list[str], dict[str, list[str
         else:
             common.append(item)
     return common, per
-
-
-def loaded_for_backend(
-    data: dict, file: str | None, backend: str, overrides: list[str] | None = None, base_dir: str | Path | None = None
-) -> LoadedScene:
-    """The scene `data` (already overridden) with `solver.backend = backend`, validated and resolved."""
-    data = copy.deepcopy(data)
-    solver = data.get("solver", {}) or {}
-    own = solver.get("backend", "clarabel") == backend
-    data["solver"] = dict(solver) if own else {"backend": backend}
-    data["solver"]["backend"] = backend
-    return load_data(data, file, base_dir, overrides)
-
-
-def scene_data(path: str | None, overrides: list[str]) -> tuple[dict, str]:
-    if path is None:
-        return apply_overrides(default_scene_data(), overrides), "<default scene>"
-    return apply_overrides(read_scene_data(path), overrides), str(path)
 
 
 # --------------------------------------------------------------------------- the three comparisons
