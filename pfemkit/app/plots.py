@@ -27,8 +27,10 @@ def plot_field(
     outline: np.ndarray | None = None,
     normalize: bool = False,
     cmap: str = "viridis",
+    lines: list[tuple[np.ndarray, dict]] | None = None,
 ) -> Path:
-    """A slope coloured by a nodal field (values at every mesh node or at the corners)."""
+    """A slope coloured by a nodal field (values at every mesh node or at the corners); `lines`:
+    polylines (k, 2) drawn over it with their matplotlib styles (a `label` goes in the legend)."""
     import matplotlib.tri as mtri
 
     plt = _pyplot()
@@ -40,9 +42,12 @@ def plot_field(
     height = np.ptp(mesh.nodes[:, 1])
     fig, ax = plt.subplots(figsize=(9, max(2.5, 9 * height / max(width, 1e-9) + 1.2)))
     tc = ax.tripcolor(tri, v, shading="gouraud", cmap=cmap)
+    for xy, style in lines or []:
+        ax.plot(xy[:, 0], xy[:, 1], **style)
     if outline is not None:
         o = np.vstack([outline, outline[:1]])
         ax.plot(o[:, 0], o[:, 1], "k--", lw=0.8, label="initial profile")
+    if outline is not None or lines:
         ax.legend(loc="lower left", fontsize=8)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -59,30 +64,14 @@ def plot_field(
 
 def plot_pore_pressure(path: str | Path, mesh: Mesh, p: np.ndarray, scene, outline: np.ndarray | None = None) -> Path:
     """Pore pressure (kPa) over the slope with the phreatic line drawn on it."""
-    import matplotlib.tri as mtri
-
-    plt = _pyplot()
-
-    k = mesh.n_corners
-    tri = mtri.Triangulation(mesh.nodes[:k, 0], mesh.nodes[:k, 1], mesh.corner_triangles)
-    width = np.ptp(mesh.nodes[:, 0])
-    height = np.ptp(mesh.nodes[:, 1])
-    fig, ax = plt.subplots(figsize=(9, max(2.5, 9 * height / max(width, 1e-9) + 1.2)))
-    tc = ax.tripcolor(tri, np.asarray(p)[:k] / 1e3, shading="gouraud", cmap="Blues")
     line = np.asarray(scene.water.phreatic, float)
-    ax.plot(line[:, 0], line[:, 1], "b-", lw=1.2, label="phreatic line")
-    if outline is not None:
-        o = np.vstack([outline, outline[:1]])
-        ax.plot(o[:, 0], o[:, 1], "k--", lw=0.8, label="initial profile")
-    ax.legend(loc="lower left", fontsize=8)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(f"pore pressure (ρw = {scene.water.rho_w:g} kg/m³)")
-    fig.colorbar(tc, ax=ax, label="p (kPa)", shrink=0.8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return plot_field(
+        path,
+        mesh,
+        np.asarray(p) / 1e3,
+        f"pore pressure (ρw = {scene.water.rho_w:g} kg/m³)",
+        "p (kPa)",
+        outline=outline,
+        cmap="Blues",
+        lines=[(line, {"color": "b", "lw": 1.2, "label": "phreatic line"})],
+    )
