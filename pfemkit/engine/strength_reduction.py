@@ -86,6 +86,7 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
 # the step above a stable end near the non-associated limit (`_search`), in search tolerances: the
 # trial lands on either side of the limit with a bracket of 0.6·tol either way
 NEAR_STEP = 0.6
+DOWN_STEP = 0.95  # of the tolerance: the first step down from an unstable trial below the associated bound
 # the largest Newton step in log RF taken from the limit analysis' slope (a factor of e^20 ≈ 5e8):
 # a multiplier of almost no strength (c = 1e-304 Pa) extrapolates beyond floating point
 MAX_LOG_STEP = 20.0
@@ -203,6 +204,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
         trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
     st = check(rf)
+    steps_down = 0  # unstable trials below the associated bound so far, without a stable one
     while lo is None or hi is None:
         newton = _newton_root(checks, cfg.mode)
         if st.stable:
@@ -225,9 +227,19 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             hi = rf
             if lo is not None:
                 break
-            default = 0.97 if assoc is not None else 0.8
-            shrink = (1.0 + st.margin) ** 0.5 if st.margin is not None and st.margin > -1 else default
             ceiling = 1.0 - 2 * tol
+            if st.margin is not None and st.margin > -1:
+                shrink = (1.0 + st.margin) ** 0.5
+            elif assoc is not None:
+                # below the associated bound the non-associated limit is a few tolerances away, and an
+                # unstable trial (stopped at an infeasible substitute) costs far less than a stable one
+                # (iterated to convergence): probe down from the unstable end in steps just inside the
+                # tolerance, doubling up to 8× (a wider last step would leave a bracket to bisect with
+                # stable trials), so that the first stable trial most likely closes the bracket
+                shrink, ceiling = 1.0 - DOWN_STEP * tol * 2.0 ** min(steps_down, 3) / rf, 1.0
+                steps_down += 1
+            else:
+                shrink = 0.8
             if newton is not None and newton[0] < rf:
                 root, curved = newton
                 shrink = (root - (0.4 * tol if curved or rf - root < 0.5 * tol else 0.0)) / rf

@@ -79,3 +79,58 @@ def test_cohesion_only_reduction_fos_is_the_load_multiplier():
     lo, hi = res.bracket
     assert res.found and lo <= lam1 <= hi and hi - lo <= m.config.strength_reduction.tolerance
     assert res.solves <= 3
+
+
+class _ScriptedLimits:
+    """A backend whose verdicts are known: the associated load multiplier is ASSOC/RF (a cohesive
+    slope) and the non-associated slope stands up to LIMIT; a stable non-associated check costs 20
+    solves (iterated to convergence), an unstable one 5 (stopped at an infeasible substitute)."""
+
+    name = "scripted"
+
+    def __init__(self, limit: float, assoc: float = 1.3820):
+        self.limit, self.assoc = limit, assoc
+
+    def solve(self, problem):
+        from pfemkit.plugin.contracts import IncrementResult
+
+        ns = problem.ops.n_components
+        return IncrementResult(status="solved", sigma=np.zeros((problem.rfc.size, ns)), du=np.zeros(problem.load.size))
+
+    def stability(self, problem):
+        from pfemkit.plugin.contracts import Stability
+
+        rf = float(problem.rfc[0])
+        if problem.law.associated:
+            lam = self.assoc / rf
+            return Stability(stable=lam >= 1.0, margin=lam - 1.0, info={"load_multiplier": lam})
+        stable = rf <= self.limit
+        return Stability(stable=stable, solves=20 if stable else 5)
+
+
+@pytest.mark.parametrize("limit", [1.3479, 1.3539, 1.3575, 1.3586, 1.2, 1.05])
+def test_nonassociated_search_below_its_associated_bound_steps_down_from_an_unstable_start(limit):
+    # the search starts at lo·(1 − 3 tol) of the associated bracket (1.3586 here); where that trial is
+    # unstable it steps down by 0.95 tol, 1.9 tol, ... so that the first stable trial closes the bracket
+    from dataclasses import replace
+
+    base = model()
+    m = replace(base, backend=_ScriptedLimits(limit))
+    res = factor_of_safety(m)
+    tol = m.config.strength_reduction.tolerance
+    lo, hi = res.bracket
+    assert res.found and lo <= limit < hi and hi - lo <= tol
+    nonassoc = [t for t in res.trials if t["detail"] != "associated counterpart unstable"]
+    stable = [t for t in nonassoc if t["stable"]]
+    start = res.associated.bracket[0] * (1 - 3 * tol)
+    if limit >= start - 0.95 * tol:
+        # within one step below the start: one unstable trial, then one stable trial closes it
+        assert [t["stable"] for t in nonassoc] == [False, True]
+    else:
+        # farther below (a wide gap between the associated and non-associated limits): steps of 0.95,
+        # 1.9, 3.8 and then 7.6 tol, so that the bracket left to bisect is at most 7.6 tol wide
+        first_stable = next(i for i, t in enumerate(nonassoc) if t["stable"])
+        walk = [t["rf"] for t in nonassoc[: first_stable + 1]]
+        steps = -np.diff(walk) / tol
+        assert steps == pytest.approx([0.95 * 2 ** min(k, 3) for k in range(len(steps))], rel=1e-9)
+        assert len(stable) <= 4
