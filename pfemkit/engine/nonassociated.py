@@ -3,11 +3,10 @@
 Krabbenhoft, Karim, Lyamin & Sloan (2012): freeze part of the friction at a stress σ̃,
 solve the associated problem of the substitute cone, and update σ̃ from the answer
 until it stops changing. Dynamic increments accelerate the fixed-point map σ̃ ↦ σ(σ̃) with
-Anderson mixing (depth `anderson`), which cut the iterations from about 40 to about 10 on
-the seed's Case 1 far from the limit. Static checks, whose strength-reduction trials sit near
-the limit, use the damped plain iteration σ̃ ← σ̃ + ½(σ − σ̃): there Anderson mixing wandered
-out of the feasible substitutes (Case 1, RF 1.3593: infeasible at substitute 15) where the
-damped map converged (19 passes), and the undamped one cycled at a change of 3e-2. How one
+Anderson mixing (depth `anderson`), which takes far fewer passes than the plain map away from
+the limit. Static checks, whose strength-reduction trials sit near the limit, use the damped
+plain iteration σ̃ ← σ̃ + ½(σ − σ̃): there Anderson mixing can leave the feasible substitutes and
+the undamped map can cycle, where the damped one settles (docs/formulation.md §6). How one
 associated problem is solved is the backend's business; this module owns the iteration and
 its convergence report.
 
@@ -18,20 +17,17 @@ associated answer), and the relative change
 ‖σ − σ̃‖₂ / ‖σ‖₂ falls below `tol` within `max_iter` iterations. A substitute that is
 infeasible means the slope cannot stand with the frozen confinement; a sequence that
 does not settle is reported unstable too, with the last change in the detail, in the
-way displacement-based SSR codes take non-convergence as failure. On Case 1 the change
-stalls near 1e-3 (the accuracy floor of the map, solver tolerance included) where the
-slope stands, and grows to 1e-2 and beyond before infeasibility where it does not;
-the default tol = 2e-3 sits between.
+way displacement-based SSR codes take non-convergence as failure. Where the slope stands the
+change stalls at the accuracy floor of the map (solver tolerance included), where it does not it
+grows well past it before infeasibility; the default tol = 2e-3 sits between (docs/formulation.md §6).
 
-That floor is not mesh-independent: on Case 2 at 1,780 triangles the change stalled at
-2.2-2.5e-3 for 30 passes at RF 1.8799-1.8907 while the stable check at 1.8763 had a substitute
-load multiplier λ* = 1.0175 and substitutes turned infeasible only from about 1.92 on, so
-"not below tol" read a floor as collapse (FOS 1.878, against 1.934 at 898 triangles). A static
-iteration that *stalls* - after `STALL_MIN_PASSES` passes the change has not fallen by a fifth
-over the last `STALL_WINDOW`, or `max_iter` is reached, with the change below `STALL_CEILING`·tol
-- is therefore judged by the limit analysis of the substitute frozen at its last stress:
-stable if λ* ≥ 1, i.e. if the slope carries its weight with the confinement it has reached.
-A change above the ceiling at the end, or an infeasible substitute, is unstable as before.
+That floor rises as the mesh is refined, so "not below tol" alone would read a floor as collapse
+(docs/formulation.md §6, "Stalled iterations"). A static iteration that *stalls* - after
+`STALL_MIN_PASSES` passes the change has not fallen by a fifth over the last `STALL_WINDOW`, or
+`max_iter` is reached, with the change below `STALL_CEILING`·tol - is therefore judged by the
+limit analysis of the substitute frozen at its last stress: stable if λ* ≥ 1, i.e. if the slope
+carries its weight with the confinement it has reached. A change above the ceiling at the end,
+or an infeasible substitute, is unstable.
 """
 
 from __future__ import annotations
@@ -92,8 +88,8 @@ def solve_nonassociated(
     return cold, history + cold_history
 
 
-# relaxation ω of the plain iteration (anderson = 0) σ̃ ← σ̃ + ω (σ − σ̃): undamped (ω = 1) it
-# cycled at a change of 3e-2 on Case 1 at RF 1.3593, where ω = 0.5 converged in 19 passes
+# relaxation ω of the plain iteration (anderson = 0) σ̃ ← σ̃ + ω (σ − σ̃): undamped (ω = 1) it can
+# cycle near the limit, where ω = 0.5 settles (docs/formulation.md §6)
 PLAIN_RELAXATION = 0.5
 
 # stalled static iterations (module docstring): judged by λ* instead of "not converged"
@@ -102,9 +98,9 @@ STALL_WINDOW = 6
 STALL_CEILING = 5.0
 
 # Inexact passes: an interior-point answer at duality gap g has stress errors of about √g/10 of
-# the stress scale (Case 2, 1,557 triangles: g = 1e-8 → 1.3e-5), so a pass may stop at
-# g = 0.1·change² of the pass before, which keeps its error a tenth of the change still to come,
-# and at LOOSE_GAP at most (10 interior-point iterations at 1e-3 and 12 at 1e-4 against 16 at 1e-8).
+# the stress scale (docs/benchmarks.md, Tuning notes), so a pass may stop at g = 0.1·change² of the
+# pass before, which keeps its error a tenth of the change still to come, and at LOOSE_GAP at most
+# (a looser one saves few further interior-point iterations).
 LOOSE_GAP = 1e-4
 
 
@@ -185,8 +181,7 @@ def _iterate(
             if problem.dt is not None and used[0] >= LOOSE_GAP:
                 # a dynamic step whose first, loose pass already meets tol is at or near rest, where
                 # the answer's Δu is the velocity the run's stop test reads: one more pass at the
-                # full tolerance (at LOOSE_GAP the coarse real case crept at 1-1.5e-3 m/s from
-                # t = 33 s to t_end = 300 s against a stop speed of 1e-4 m/s)
+                # full tolerance (a loose answer's error alone can exceed the stop speed)
                 full[0] = True
             else:
                 converged = True
@@ -246,11 +241,10 @@ def iteration_stability(
     Stable means the last increment was solved; its Δu from the initial state is the mechanism forming.
     `substitute_limit(sigma_frozen) -> Stability`, if given, is the limit analysis of the substitute
     cone frozen at the converged stress: its load multiplier λ* ≥ 1 (to the iteration's tolerance)
-    and it falls smoothly to 1 as the reduction approaches the non-associated limit (Case 1:
-    λ* = 1.075, 1.027, 1.012, 1.0013, 0.99997 at RF 1.2, 1.3, 1.34, 1.3568, 1.362), so λ* − 1 is
-    the margin that lets the FOS search interpolate instead of bisecting. Unstable checks get no
-    margin: λ* of the substitute that turned infeasible is below 1 but scattered (Case 1: 0.9998 at
-    RF 1.3676, 0.9983 at 1.3651), too noisy to interpolate.
+    and it falls smoothly to 1 as the reduction approaches the non-associated limit
+    (docs/formulation.md §6), so λ* − 1 is the margin that lets the FOS search interpolate instead
+    of bisecting. Unstable checks get no margin: λ* of the substitute that turned infeasible is
+    below 1 but scattered, too noisy to interpolate.
     """
     info = dict(result.info)
     info.update(extra_info or {})

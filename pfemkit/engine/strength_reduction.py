@@ -17,8 +17,8 @@ end is a verified upper end for the non-associated search too, which then starts
 below it (`strength_reduction.associated_bound`). Near that limit the substitute load
 multiplier λ* of a stable trial (its margin) reaches 1 a little below the RF where the
 iteration fails, so trials are placed just above the stable end rather than at the λ* root:
-a stable trial iterates to convergence (12-21 passes on Case 1 at 343-2,824 triangles) where
-an unstable one mostly stops at an infeasible substitute sooner (3-10 passes, once 17).
+a stable trial iterates to convergence where an unstable one mostly stops sooner, at an
+infeasible substitute, so stable trials are the dear ones (docs/benchmarks.md, Tuning notes).
 """
 
 from __future__ import annotations
@@ -103,8 +103,8 @@ def _log_slope(st: Stability, mode: ReductionMode) -> float | None:
 def _newton_root(checks: dict[float, Stability], mode: ReductionMode) -> tuple[float, bool] | None:
     """Root of log λ in log RF from the trial nearest λ = 1 that has a slope: a Newton step, made
     quadratic with the curvature between its slope and the next nearest trial's where there is one
-    (log λ is convex in log RF on the seed cases: d log λ/d log RF = -5.9, -3.3, -3.05 at RF 1.0, 1.3,
-    1.38 on Case 1, so a plain Newton step lands short). (root, curved) or None."""
+    (log λ is convex in log RF on the seed cases, so a plain Newton step from the stable side lands
+    short: docs/benchmarks.md, "Strength-reduction search"). (root, curved) or None."""
     known = []
     for r, c in checks.items():
         k = _log_slope(c, mode)
@@ -279,10 +279,9 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
         if root is not None and repeats < 2:
             clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
             if newton is None and near_limit(lo) and root - lo < tol:
-                # the substitute λ* reaches 1 a little below the non-associated limit (Case 1, 343 triangles:
-                # secant root 1.3899, stable at 1.3880, unstable at 1.3889), so a trial at the root is a
-                # stable one, the dearest kind (every pass to convergence): one at 0.95·tol above the
-                # stable end closes the bracket if unstable
+                # the substitute λ* reaches 1 a little below the non-associated limit, so a trial at the
+                # root is a stable one, the dearest kind (every pass to convergence): one at 0.95·tol above
+                # the stable end closes the bracket if unstable (docs/benchmarks.md, "Strength-reduction search")
                 end_moved = narrow(clamp(lo + 0.95 * tol))
             elif newton is not None:
                 # flanks at root ± 0.4·tol, the unstable one first unless the unstable end is already that
@@ -297,8 +296,8 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
                 end_moved = narrow(root)
         elif root is None and near_limit(lo) and hi - lo > tol:
             # a stable end whose substitute load multiplier is within tol/2 of 1 sits just below a
-            # non-associated limit (Case 1: λ* − 1 = 7e-4 at 0.003-0.006 below it), where bisecting
-            # the associated bracket spends an unstable trial far above: step just past tol/2 instead
+            # non-associated limit, where bisecting the associated bracket spends an unstable trial far
+            # above: step just past tol/2 instead
             end_moved = narrow(lo + NEAR_STEP * tol)
         else:
             end_moved = narrow(0.5 * (lo + hi))
