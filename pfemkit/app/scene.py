@@ -136,7 +136,7 @@ class MeshSection(Section):
         ge=1,
         description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
         "lower bound of Triangle's count) exceeds this, before meshing: a huge polygon with a small max_area "
-        "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 12,152 (meshes 19,284)",
+        "otherwise exhausts memory inside Triangle",
     )
 
 
@@ -186,8 +186,7 @@ class TimeSection(Section):
         0.05,
         ge=0,
         description="stop with exit 3 when the domain's area differs from the initial one by more than "
-        "this fraction (the documented runs change it by 0.03-4.6 %; Case 2 with E = 1e3 Pa gained 7.5 % in its "
-        "first step and ended at 40 %); 0: no bound",
+        "this fraction (a slide keeps its area to a few per cent); 0: no bound",
     )
     max_step_displacement: float = Field(
         0.25,
@@ -210,8 +209,8 @@ class StrengthReductionSection(Section):
     warm_start: bool = Field(
         False,
         description="non-associated laws: start a trial's fixed point from the stress of the nearest stable "
-        "trial below it (a failed warm start is confirmed from the associated answer); off by default: it saved "
-        "5 of 57 solves on Case 1 at 343 triangles but cost 3 more (68 -> 71, IPM iterations 939 -> 1015) at 715",
+        "trial below it (a failed warm start is confirmed from the associated answer); off by default: it does not "
+        "save solves on finer meshes",
     )
 
 
@@ -222,8 +221,8 @@ class RemeshSection(PluginSection):
         1e-3,
         ge=0,
         description="skip a due remesh while no particle has moved more than this fraction of the "
-        "element size √max_area since the last one: remeshing a body at rest only adds mapping noise (the coarse "
-        "real case crept at 3-8e-4 m/s with a remesh every step, and came to rest without); 0 remeshes always",
+        "element size √max_area since the last one: remeshing a body at rest adds mapping noise that keeps it "
+        "creeping; 0 remeshes always",
     )
     enabled: bool = Field(
         True,

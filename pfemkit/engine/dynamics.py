@@ -242,8 +242,8 @@ def _record(state: RunState, res: IncrementResult, times: dict, detached: int, p
 def contained(points: np.ndarray, bounds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Particles kept inside the walls and above the base of the initial mesh, (xmin, xmax, ymin):
     the sides carry no horizontal displacement at any height, so a slide that reaches one piles
-    up against it instead of flowing past the end of the section and falling below the base
-    (Case 2 at RFC = RFF = 3: particles at x = 20.4 m fell to y = −0.4 m and the run blew up).
+    up against it instead of flowing past the end of the section and falling below the base, which
+    tangles the elements around them (docs/pfem.md, Area conservation).
     Returns the points and the (n, 2) mask of the components a wall or the base stopped."""
     lo = np.array([bounds[0], bounds[2]])
     hi = np.array([bounds[1], np.inf])
@@ -306,7 +306,7 @@ def second_order_area_change(mesh: Mesh, du_corners: np.ndarray) -> float:
     A triangle moved by x + Δu has the area A·det(I + ∇Δu) = A (1 + tr ∇Δu + det ∇Δu): the
     trace is the volumetric strain the solution carries, the determinant is what the finite
     update adds beyond it. It vanishes as Δt², so it measures the time-discretization error of
-    the move; it was four fifths of the area lost by Case 2 at RFC = 8 (docs/benchmarks-dynamic.md).
+    the move, and most of the area a fast slide loses (docs/benchmarks-dynamic.md, Domain area).
     """
     t = mesh.corner_triangles
     area, grad = geometry(mesh.nodes[t])  # grad[e, k, j] = dL_k/dx_j

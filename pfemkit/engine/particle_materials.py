@@ -2,9 +2,8 @@
 
 After a remesh an element takes the material of the old element that contains its centroid
 (the old mesh is the moved one, so this follows the material exactly wherever the new element
-lies inside one old material). Corner votes alone lose thin layers: on Case 2 with a 1 m weak
-layer two elements thick, elements spanning the layer have every corner on one of its edges, and
-the layer lost 7 % of its area at the first remesh.
+lies inside one old material). Corner votes alone lose thin layers: an element spanning a layer
+two elements thick can have every corner on one of its edges (docs/scenes.md, [regions]).
 
 Where a new element's centroid lies in no old element (the remesher closed a gap at the surface)
 its corners vote: a particle carries a bitmask of materials (bit i: material i), at the start

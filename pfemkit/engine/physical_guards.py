@@ -1,12 +1,13 @@
 """Physical bounds of a dynamic step: a run that leaves them stops (NumericalFailure, exit 3) naming
 the step, instead of ending with exit 0 on a state that means nothing.
 
-A very soft material (Case 2 with E = 1e3 Pa, coarse) ran on with NaNs from the mapper and ended at
-40 % of its area; with c = 0 the area grew 6 %. The guards, checked on every step:
+A very soft or cohesionless material can run on with NaNs from the mapper, or with a domain that
+shrinks or grows far beyond what a slide does (docs/benchmarks.md, Tuning notes). The guards,
+checked on every step:
 
 - every field of the new state (node positions, σ, velocity, displacement, PEEQ) is finite;
 - the domain's area stays within `time.max_area_change` of the initial one (a slide conserves its
-  area up to the remesher's and the update's small losses: 0.03-3 % in docs/benchmarks-dynamic.md);
+  area up to the remesher's and the update's small losses: docs/benchmarks-dynamic.md, Domain area);
 - no particle moves more than `time.max_step_displacement` of the domain's extent in one step.
 """
 
