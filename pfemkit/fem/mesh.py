@@ -72,7 +72,7 @@ def quadratic_mesh(points: np.ndarray, corner_triangles: np.ndarray) -> Mesh:
     cw = twice_area < 0
     tri[cw] = tri[cw][:, [0, 2, 1]]
     edges = np.sort(tri[:, EDGES].reshape(-1, 2), axis=1)
-    # one integer key per edge: same order as np.unique(axis=0), ~50x faster
+    # one integer key per edge: a 1-D unique, same order as np.unique(axis=0) and many times faster
     base = max(points.shape[0], 1)
     keys, inverse = np.unique(edges[:, 0] * base + edges[:, 1], return_inverse=True)
     unique = np.column_stack([keys // base, keys % base])

@@ -1,8 +1,8 @@
 """Triangle's command-line switches written so that Triangle cannot misread them.
 
 Triangle reads the number after `a` (area) and `q` (angle) as the longest run of digits and
-dots only: `a5e-05` is read as `a5` (then `e` is taken as another switch), so 5e-5 m² meshed
-28 triangles instead of thousands. Numbers are therefore written in plain fixed-point form,
+dots only: `a5e-05` is read as `a5` (then `e` is taken as another switch), so a 5e-5 m²
+constraint would mesh at 5 m². Numbers are therefore written in plain fixed-point form,
 with every digit of the float's shortest round-trip representation.
 """
 

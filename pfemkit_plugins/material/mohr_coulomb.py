@@ -13,8 +13,7 @@ zero (no strength beyond the apex). That cone reaches past the true apex (for ψ
 cylinder: unlimited tension), so the substitute also carries the apex plane of the true cone,
 (σx+σy) sinφ ≤ 2c cosφ, a half-space (`Cone` of dimension 1) whose flow is volumetric: the
 tension cut-off that the Newton backend's return mapping has at the apex (`apex_flow`).
-Without it, a dynamic step of Case 2 (ψ = 0) ended with two surface nodes in tension 3 % of
-ρgH beyond the apex.
+Without it, stress nodes pulled into tension can end beyond the true apex (docs/formulation.md §6).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ PFEM step 2-3 (seed Fig. 1, formulation notes §5):
 3. No mass lost (`body_edge`): a deleted triangle whose centroid lies inside the old
    deformed mesh and whose edges are all shorter than `body_edge`·h is put back. It is an
    element the step flattened or sheared (large circumradius, no long edge), not a gap:
-   deleting it cost 0.5-0.7 % of the area in one remesh of Case 2 at RF 3.
+   deleting it would lose body mass (docs/pfem.md, "No mass lost").
 4. No new mass (unless `merge`): a kept triangle whose three vertices are all on the old
    boundary is also deleted when its centroid lies outside the old deformed mesh. The plain
    alpha shape fills re-entrant corners sharper than ~100° with one triangle (a right-angle
@@ -24,12 +24,11 @@ PFEM step 2-3 (seed Fig. 1, formulation notes §5):
    edge of an equilateral triangle of the element size) or inside the diametral circle of a
    boundary segment at an angle below `min_angle` (a sliver Triangle could not repair).
    Boundary and fixed particles are never dropped. Without it the points Triangle adds for
-   quality accumulate: +41 % triangles over 30 random remesh cycles of Case 2, +142 % under
-   a compressive slide.
+   quality accumulate from remesh to remesh (docs/pfem.md, "Coarsening").
 7. Remesh (`refine`): Triangle meshes the kept domain at the scene's element size, with
    the remaining particles of kept triangles as vertices and the boundary edges as
    segments, and no Steiner point on any segment (`YY`: a single `Y` lets Triangle split
-   the segments around voids, which it takes for interior ones, and crashed on clustered
+   the segments around voids, which it takes for interior ones, and can crash on clustered
    particles), so the boundary and the area of the alpha shape are kept exactly. Segments
    longer than `split_length`·s are split into equal pieces first (points on the segment:
    same domain), since Triangle may not do it and a stretched boundary (a crest in
@@ -84,7 +83,7 @@ def unique_edges(triangles: np.ndarray):
     edges = np.sort(triangles[:, :3][:, EDGES].reshape(-1, 2), axis=1).astype(np.int64)
     if edges.size == 0:
         return edges, np.zeros(0, dtype=np.int64)
-    # one integer per edge: a 1-D unique is ~50x faster than np.unique(axis=0), same order
+    # one integer per edge: a 1-D unique, same order as np.unique(axis=0) and many times faster
     base = int(edges.max()) + 1
     keys, counts = np.unique(edges[:, 0] * base + edges[:, 1], return_counts=True)
     return np.column_stack([keys // base, keys % base]), counts
@@ -159,9 +158,8 @@ def encroaching(x: np.ndarray, segments: np.ndarray, movable: np.ndarray, min_an
     that make a triangle with an angle below `min_angle` (degrees) with it.
 
     Triangle may not split a boundary segment (`YY`), so it cannot repair such a triangle:
-    the particle would stay as a sliver's apex (the minimum angle fell below 15 degrees in
-    synthetic remesh cycles) and a sliver fails the alpha test at the next remesh (body mass
-    lost). Dropping the particle lets Triangle place a point of its own there.
+    the particle would stay as a sliver's apex and a sliver fails the alpha test at the next
+    remesh (body mass lost). Dropping the particle lets Triangle place a point of its own there.
     """
     from scipy.spatial import cKDTree
 
@@ -337,8 +335,8 @@ class AlphaShapeRemesher(Remesher):
 
         # body guard: a Delaunay triangle that failed the alpha test but lies in the old deformed
         # domain is (part of) an element the step distorted, not a gap: deleting it loses mass
-        # (Case 2 at RF 3, max_area 1: 0.5-0.7 % of the area in one remesh). A flattened or
-        # sheared element has a large circumradius but no long edge; a separation has one.
+        # (module docstring, item 3). A flattened or sheared element has a large circumradius but
+        # no long edge; a separation has one.
         n_body_kept = 0
         if s.body_edge > 0:
             longest = np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
