@@ -4,8 +4,8 @@ and written atomically.
 - `prepare(path)`: the folder exists (created if needed) and accepts files, or a SceneError naming
   it (exit 2) before the first solve, so that a long FOS search is not lost at the end to a
   read-only or mistyped `--out`.
-- `FolderLock(path)`: one writer at a time. Two runs into the same folder mixed their rows in
-  `history.csv`; the second now stops with exit 2 naming the first one's pid. A lock left by a
+- `FolderLock(path)`: one writer at a time. Two runs into the same folder would mix their rows in
+  `history.csv`, so the second stops with exit 2 naming the first one's pid. A lock left by a
   process that no longer exists is taken over.
 - `write_text_atomic(path, text)`: temporary file, fsync, `os.replace`: a reader (or a resume)
   sees the old file or the new one, never a part of one.

@@ -300,8 +300,9 @@ def _executor(workers: int, scheduler: str | None):
 
 
 def validate_points(scene: str, points: list[Point], command: str) -> None:
-    """Every point's scene validated (files it names read, plugins resolved) before the first one runs:
-    a missing observed profile used to fail every point at its end, and again on every rerun.
+    """Every point's scene validated (files it names read, plugins resolved) before the first one runs,
+    so that a missing observed profile stops the sweep at once instead of failing every point at its
+    end, and again on every rerun.
 
     An error in a key the grid sets is that point's own failure (recorded when it runs, the others
     go on); any other is an error of the scene or the --set values and stops the sweep (exit 2)."""

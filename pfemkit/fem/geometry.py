@@ -21,7 +21,7 @@ def normalize_polygon(points) -> np.ndarray:
     if not np.all(np.isfinite(p)):
         raise ValueError("has a non-finite coordinate")
     # coincidence is judged relative to the polygon's size, never to its distance from the origin
-    # (np.allclose's relative tolerance merged vertices 10 m apart at y = 1e6 m)
+    # (np.allclose's relative tolerance merges vertices 10 m apart at y = 1e6 m)
     same = COINCIDENT * max(float(np.max(np.ptp(p, axis=0))), np.finfo(float).tiny) if len(p) else 0.0
     if len(p) > 1 and np.all(np.abs(p[0] - p[-1]) <= same):
         p = p[:-1]

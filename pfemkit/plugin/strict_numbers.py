@@ -2,8 +2,8 @@
 is never taken for a number.
 
 Pydantic accepts `inf` and `nan` for a float and `true` for 1 by default: `inf` then passes every
-"(0, inf)" range (`material.E = inf` ended in a ZeroDivisionError, `geometry.slope.La = inf` in a
-ValueError) and `E = true` became 1 Pa. `StrictNumbers` is the one base that refuses both, for
+"(0, inf)" range (`material.E = inf` would end in a ZeroDivisionError, `geometry.slope.La = inf`
+in a ValueError) and `E = true` would become 1 Pa. `StrictNumbers` is the one base that refuses both, for
 the kernel's sections and (through `PluginSettings`) for every plugin's settings.
 """
 
