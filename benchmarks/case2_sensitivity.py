@@ -2,9 +2,10 @@
 
     python benchmarks/case2_sensitivity.py [--quick] [--out DIR] [--sens-area A] [--t-end T]
 
-Every point is `pfemkit run examples/case2.toml` at Δt = 0.5 s with its own reduction factors
-(`--set reduction.rfc=.. --set reduction.rff=..`) and `time.t_end` as a bound (a run that reaches
-it did not stop on the velocity criterion: the table says so). A point whose folder already holds
+Every point is `pfemkit.run("examples/case2.toml", overrides, out=DIR)` in this process (what
+`pfemkit run examples/case2.toml --set ... --out DIR` does) at Δt = 0.5 s with its own reduction
+factors (`reduction.rfc`, `reduction.rff`) and `time.t_end` as a bound (a run that reaches it did
+not stop on the velocity criterion: the table says so). A point whose folder already holds
 `run.json` is not run again, so an interrupted benchmark continues where it stopped.
 
 - Fig. 4: D/D_c with RFF held at 1.953 (RFC varied) and RFC held at 1.953 (RFF varied). D_c is D of
@@ -24,12 +25,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from pfemkit.app.cli import main as pfemkit
+import pfemkit
 from pfemkit.app.history import read as read_history
 from pfemkit.engine import checkpoint
 from pfemkit.fem.fields import nodal_average
@@ -38,6 +40,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "case2.toml"
 RF_CRIT = 1.953
 FULL_AREA = 0.16  # the seed's element size for Case 2
+
+
+def progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def load_average() -> str:
@@ -54,7 +60,7 @@ def run_point(
     extra: tuple[str, ...] = (),
     tag: str = "",
 ) -> dict:
-    """`pfemkit run` of Case 2 at (rfc, rff) into its own folder; reuses a finished one."""
+    """`pfemkit.run` of Case 2 at (rfc, rff) into its own folder; reuses a finished one."""
     target = out / f"rfc{rfc:g}_rff{rff:g}_a{area:g}" if not tag else out / tag
     done = target / "run.json"
     sets = [
@@ -66,12 +72,16 @@ def run_point(
         "output.vtu=false",
         *extra,
     ]
-    args = ["run", str(SCENE), *[x for s in sets for x in ("--set", s)], "--out", str(target), "--json"]
+    # the command line this point is equivalent to, for the log
+    args = ["run", str(SCENE), *[x for s in sets for x in ("--set", s)], "--out", str(target)]
     if not done.is_file():
         load = load_average()
         print(f"[{time.strftime('%H:%M:%S')}] load {load}: pfemkit {' '.join(args)}", flush=True)
-        if pfemkit(args) != 0:
-            raise SystemExit(f"pfemkit run failed for {target}")
+        try:
+            result = pfemkit.run(SCENE, sets, out=target, progress=progress, bar=True)
+        except (pfemkit.SceneError, pfemkit.NumericalFailure) as exc:
+            raise SystemExit(f"pfemkit run failed for {target}: {exc}") from None
+        print(json.dumps(result.summary), flush=True)  # the line `pfemkit run --json` prints
         (target / "load.txt").write_text(load + "\n")
     s = json.loads(done.read_text())
     h = read_history(target / "history.csv")
