@@ -4,9 +4,10 @@
 
 Slope H = 10 m at 2:1 on a foundation 10 m deep (examples/layered_weak_foundation.toml),
 φ = 0, c_u1 = 0.25 ρgH = 49.05 kPa in the slope and c_u2 = λ c_u1 in the foundation (the
-`[[regions]]` entry). Each point is `pfemkit fos` with `--set regions.0.material.c=...`; its
-mechanism plot (mechanism.png, the displacement of the collapse mechanism) goes to
-OUT/lambda_<λ>/, which shows the deep mechanism through the foundation for λ < 1 and the one
+`[[regions]]` entry). Each point is `pfemkit.factor_of_safety` in this process with
+`regions.0.material.c` overridden (what `pfemkit fos --set regions.0.material.c=... --out DIR` does);
+its mechanism plot (mechanism.png, the plastic strain of the collapse mechanism), mechanism.vtu and
+fos.json go to OUT/lambda_<λ>/, which shows the deep mechanism through the foundation for λ < 1 and the one
 above it for λ ≥ 1.5. Prints a Markdown table and writes OUT/layered_foundation.json.
 References from the issue: λ = 1, FE ≈ 1.45 (G&L), Taylor's chart / best Bishop circle ≈ 1.50;
 λ ≥ 1.5, ≈ 2.03 (the mechanism stays above the foundation).
@@ -15,18 +16,39 @@ References from the issue: λ = 1, FE ≈ 1.45 (G&L), Taylor's chart / best Bish
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
+import sys
 import time
 from pathlib import Path
 
-from pfemkit.app.cli import main as pfemkit
+import meshio
+import numpy as np
+
+import pfemkit
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "layered_weak_foundation.toml"
 C_U1 = 0.25 * 2000.0 * 9.81 * 10.0
 REFERENCE = {1.0: "FE 1.45, Taylor/Bishop 1.50", 1.5: "2.03", 2.0: "2.03"}
+
+
+def progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def write_outputs(result: pfemkit.FactorOfSafety, folder: Path) -> dict:
+    """mechanism.png, mechanism.vtu and fos.json in `folder`, as `pfemkit fos --out` writes them."""
+    folder.mkdir(parents=True, exist_ok=True)
+    summary = {**result.summary(), "out": str(folder)}
+    if result.mechanism is not None:
+        result.plot(folder / "mechanism.png")
+        mesh = result.to_meshio()
+        for k, v in mesh.point_data.items():  # (n, 2) vectors as 3-D, for ParaView
+            if v.ndim == 2 and v.shape[1] == 2:
+                mesh.point_data[k] = np.column_stack([v, np.zeros(len(v))])
+        meshio.write(folder / "mechanism.vtu", mesh)
+    (folder / "fos.json").write_text(json.dumps(summary, default=str, indent=1))
+    return summary
 
 
 def main() -> None:
@@ -39,25 +61,13 @@ def main() -> None:
     rows = []
     for lam in (float(x) for x in a.lambdas.split(",")):
         folder = out / f"lambda_{lam:g}"
-        buf = io.StringIO()
         t0 = time.perf_counter()
-        with contextlib.redirect_stdout(buf):
-            rc = pfemkit(
-                [
-                    "fos",
-                    str(SCENE),
-                    "--json",
-                    "--out",
-                    str(folder),
-                    "--set",
-                    f"regions.0.material.c={lam * C_U1}",
-                    "--set",
-                    f"mesh.max_area={a.max_area}",
-                ]
-            )
-        if rc != 0:
-            raise SystemExit(f"lambda {lam:g}: pfemkit fos exited {rc}")
-        res = json.loads(buf.getvalue().strip().splitlines()[-1])
+        overrides = {"regions.0.material.c": lam * C_U1, "mesh.max_area": a.max_area}
+        try:
+            result = pfemkit.factor_of_safety(SCENE, overrides, progress=progress)
+        except (pfemkit.SceneError, pfemkit.NumericalFailure) as exc:
+            raise SystemExit(f"lambda {lam:g}: pfemkit fos failed: {exc}") from None
+        res = write_outputs(result, folder)
         rows.append(
             {
                 "lambda": lam,
