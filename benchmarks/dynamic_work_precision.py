@@ -12,8 +12,8 @@ dynamic step is then solved again by each backend at each setting of a ladder:
 - newton: the residual and correction tolerances (`tol`, `du_tol`; default 1e-8, 1e-6).
 
 Reference per step: Newton at tol 1e-10 / du_tol 1e-9; it is checked against clarabel at
-nonassociated_tol 1e-6 (or gap 1e-10), and the difference is printed (measured ~5e-6 of
-max|Δu| once both solve the same problem, i.e. with the true apex plane in the substitutes).
+nonassociated_tol 1e-6 (or gap 1e-10), and the difference is printed (about 5e-6 of max|Δu|,
+docs/benchmarks.md).
 Error of a step: max|Δu − Δu_ref| / u and max|σ − σ_ref| / S, u the largest |Δu_ref| of all
 the steps (as in tests/unit/test_backend_agreement.py: a step near rest has a tiny Δu, and the conic
 backends' Δu, the equilibrium multipliers, an absolute error floor) and S the stress scale.

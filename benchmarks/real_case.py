@@ -115,7 +115,7 @@ def history(run_dir: Path) -> list[dict]:
 def dynamic_row(max_area: float, backend: str, steps: int, out: Path) -> dict:
     run_dir = out / f"dyn_{backend}_{max_area:g}"
     # Newton's best setting on this sudden-weakening slope ('auto' makes one direct attempt first:
-    # 122 against 128 s per full-size step, docs/tutorial-back-analysis.md §5, session 6)
+    # 122 against 128 s per full-size step, docs/tutorial-back-analysis.md §5)
     extra = ['solver.dynamic_nonassociated="substitute"'] if backend == "newton" else []
     args = [
         "run",
