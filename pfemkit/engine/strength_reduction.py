@@ -288,7 +288,11 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
             root = _secant_root(checks)
             if root is not None and not lo + 0.1 * tol < root < hi - 0.1 * tol:
                 root = None  # at or beyond an end already tried: says nothing new, bisect
-        if root is not None and repeats < 2:
+        if near_limit(lo) and hi - lo <= 2 * tol:
+            # just below a non-associated limit with the bracket under 2·tol: the midpoint closes it
+            # whatever its verdict, where a step from the stable end closes it only if unstable
+            end_moved = narrow(0.5 * (lo + hi))
+        elif root is not None and repeats < 2:
             clamp = lambda x: min(max(x, lo + 0.1 * tol), hi - 0.1 * tol)  # noqa: E731
             if newton is None and near_limit(lo) and root - lo < tol:
                 # the substitute λ* reaches 1 a little below the non-associated limit, so a trial at the

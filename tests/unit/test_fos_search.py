@@ -134,3 +134,31 @@ def test_nonassociated_search_below_its_associated_bound_steps_down_from_an_unst
         steps = -np.diff(walk) / tol
         assert steps == pytest.approx([0.95 * 2 ** min(k, 3) for k in range(len(steps))], rel=1e-9)
         assert len(stable) <= 4
+
+
+class _NearLimit(_ScriptedLimits):
+    """Stable non-associated checks report a substitute load multiplier just above 1 (within tol/2),
+    as they do just below a non-associated limit."""
+
+    def stability(self, problem):
+        st = super().stability(problem)
+        if not problem.law.associated and st.stable:
+            st.margin = 1e-3
+            st.info["substitute_load_multiplier"] = 1.001
+        return st
+
+
+def test_a_bracket_under_two_tolerances_near_the_limit_closes_at_its_midpoint():
+    # one step down from the unstable start finds a stable end near the limit with the bracket 1.9·tol
+    # wide: its midpoint closes it in one more trial, stable or not
+    from dataclasses import replace
+
+    m = replace(model(), backend=_NearLimit(1.3520))
+    res = factor_of_safety(m)
+    tol = m.config.strength_reduction.tolerance
+    nonassoc = [t for t in res.trials if t["detail"] != "associated counterpart unstable"]
+    assert [t["stable"] for t in nonassoc][:3] == [False, False, True]
+    lo3, hi2 = nonassoc[2]["rf"], nonassoc[1]["rf"]
+    assert hi2 - lo3 == pytest.approx(1.9 * tol)
+    assert len(nonassoc) == 4 and nonassoc[3]["rf"] == pytest.approx(0.5 * (lo3 + hi2))
+    assert res.found and res.bracket[1] - res.bracket[0] <= tol
