@@ -41,7 +41,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from pfemkit.plugin.contracts import Increment, IncrementResult, Stability
+from pfemkit.plugin.contracts import Increment, IncrementResult, SolveInfo, Stability
 
 # solve_associated(problem, sigma_frozen[, gap=...]) -> the increment at the associated substitute
 AssociatedSolve = Callable[..., IncrementResult]
@@ -142,9 +142,11 @@ def _iterate(
         total_iterations += first.iterations
         if first.status != "solved":
             first.info.update(
-                nonassociated_iterations=0,
-                nonassociated_history=history,
-                detail="the associated problem that starts the iteration is infeasible",
+                {
+                    "nonassociated_iterations": 0,
+                    "nonassociated_history": history,
+                    "detail": "the associated problem that starts the iteration is infeasible",
+                }
             )
             return first, history
         frozen = first.sigma
@@ -167,9 +169,11 @@ def _iterate(
             continue
         if result.status != "solved":
             result.info.update(
-                nonassociated_iterations=k,
-                nonassociated_history=history,
-                detail=f"associated substitute {k} is infeasible",
+                {
+                    "nonassociated_iterations": k,
+                    "nonassociated_history": history,
+                    "detail": f"associated substitute {k} is infeasible",
+                }
             )
             result.iterations = total_iterations
             return result, history
@@ -219,18 +223,18 @@ def _iterate(
     elif not converged:
         result = replace(result, status="unstable")
         stalled = history[-1] < STALL_CEILING * tol
-        result.info = dict(
-            result.info,
-            nonassociated_stalled=stalled,
-            detail=f"non-associated iteration {'stalled' if stalled else 'did not converge'}: change "
+        result.info = {
+            **result.info,
+            "nonassociated_stalled": stalled,
+            "detail": f"non-associated iteration {'stalled' if stalled else 'did not converge'}: change "
             f"{history[-1]:.2e} after {len(history)} iterations",
-        )
+        }
         # as the answer of a static increment (a gravity balance) it is no answer; as a stability
         # verdict it is the iteration's collapse criterion (`iteration_stability`)
         result.certified = False
         result.certificate = result.info["detail"] + f" (nonassociated_tol {tol:g}, nonassociated_max_iter {max_iter})"
     result.iterations = total_iterations
-    result.info.update(nonassociated_iterations=len(history), nonassociated_history=history)
+    result.info.update({"nonassociated_iterations": len(history), "nonassociated_history": history})
     return result, history
 
 
@@ -238,7 +242,7 @@ def iteration_stability(
     result: IncrementResult,
     history: list[float],
     default_detail: str,
-    extra_info: dict | None = None,
+    extra_info: SolveInfo | None = None,
     substitute_limit: Callable[[np.ndarray], Stability] | None = None,
 ) -> Stability:
     """The `Stability` of a static feasibility check that solved increments (non-associated or not).
@@ -252,8 +256,7 @@ def iteration_stability(
     margin: λ* of the substitute that turned infeasible is below 1 but scattered (Case 1: 0.9998 at
     RF 1.3676, 0.9983 at 1.3651), too noisy to interpolate.
     """
-    info = dict(result.info)
-    info.update(extra_info or {})
+    info: SolveInfo = {**result.info, **(extra_info or {})}
     detail = info.pop("detail", default_detail)
     stable = result.status == "solved"
     stalled = bool(info.get("nonassociated_stalled")) and result.sigma is not None

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, TypedDict
 
 import numpy as np
 from pydantic import ConfigDict
@@ -204,13 +204,43 @@ class Increment:
     backend_state: dict[str, Any] = field(default_factory=dict)
 
 
+class SolveInfo(TypedDict, total=False):
+    """The `info` keys of an `IncrementResult` or a `Stability` that the kernel reads (or adds, in
+    the non-associated iteration of `pfemkit.engine.nonassociated`), whichever backend gave them.
+
+    Every key is optional: a backend reports those it has. Its own keys may sit beside them (the
+    dict is an ordinary dict at run time); a type checker without PEP 728's `extra_items` takes
+    them as unknown keys, so a backend that wants them checked declares a TypedDict extending this
+    one (the Newton backend's `NewtonInfo`)."""
+
+    # what the solve or check did, or why it failed, in words: for messages and certificates only
+    # (nothing decides on its text; a backend says why it failed in keys of its own)
+    detail: str
+    solve_s: float  # s, wall time of the backend's solve (the kernel times its steps itself)
+    # limit analysis (a conic backend's `stability`): the load multiplier λ* at the factors asked,
+    # ≥ 1 where the slope stands; the FOS search takes its Newton step in log RF from it ...
+    load_multiplier: float
+    # ... and from (dλ*/d log rfc, dλ*/d log rff) at the answer, where the backend has them
+    load_multiplier_slopes: tuple[float, float]
+    # the non-associated iteration (Krabbenhoft's associated substitutes): passes run ...
+    nonassociated_iterations: int
+    nonassociated_history: list[float]  # ... and the relative stress change after each pass
+    nonassociated_converged: bool  # False: a dynamic step's passes stopped before nonassociated_tol
+    # a static iteration that did not settle, its last change within STALL_CEILING × tol: judged
+    # by the substitute's λ* at its last stress rather than taken as a collapse
+    nonassociated_stalled: bool
+    # λ* of the substitute frozen at the iteration's converged stress: the margin of a
+    # non-associated stability check (λ* − 1), which lets the FOS search interpolate
+    substitute_load_multiplier: float
+
+
 @dataclass
 class IncrementResult:
     status: Status
     sigma: np.ndarray | None = None  # (n_stress_nodes, ns)
     du: np.ndarray | None = None  # (2n,)
     iterations: int = 0
-    info: dict[str, Any] = field(default_factory=dict)
+    info: SolveInfo = field(default_factory=SolveInfo)
     # whether the answer meets the backend's own optimality or residual criterion (for "unstable":
     # whether the backend has a certificate of it), and which criterion, or what was missed
     certified: bool = True
@@ -228,7 +258,7 @@ class Stability:
     detail: str = ""
     sigma: np.ndarray | None = None
     mechanism: np.ndarray | None = None  # (2n,) collapse mechanism, any scale
-    info: dict[str, Any] = field(default_factory=dict)
+    info: SolveInfo = field(default_factory=SolveInfo)
     # the verdict meets the backend's own criterion (stable: a converged answer; unstable: a
     # certificate such as an infeasibility certificate or a displacement blow-up); strength
     # reduction stops with a NumericalFailure on a verdict that does not
