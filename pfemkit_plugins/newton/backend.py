@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
+from enum import StrEnum
 from typing import Literal
 
 import numpy as np
@@ -63,7 +64,15 @@ from pfemkit.engine.nonassociated import solve_nonassociated
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.assembly import LINEAR_MASS, Operators
 from pfemkit.fem.fields import strain_at_stress_nodes
-from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability, Status
+from pfemkit.plugin.contracts import (
+    Increment,
+    IncrementResult,
+    PluginSettings,
+    SolveInfo,
+    SolverBackend,
+    Stability,
+    Status,
+)
 from pfemkit.plugin.derived_cones import return_cones, return_cones_reason, substitute_cones
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.newton.return_mapping import prepare, return_map
@@ -112,6 +121,62 @@ CONTINUATION_GAP = 0.02
 SEARCH_ITERATIONS = "newton.search_iterations"  # Newton iterations of the stability checks so far (search_max_iter)
 SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.solved_sigma0")  # the
 # non-associated static problem solved at the largest factors so far, and its σ₀ (a warm start)
+
+
+class FailureReason(StrEnum):
+    """Why a Newton attempt, or the continuation around it, stopped short (`info["failure"]`).
+
+    What a stability check decides on (whether to go on along the strength path, whether its
+    verdict is certified); `info["detail"]` only says it in words. A str, so that the info reads,
+    prints and serializes as the bare word it always was."""
+
+    NONE = ""  # converged
+    MAX_ITER = "max_iter"  # the attempt's iteration limit
+    BUDGET = "budget"  # the solve's or the search's budget (max_total_iter, time_limit, search_max_iter)
+    SINGULAR = "singular"  # the tangent could not be factored
+    NON_FINITE = "non-finite"  # the Newton correction was not finite
+    LOCAL = "local"  # the return mapping failed at every trial of the line search
+    BLOW_UP = "blow-up"  # ‖Δu‖∞ beyond `blowup` × the elastic one: the certificate of collapse
+    STALL = "stall"  # the residual line search found no decrease for `stall_max` iterations
+    NO_PROGRESS = "no progress"  # a watched attempt: ‖R‖ not halved in PROGRESS_WINDOW iterations
+    DIVERGING = "diverging"  # a dynamic continuation substep whose ‖R‖ grew DYNAMIC_ABORT_GROWTH-fold
+    CONTINUATION = "continuation"  # a homotopy whose step fell below 1/64 before reaching its end
+
+
+# a failed non-associated check goes on along the strength path unless the direct attempt already
+# blew up (collapse, certified) or spent the budget (nothing left to walk the path with)
+ENDS_CHECK = frozenset({FailureReason.BLOW_UP, FailureReason.BUDGET})
+
+# how a dynamic non-associated increment's first attempt goes ('auto': the direct attempt, watched
+# for progress); `info["first_path"]`
+FirstPath = Literal["direct", "auto", "substitute"]
+
+
+class NewtonInfo(SolveInfo, total=False):
+    """The `info` of this backend's results: the kernel's keys (`SolveInfo`) and Newton's own."""
+
+    failure: FailureReason  # of the attempt whose answer this is (NONE: converged)
+    newton_iterations: int  # of this answer's attempts together (a fallback adds its own)
+    factorizations: int  # tangent LU factorizations of the last attempt
+    residual_history: list[float]  # ‖R‖/‖f‖ at the start and after each iteration of the last attempt
+    step_lengths: list[float]  # the accepted line-search step of each iteration
+    local_max_iterations: int  # the most return-mapping iterations at any evaluation
+    plastic_nodes: int  # stress nodes with a nonzero plastic multiplier
+    continuation_substeps: int  # solves on the homotopy path that reached its end
+    continuation_t: float  # where on its path (0 to 1) a homotopy that could not advance stopped
+    continuation_gap: float  # ... and, on the strength path, how far below the factors asked (relative)
+    substitute_passes: int  # passes of the substitute path ...
+    substitute_iterations: list[int]  # ... and the Newton iterations of each
+    polished: bool  # False: the direct Newton from the passes' answer failed and that answer is kept
+    polish_residual_history: list[float]  # ... its ‖R‖/‖f‖
+    increment_iterations: int  # Newton iterations of all attempts of one `solve`
+    check_iterations: int  # ... of one `stability` check
+    first_path: FirstPath  # of an 'auto' increment that was solved
+
+
+def _failure(result: IncrementResult) -> FailureReason:
+    """`info["failure"]` of a result of this backend's (a bare word as well: it is a str)."""
+    return FailureReason(result.info.get("failure", FailureReason.NONE))
 
 
 class NewtonSettings(PluginSettings):
@@ -446,11 +511,11 @@ class NewtonBackend(SolverBackend):
         it = 0
         factorizations = 0
         max_iter = s.max_iter if max_iter is None else max_iter
-        failure = "max_iter"
+        failure = FailureReason.MAX_ITER
         for it in range(1, max_iter + 1):
             spent = self._spent()
             if spent:
-                reason, failure, it = spent, "budget", it - 1
+                reason, failure, it = spent, FailureReason.BUDGET, it - 1
                 break
             if self._budget is not None:
                 self._budget.iterations += 1
@@ -459,11 +524,11 @@ class NewtonBackend(SolverBackend):
             try:
                 d = self._factor_tangent(st, T, mass_factor).solve(-R)
             except RuntimeError as exc:  # singular tangent: a mechanism
-                reason, failure = f"singular tangent at iteration {it} ({exc})", "singular"
+                reason, failure = f"singular tangent at iteration {it} ({exc})", FailureReason.SINGULAR
                 break
             factorizations += 1
             if not np.all(np.isfinite(d)):
-                reason, failure = f"non-finite Newton correction at iteration {it}", "non-finite"
+                reason, failure = f"non-finite Newton correction at iteration {it}", FailureReason.NON_FINITE
                 break
             if energy_ls:
                 best = _slope_line_search(evaluate, du, d, free, anchor, R, s.ls_max, ref)
@@ -471,7 +536,8 @@ class NewtonBackend(SolverBackend):
                 alpha0 = min(1.0, max(LS_GROWTH * alphas[-1], LS_FLOOR)) if alphas else 1.0
                 best = _residual_line_search(evaluate, du, d, free, anchor, res, s.ls_max, s.ls_c, ref, alpha0)
             if best is None:
-                reason, failure = f"return mapping failed along the whole line search at iteration {it}", "local"
+                reason = f"return mapping failed along the whole line search at iteration {it}"
+                failure = FailureReason.LOCAL
                 break
             r_new, alpha, du, (sigma, T, z, R, li, _) = best
             local_its = max(local_its, li)
@@ -490,33 +556,35 @@ class NewtonBackend(SolverBackend):
                 reason = (
                     f"displacement blow-up: ‖Δu‖∞ = {np.max(np.abs(du)):.3g} m > {s.blowup:g} × elastic {u_el:.3g} m"
                 )
-                failure = "blow-up"
+                failure = FailureReason.BLOW_UP
                 break
             if res <= s.tol and corr <= s.du_tol:
                 status = "solved"
                 break
             if stalls >= s.stall_max:
-                reason, failure = f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}", "stall"
+                reason, failure = (
+                    f"line search stalled for {stalls} iterations at ‖R‖/‖f‖ = {res:.2e}",
+                    FailureReason.STALL,
+                )
                 break
             if watch and it > PROGRESS_WINDOW and res > PROGRESS_FACTOR * history[-1 - PROGRESS_WINDOW]:
                 reason = (
                     f"no progress: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, {history[-1 - PROGRESS_WINDOW]:.2e} "
                     f"{PROGRESS_WINDOW} iterations before"
                 )
-                failure = "no progress"
+                failure = FailureReason.NO_PROGRESS
                 break
             if substep and dynamic and it >= 4 and res > DYNAMIC_ABORT_GROWTH * history[0]:
                 # a continuation substep that diverges: the homotopy halves its step sooner
-                reason, failure = (
-                    f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}",
-                    "diverging",
-                )
+                reason = f"diverging: ‖R‖/‖f‖ = {res:.2e} after {it} iterations, from {history[0]:.2e}"
+                failure = FailureReason.DIVERGING
                 break
         else:
             reason = f"no convergence in {max_iter} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
         if status == "solved":
-            reason, failure = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}", ""
-        info = {
+            reason = f"converged in {it} iterations: ‖R‖/‖f‖ = {res:.2e}, correction {corr:.2e}"
+            failure = FailureReason.NONE
+        info: NewtonInfo = {
             "failure": failure,
             "newton_iterations": it,
             "factorizations": factorizations,
@@ -556,7 +624,7 @@ class NewtonBackend(SolverBackend):
         else:
             direct = s.max_iter if not s.continuation else min(s.max_iter, s.direct_max_iter)
         dynamic = problem.dt is not None
-        mode = s.dynamic_nonassociated if dynamic and not problem.law.associated else "direct"
+        mode: FirstPath = s.dynamic_nonassociated if dynamic and not problem.law.associated else "direct"
         auto = mode == "auto"
         if auto and bool(problem.backend_state.get(SUBSTITUTE_FIRST, False)):
             # the previous increment's direct attempt failed and the substitute path solved it: the
@@ -713,7 +781,7 @@ class NewtonBackend(SolverBackend):
         while step >= 1.0 / 64:
             if self._spent():
                 failed.info["detail"] += stalled.format(t=t) + f" ({self._spent()})"
-                failed.info["failure"] = "budget"
+                failed.info["failure"] = FailureReason.BUDGET
                 failed.iterations = total
                 return failed
             t_try = min(1.0, t + step)
@@ -731,7 +799,7 @@ class NewtonBackend(SolverBackend):
             else:
                 step *= 0.5
         failed.info["detail"] += stalled.format(t=t)
-        failed.info["failure"] = "continuation"
+        failed.info["failure"] = FailureReason.CONTINUATION
         failed.info["continuation_t"] = t
         failed.iterations = total
         return failed
@@ -838,7 +906,7 @@ class NewtonBackend(SolverBackend):
             start = self._nearest_solved(static)
             du0 = None if start is None else start[2]
             result = self._newton(static, du0=du0, max_iter=min(s.max_iter, s.direct_max_iter))
-            if result.status != "solved" and result.info["failure"] not in ("blow-up", "budget"):
+            if result.status != "solved" and _failure(result) not in ENDS_CHECK:
                 result = self._continuation(static, result, start=start, sub_iter=s.max_iter)
         else:
             result = self._newton(static)
@@ -875,18 +943,18 @@ class NewtonBackend(SolverBackend):
         advance (the displacement-based SSR criterion), if it stops within CONTINUATION_GAP of the
         factors asked: a path that stops far below them says where Newton lost the path, not where
         the slope fails."""
-        failure = result.info.get("failure", "")
+        failure = _failure(result)
         detail = result.info["detail"]
         if result.status == "solved":
             return True, detail
-        if failure == "blow-up":
+        if failure == FailureReason.BLOW_UP:
             return True, detail
         gap = result.info.get("continuation_gap", np.inf)
-        if nonassociated and failure == "continuation" and gap <= CONTINUATION_GAP:
+        if nonassociated and failure == FailureReason.CONTINUATION and gap <= CONTINUATION_GAP:
             return True, detail + f" ({gap:.1%} below the factors asked)"
         if not nonassociated:
             why = "only a displacement blow-up certifies collapse with associated flow"
-        elif failure == "continuation":
+        elif failure == FailureReason.CONTINUATION:
             why = (
                 f"the strength path stopped {gap:.1%} below the factors asked: the failure says where Newton "
                 f"could not follow the path, not that the slope fails here (certified within {CONTINUATION_GAP:.0%})"

@@ -17,6 +17,7 @@ from pfemkit.engine.nonassociated import (
 from pfemkit.engine.strength_reduction import factor_of_safety
 from pfemkit.errors import NumericalFailure
 from pfemkit.plugin.contracts import IncrementResult
+from pfemkit_plugins.newton.backend import CONTINUATION_GAP, FailureReason
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 C = np.array([[2.0, -1.0, 0.5], [1.0, 3.0, -0.25]])
@@ -164,18 +165,16 @@ def test_a_strength_reduction_stops_at_its_newton_budget():
 @pytest.mark.parametrize(
     ("failure", "gap", "nonassociated", "certified"),
     [
-        ("blow-up", None, False, True),
-        ("max_iter", None, False, False),  # associated: slow convergence is not collapse
-        ("stall", None, False, False),
-        ("blow-up", None, True, True),
-        ("continuation", 0.005, True, True),  # the path stopped just below the factors asked
-        ("continuation", 0.2, True, False),  # ... far below them: Newton lost the path there
-        ("budget", None, True, False),
+        (FailureReason.BLOW_UP, None, False, True),
+        (FailureReason.MAX_ITER, None, False, False),  # associated: slow convergence is not collapse
+        (FailureReason.STALL, None, False, False),
+        (FailureReason.BLOW_UP, None, True, True),
+        (FailureReason.CONTINUATION, 0.005, True, True),  # the path stopped just below the factors asked
+        (FailureReason.CONTINUATION, 0.2, True, False),  # ... far below them: Newton lost the path there
+        (FailureReason.BUDGET, None, True, False),
     ],
 )
 def test_which_newton_failures_certify_collapse(failure, gap, nonassociated, certified):
-    from pfemkit_plugins.newton.backend import CONTINUATION_GAP
-
     assert 0.005 < CONTINUATION_GAP < 0.2
     m = coarse_newton()
     info = {"failure": failure, "detail": "what Newton saw"}
