@@ -52,6 +52,7 @@ half-space of the return), then the direct Newton from the passes' answer (`_sub
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import Literal
@@ -172,6 +173,19 @@ class NewtonInfo(SolveInfo, total=False):
     increment_iterations: int  # Newton iterations of all attempts of one `solve`
     check_iterations: int  # ... of one `stability` check
     first_path: FirstPath  # of an 'auto' increment that was solved
+
+
+@dataclass(frozen=True)
+class Fallback:
+    """One strategy `solve` tries after a failed attempt, and the increments it is for."""
+
+    name: str  # in the certificate's "tried:" list
+    run: Callable[[Increment, IncrementResult], IncrementResult]  # (problem, the failed result) -> result
+    nonassociated: bool = False  # only for a non-associated law
+    after: frozenset[FirstPath] = frozenset({"direct", "auto", "substitute"})  # the first attempts it follows
+
+    def applies(self, associated: bool, first: FirstPath) -> bool:
+        return not (self.nonassociated and associated) and first in self.after
 
 
 def _failure(result: IncrementResult) -> FailureReason:
@@ -328,6 +342,36 @@ class NewtonBackend(SolverBackend):
         # derived from the operators only (the same answer with or without it), not memory of increments
         self._setup: _Setup | None = None
         self._budget: _Budget | None = None  # of the solve or check under way, set at its start
+        self._fallbacks = self._fallback_chains()
+
+    def _fallback_chains(self) -> dict[bool, tuple[Fallback, ...]]:
+        """`solve`'s fallbacks, in order, for static (False) and dynamic (True) increments: fixed by the
+        settings; an increment takes those for its law and its first attempt (`fallbacks`)."""
+        s = self.settings
+        substitute = Fallback("the substitute path", self._substitute_path, nonassociated=True)
+        strength = Fallback("continuation in the strength factors from 1", self._continuation)
+        flow = Fallback("continuation in the flow rule", self._flow_continuation, nonassociated=True)
+        # (a static non-associated solve, e.g. the gravity balance, has the substitute path first)
+        static = (substitute, flow, strength) if s.continuation else ()
+        auto: tuple[Fallback, ...] = ()
+        if s.dynamic_nonassociated == "auto":
+            # a failed direct attempt is followed by the substitute path; an increment started on
+            # the substitute path (the last one needed it) has the direct attempt as its fallback
+            auto = (
+                replace(substitute, after=frozenset({"auto"})),
+                Fallback(
+                    "the direct attempt", self._direct_attempt, nonassociated=True, after=frozenset({"substitute"})
+                ),
+            )
+        # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
+        # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
+        dynamic = auto + ((strength, flow) if s.continuation else ())
+        return {False: static, True: dynamic}
+
+    def fallbacks(self, dynamic: bool, associated: bool, first: FirstPath) -> list[Fallback]:
+        """What `solve` tries after a failed first attempt `first`, in order (until one solves or the
+        budget is spent)."""
+        return [f for f in self._fallbacks[dynamic] if f.applies(associated, first)]
 
     def check_material(self, law):
         reason = super().check_material(law)
@@ -635,36 +679,16 @@ class NewtonBackend(SolverBackend):
             result = self._substitute_path(problem)
         else:
             result = self._newton(problem, max_iter=direct, watch=auto and dynamic)
-        fallbacks = (
-            [self._flow_continuation, self._continuation] if not problem.law.associated else [self._continuation]
-        )
-        if dynamic:
-            # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
-            # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
-            fallbacks.reverse()
-        fallbacks = fallbacks if s.continuation else []
-        if (auto and mode == "auto") or (not dynamic and not problem.law.associated and s.continuation):
-            # (a static non-associated solve, e.g. the gravity balance, has it as its first fallback)
-            fallbacks.insert(0, self._substitute_path)
-        elif auto:  # started on the substitute path: the direct attempt is its fallback
-            fallbacks.insert(0, self._direct_attempt)
         tried = [
             f"line search (≤ {s.ls_max} halvings), {direct} iterations"
             if mode != "substitute"
             else f"{s.nonassociated_max_iter} substitute passes"
         ]
-        for fallback in fallbacks:
+        for fallback in self.fallbacks(dynamic, problem.law.associated, mode):
             if result.status == "solved" or self._spent():
                 break
-            tried.append(
-                {
-                    self._substitute_path: "the substitute path",
-                    self._direct_attempt: "the direct attempt",
-                    self._continuation: "continuation in the strength factors from 1",
-                    self._flow_continuation: "continuation in the flow rule",
-                }[fallback]
-            )
-            result = fallback(problem, result)
+            tried.append(fallback.name)
+            result = fallback.run(problem, result)
         result.backend_state = dict(problem.backend_state)
         result.info["increment_iterations"] = self._budget.iterations if self._budget else result.iterations
         if auto and result.status == "solved":
