@@ -148,8 +148,8 @@ class FailureReason(StrEnum):
 # blew up (collapse, certified) or spent the budget (nothing left to walk the path with)
 ENDS_CHECK = frozenset({FailureReason.BLOW_UP, FailureReason.BUDGET})
 
-# how a dynamic non-associated increment's first attempt goes ('auto': the direct attempt, watched
-# for progress); `info["first_path"]`
+# how an increment's first attempt goes: 'direct' (every static or associated one too), 'auto' (the
+# direct attempt watched for progress, the substitute path behind it) or 'substitute'; `info["first_path"]`
 FirstPath = Literal["direct", "auto", "substitute"]
 
 
@@ -163,7 +163,7 @@ class NewtonInfo(SolveInfo, total=False):
     step_lengths: list[float]  # the accepted line-search step of each iteration
     local_max_iterations: int  # the most return-mapping iterations at any evaluation
     plastic_nodes: int  # stress nodes with a nonzero plastic multiplier
-    continuation_substeps: int  # solves on the homotopy path that reached its end
+    continuation_substeps: int  # solves, failed ones too, of a homotopy that reached its end
     continuation_t: float  # where on its path (0 to 1) a homotopy that could not advance stopped
     continuation_gap: float  # ... and, on the strength path, how far below the factors asked (relative)
     substitute_passes: int  # passes of the substitute path ...
