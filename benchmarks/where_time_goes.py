@@ -75,12 +75,12 @@ def profile(scene: str, extra: list[str]) -> dict:
     run = backend._run
 
     def counted_run(prog, *args, **kwargs):
-        sol, status, wall = run(prog, *args, **kwargs)
+        answer = run(prog, *args, **kwargs)
         s = stats[stack[-1] if stack else "search"]
         s["solves"] += 1
-        s["ipm_iterations"] += int(sol.iterations)
-        s["solver_s"] += wall
-        return sol, status, wall
+        s["ipm_iterations"] += int(answer.iterations)
+        s["solver_s"] += answer.info["solve_s"]
+        return answer
 
     backend._run = counted_run
     backend.solve = phased(backend.solve, "gravity")

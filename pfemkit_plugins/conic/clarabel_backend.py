@@ -9,18 +9,18 @@ to collapse where an infeasibility certificate is least reliable.
 
 from __future__ import annotations
 
-import functools
 import time
+from dataclasses import replace
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
-from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.contracts import Cone, Increment, PluginSettings
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
+from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
 from pfemkit_plugins.conic.limit_sensitivity import load_multiplier_slopes
 
 
@@ -110,18 +110,25 @@ class _Reuse:
         self.solver, self._key = solver, self._signature(prog)
 
 
-_SOLVED = ("Solved", "AlmostSolved")
-_INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
+_STATUS: dict[str, RunStatus] = {
+    "Solved": "solved",
+    "AlmostSolved": "solved",
+    "PrimalInfeasible": "infeasible",
+    "AlmostPrimalInfeasible": "infeasible",
+    "DualInfeasible": "unbounded",
+    "AlmostDualInfeasible": "unbounded",
+    "MaxIterations": "stalled",
+    "MaxTime": "stalled",
+}
 
 
 def _status_name(status) -> str:
     return str(status).split(".")[-1]
 
 
-class ClarabelBackend(SolverBackend):
+class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
     name = "clarabel"
     Settings = ClarabelSettings
-    requires = "cone"
 
     def _settings(self, relaxed: bool = False, max_iter: int | None = None, gap: float | None = None):
         import clarabel
@@ -153,14 +160,19 @@ class ClarabelBackend(SolverBackend):
             st.static_regularization_constant = 1e-7
         return st
 
+    def _program(self, problem: Increment, cones: list[Cone], kind: Kind) -> conic_program.ConicProgram:
+        return conic_program.build(problem, cones, kind)
+
     def _run(
         self,
         prog: conic_program.ConicProgram,
+        kind: Kind,
+        gap: float | None = None,
+        *,
         relaxed: bool = False,
         reuse: _Reuse | None = None,
         max_iter: int | None = None,
-        gap: float | None = None,
-    ):
+    ) -> Run:
         import clarabel
 
         t0 = time.perf_counter()
@@ -181,54 +193,55 @@ class ClarabelBackend(SolverBackend):
                 reuse.keep(solver, prog)
         sol = solver.solve()
         wall = time.perf_counter() - t0
-        return sol, _status_name(sol.status), wall
+        name = _status_name(sol.status)
+        return Run(
+            status=_STATUS.get(name, "failed"),
+            name=name,
+            x=np.asarray(sol.x),
+            z=np.asarray(sol.z),
+            iterations=sol.iterations,
+            info={"clarabel_status": name, "solve_s": wall},
+        )
 
     # ------------------------------------------------------------------ increments
-    def _solve_associated(
-        self, problem: Increment, sigma_frozen=None, reuse: _Reuse | None = None, gap: float | None = None
-    ) -> IncrementResult:
-        law = problem.law
-        cones = law.cones(problem.rfc, problem.rff, sigma_frozen)
-        kind = "static" if problem.dt is None else "dynamic"
-        prog = conic_program.build(problem, cones, kind)
-        stall = min(self.settings.stall_iter, self.settings.max_iter) if kind == "static" else None
-        sol, status, wall = self._run(prog, reuse=reuse, max_iter=stall, gap=gap)
-        info = {"clarabel_status": status, "solve_s": wall}
-        tried = [f"{status} at tolerance {max(self.settings.tol_gap_rel, gap or 0):g}"]
-        if status not in _SOLVED + _INFEASIBLE and stall is not None:
+    def _session(self) -> _Reuse:
+        # one Clarabel solver serves all substitutes of a non-associated iteration
+        return _Reuse()
+
+    def _run_increment(
+        self,
+        prog: conic_program.ConicProgram,
+        kind: Kind,
+        problem: Increment,
+        sigma_frozen: np.ndarray | None,
+        gap: float | None,
+        session: _Reuse | None,
+        checking: bool,
+    ) -> Run:
+        """Static problems stop early and ask the load multiplier; a stalled solve is retried looser."""
+        s = self.settings
+        stall = min(s.stall_iter, s.max_iter) if kind == "static" else None
+        run = self._run(prog, kind, gap, reuse=session, max_iter=stall)
+        info, wall = run.info, run.info["solve_s"]
+        tried = [f"{run.name} at tolerance {max(s.tol_gap_rel, gap or 0):g}"]
+        if run.status not in ("solved", "infeasible") and stall is not None:
             # slow near the limit state: ask the load multiplier first (one well-posed solve)
             if self._beyond_limit(problem, sigma_frozen, tried):
                 info["detail"] = "static problem at or beyond its limit load (" + "; ".join(tried) + ")"
-                return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
-            if stall < self.settings.max_iter:
-                sol, status, wall2 = self._run(prog)
-                wall += wall2
-                tried.append(f"{status} at tolerance {self.settings.tol_gap_rel:g}")
-                info.update(clarabel_status=status, solve_s=wall)
-        if status not in _SOLVED + _INFEASIBLE:
+                return replace(run, status="infeasible", info=info, tried=tried)
+            if stall < s.max_iter:
+                run = self._run(prog, kind)
+                wall += run.info["solve_s"]
+                tried.append(f"{run.name} at tolerance {s.tol_gap_rel:g}")
+                info.update(clarabel_status=run.name, solve_s=wall)
+        if run.status not in ("solved", "infeasible"):
             # near the limit state the feasible set is thin and the interior-point method may
             # stall: retry at a looser tolerance (a static problem got here with λ ≥ 1)
-            sol, status, wall2 = self._run(prog, relaxed=True)
-            wall += wall2
-            tried.append(f"{status} at tolerance {self.settings.retry_tol:g}")
-            info.update(clarabel_status=status, solve_s=wall, retried=True)
-        if status in _INFEASIBLE:
-            return IncrementResult(status="unstable", iterations=sol.iterations, info=info)
-        if status not in _SOLVED:
-            raise NumericalFailure(
-                f"clarabel could not solve a {kind} increment ({prog.A.shape[1]} variables); tried: "
-                + "; ".join(tried)
-                + "; scaled stresses and equilibration throughout"
-            )
-        x = np.asarray(sol.x)
-        z = np.asarray(sol.z)
-        if not np.all(np.isfinite(x)):
-            raise NumericalFailure(f"clarabel returned non-finite values ({status}) on a {kind} increment")
-        ns = problem.ops.n_components
-        sigma = prog.sigma(x, ns)
-        n_dofs = problem.load.size
-        du = prog.displacement_from_dual(z, n_dofs)
-        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=sol.iterations, info=info)
+            run = self._run(prog, kind, relaxed=True)
+            wall += run.info["solve_s"]
+            tried.append(f"{run.name} at tolerance {s.retry_tol:g}")
+            info.update(clarabel_status=run.name, solve_s=wall, retried=True)
+        return replace(run, info=info, tried=tried)
 
     def _beyond_limit(self, problem: Increment, sigma_frozen, tried: list[str]) -> bool:
         """Whether the load multiplier of the (substitute) problem is at or below 1."""
@@ -237,52 +250,23 @@ class ClarabelBackend(SolverBackend):
         tried.append(f"load multiplier {lam:.6f}")
         return lam < 1.0 + self.settings.retry_tol
 
-    def solve(self, problem: Increment) -> IncrementResult:
-        # one Clarabel solver serves all substitutes of a non-associated iteration
-        return solve_increment(problem, functools.partial(self._solve_associated, reuse=_Reuse()), self.settings)
+    def _failure(self, run: Run, kind: Kind, prog: conic_program.ConicProgram) -> NumericalFailure:
+        if run.status == "solved":
+            return NumericalFailure(f"clarabel returned non-finite values ({run.name}) on a {kind} problem")
+        if kind == "limit":
+            return NumericalFailure(f"clarabel ended {run.name} after {run.iterations} iterations on the limit problem")
+        return NumericalFailure(
+            f"clarabel could not solve a {kind} increment ({prog.A.shape[1]} variables); tried: "
+            + "; ".join(run.tried)
+            + "; scaled stresses and equilibration throughout"
+        )
 
     # ------------------------------------------------------------------ stability
-    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
-        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
-        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
-        prog = conic_program.build(problem, cones, "limit")
-        sol, status, wall = self._run(prog, gap=self.settings.limit_tol)
-        info = {"clarabel_status": status, "solve_s": wall, "iterations": sol.iterations}
-        if status in ("DualInfeasible", "AlmostDualInfeasible"):
-            return conic_program.limit_stability(np.inf, info)
-        if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
-            return conic_program.limit_stability(None, info)
-        if status not in ("Solved", "AlmostSolved"):
-            raise NumericalFailure(f"clarabel ended {status} after {sol.iterations} iterations on the limit problem")
-        x = np.asarray(sol.x)
-        if sigma_frozen is None and problem.law.associated:
-            # the Newton signal of the strength-reduction search (limit_sensitivity)
-            info["load_multiplier_slopes"] = load_multiplier_slopes(problem, prog, x, np.asarray(sol.z))
-        return conic_program.limit_stability(
-            float(x[-1]),
-            info,
-            sigma=prog.sigma(x, problem.ops.n_components),
-            mechanism=prog.displacement_from_dual(np.asarray(sol.z), problem.load.size),
-        )
-
-    def stability(self, problem: Increment) -> Stability:
-        if problem.law.associated:
-            return self.load_multiplier(problem)
-        s = self.settings
-        result, history = solve_nonassociated(
-            problem,
-            functools.partial(self._solve_associated, reuse=_Reuse()),
-            s.nonassociated_tol,
-            s.nonassociated_max_iter,
-            s.nonassociated_anderson,
-            inexact=s.inexact_passes,
-        )
-        return iteration_stability(
-            result,
-            history,
-            f"non-associated iteration converged in {len(history)} iterations",
-            substitute_limit=lambda frozen: self.load_multiplier(problem, frozen),
-        )
+    def _limit_slopes(
+        self, problem: Increment, prog: conic_program.ConicProgram, run: Run
+    ) -> tuple[float, float] | None:
+        assert run.x is not None and run.z is not None  # a solved limit analysis
+        return load_multiplier_slopes(problem, prog, run.x, run.z)
 
 
 @hookimpl
