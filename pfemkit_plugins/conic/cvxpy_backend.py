@@ -24,11 +24,11 @@ import numpy as np
 import scipy.sparse as sp
 from pydantic import Field, field_validator
 
-from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.contracts import Cone, Increment, PluginSettings
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
+from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
 
 # options the backend sets unless the scene gives its own (`solver_options`)
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
@@ -123,14 +123,21 @@ def cvxpy_problem(prog: conic_program.ConicProgram):
     return cp.Problem(cp.Minimize(cost), constraints), x, eq
 
 
-class CvxpyBackend(SolverBackend):
+_STATUS: dict[str, RunStatus] = {
+    "optimal": "solved",
+    "optimal_inaccurate": "solved",
+    "infeasible": "infeasible",
+    "infeasible_inaccurate": "infeasible",
+    "unbounded": "unbounded",
+    "unbounded_inaccurate": "unbounded",
+    "user_limit": "stalled",
+}
+
+
+class CvxpyBackend(ConicBackend[conic_program.ConicProgram]):
     name = "cvxpy"
     Settings = CvxpySettings
-    requires = "cone"
-
-    def __init__(self, settings):
-        super().__init__(settings)
-        self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
+    CLOCK = {"canon_s": 0.0, "solve_s": 0.0, "cvxpy_solves": 0}
 
     def _options(self, gap: float | None = None) -> dict[str, Any]:
         s = self.settings
@@ -142,8 +149,10 @@ class CvxpyBackend(SolverBackend):
             out["iterative_refinement_enable"] = False
         return out
 
-    def _run(self, prog: conic_program.ConicProgram, kind: str, gap: float | None = None):
-        """Solve; returns (status, x, eq dual, info)."""
+    def _program(self, problem: Increment, cones: list[Cone], kind: Kind) -> conic_program.ConicProgram:
+        return conic_program.build(problem, cones, kind)
+
+    def _run(self, prog: conic_program.ConicProgram, kind: Kind, gap: float | None = None) -> Run:
         import cvxpy as cp
 
         s = self.settings
@@ -170,91 +179,23 @@ class CvxpyBackend(SolverBackend):
             "canon_s": build_s + canon,  # building the expressions + cvxpy's compilation
             "solve_s": wall - canon,  # the solver with its interface
         }
-        self._clock["canon_s"] += info["canon_s"]
-        self._clock["solve_s"] += info["solve_s"]
-        self._clock["solves"] += 1
-        return problem.status, x.value, eq.dual_value, iterations, info
-
-    def _failure(self, status, kind, prog):
-        return NumericalFailure(
-            f"cvxpy solver {self.settings.solver} ended {status!r} on a {kind} problem ({prog.A.shape[1]} variables, "
-            f"options {self._options()}); tried: scaled stresses (conic_program)"
-        )
-
-    # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None, gap: float | None = None) -> IncrementResult:
-        import cvxpy as cp
-
-        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
-        kind = "static" if problem.dt is None else "dynamic"
-        prog = conic_program.build(problem, cones, kind)
-        status, x, y, iterations, info = self._run(prog, kind, gap)
-        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return IncrementResult(status="unstable", iterations=iterations, info=info)
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
-            raise self._failure(status, kind, prog)
-        n_dofs = problem.load.size
-        sigma = prog.sigma(x, problem.ops.n_components)
+        self._count(canon_s=info["canon_s"], solve_s=info["solve_s"], cvxpy_solves=1)
         # cvxpy's dual of `A x == b` enters the Lagrangian as +yᵀ(A x − b), Clarabel's z
         # as −zᵀ(b − A x): the same sign, so z = y
-        du = prog.displacement_from_dual(np.asarray(y), n_dofs)
-        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
-
-    def solve(self, problem: Increment) -> IncrementResult:
-        self._reset_clock()
-        result = solve_increment(problem, self._solve_associated, self.settings)
-        result.info.update(self._totals())
-        return result
-
-    def _reset_clock(self):
-        self._clock = {"canon_s": 0.0, "solve_s": 0.0, "solves": 0}
-
-    def _totals(self) -> dict:
-        c = self._clock
-        return {"canon_s": c["canon_s"], "solve_s": c["solve_s"], "cvxpy_solves": c["solves"]}
-
-    # ------------------------------------------------------------------ stability
-    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
-        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
-        import cvxpy as cp
-
-        self._reset_clock()
-        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
-        prog = conic_program.build(problem, cones, "limit")
-        status, x, y, iterations, info = self._run(prog, "limit", self.settings.limit_tol)
-        info["iterations"] = iterations
-        if status in (cp.UNBOUNDED, cp.UNBOUNDED_INACCURATE):
-            return conic_program.limit_stability(np.inf, info)
-        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return conic_program.limit_stability(None, info)
-        if status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x is None or not np.all(np.isfinite(x)):
-            raise self._failure(status, "limit", prog)
-        return conic_program.limit_stability(
-            float(x[-1]),
-            info,
-            sigma=prog.sigma(x, problem.ops.n_components),
-            mechanism=prog.displacement_from_dual(np.asarray(y), problem.load.size),
+        y = eq.dual_value
+        return Run(
+            status=_STATUS.get(problem.status, "failed"),
+            name=problem.status,
+            x=x.value,
+            z=None if y is None else np.asarray(y),
+            iterations=iterations,
+            info=info,
         )
 
-    def stability(self, problem: Increment) -> Stability:
-        if problem.law.associated:
-            return self.load_multiplier(problem)
-        self._reset_clock()
-        s = self.settings
-        result, history = solve_nonassociated(
-            problem,
-            self._solve_associated,
-            s.nonassociated_tol,
-            s.nonassociated_max_iter,
-            s.nonassociated_anderson,
-            inexact=s.inexact_passes,
-        )
-        return iteration_stability(
-            result,
-            history,
-            f"non-associated iteration converged in {len(history)} iterations",
-            self._totals(),
-            substitute_limit=lambda frozen: self.load_multiplier(problem, frozen),
+    def _failure(self, run: Run, kind: Kind, prog: conic_program.ConicProgram) -> NumericalFailure:
+        return NumericalFailure(
+            f"cvxpy solver {self.settings.solver} ended {run.name!r} on a {kind} problem ({prog.A.shape[1]} variables, "
+            f"options {self._options()}); tried: scaled stresses (conic_program)"
         )
 
 
