@@ -22,17 +22,18 @@ from __future__ import annotations
 
 import hashlib
 import time
+from dataclasses import replace
 from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
 from pydantic import Field
 
-from pfemkit.engine.nonassociated import iteration_stability, solve_increment, solve_nonassociated
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.contracts import Cone, Increment, MaterialLaw, PluginSettings
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
+from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
 from pfemkit_plugins.conic.polygonal_cone import polygon_rows
 
 
@@ -78,9 +79,15 @@ class OsqpSettings(PluginSettings):
     )
 
 
-_SOLVED = ("solved", "solved inaccurate")
-_PRIMAL_INFEASIBLE = ("primal infeasible", "primal infeasible inaccurate")
-_DUAL_INFEASIBLE = ("dual infeasible", "dual infeasible inaccurate")
+_STATUS: dict[str, RunStatus] = {
+    "solved": "solved",
+    "solved inaccurate": "solved",
+    "primal infeasible": "infeasible",
+    "primal infeasible inaccurate": "infeasible",
+    "dual infeasible": "unbounded",
+    "dual infeasible inaccurate": "unbounded",
+    "maximum iterations reached": "stalled",
+}
 
 
 def _digest(*arrays) -> str:
@@ -117,16 +124,21 @@ class QP:
         """Multipliers of the unscaled equilibrium rows (Clarabel's z sign convention)."""
         return self.row_scale * y[: self.row_scale.size]
 
+    def sigma(self, x: np.ndarray, ns: int) -> np.ndarray:
+        return self.prog.sigma(x, ns)
 
-class OsqpBackend(SolverBackend):
+    def displacement_from_dual(self, z: np.ndarray, n_dofs: int) -> np.ndarray:
+        return self.prog.displacement_from_dual(z, n_dofs)
+
+
+class OsqpBackend(ConicBackend[QP]):
     name = "osqp"
     Settings = OsqpSettings
-    requires = "cone"
+    CLOCK = {"solve_s": 0.0, "setup_s": 0.0, "osqp_iterations": 0, "osqp_solves": 0}
 
     def __init__(self, settings):
         super().__init__(settings)
         self._workspace: tuple[str, object] | None = None
-        self._clock = {"solve_s": 0.0, "setup_s": 0.0, "osqp_iterations": 0, "osqp_solves": 0}
 
     def check_material(self, law: MaterialLaw) -> str | None:
         reason = super().check_material(law)
@@ -163,7 +175,12 @@ class OsqpBackend(SolverBackend):
             out["time_limit"] = s.time_limit
         return out
 
-    def _run(self, qp: QP, kind: str, max_iter: int | None = None):
+    def _program(self, problem: Increment, cones: list[Cone], kind: Kind) -> QP:
+        prog = conic_program.build(problem, cones, kind)
+        return QP(prog, problem, cones, self.settings.n_sides)
+
+    def _run(self, qp: QP, kind: Kind, gap: float | None = None, *, max_iter: int | None = None) -> Run:
+        """`gap` is not used: ADMM has no duality-gap tolerance to loosen."""
         import osqp
 
         max_iter = max_iter or self.settings.max_iter
@@ -191,95 +208,53 @@ class OsqpBackend(SolverBackend):
             "n_sides": self.settings.n_sides,
             "polish": int(res.info.status_polish),
         }
-        self._clock["setup_s"] += setup
-        self._clock["solve_s"] += wall
-        self._clock["osqp_iterations"] += int(res.info.iter)
-        self._clock["osqp_solves"] += 1
-        return res, status, info
+        self._count(setup_s=setup, solve_s=wall, osqp_iterations=int(res.info.iter), osqp_solves=1)
+        return Run(
+            status=_STATUS.get(status, "failed"),
+            name=status,
+            x=res.x,
+            z=None if res.y is None else qp.eq_dual(res.y),
+            iterations=int(res.info.iter),
+            info=info,
+        )
 
-    def _failure(self, status, info, kind, qp) -> NumericalFailure:
+    def _failure(self, run: Run, kind: Kind, qp: QP) -> NumericalFailure:
         s = self.settings
         return NumericalFailure(
-            f"osqp ended {status!r} after {info['osqp_iterations']} iterations on a {kind} problem "
+            f"osqp ended {run.name!r} after {run.iterations} iterations on a {kind} problem "
             f"({qp.A.shape[1]} variables, {qp.A.shape[0]} rows, n_sides {s.n_sides}, eps {s.eps_abs:g}/{s.eps_rel:g}); tried: scaled stresses, unit-norm rows, OSQP equilibration"
             + (", adaptive rho" if s.adaptive_rho else "")
         )
 
-    def _qp(self, problem: Increment, kind: str, sigma_frozen=None) -> QP:
-        cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
-        prog = conic_program.build(problem, cones, kind)
-        return QP(prog, problem, cones, self.settings.n_sides)
-
     # ------------------------------------------------------------------ increments
-    def _solve_associated(self, problem: Increment, sigma_frozen=None, checking=False) -> IncrementResult:
-        """One QP; `checking` (a stability check): non-convergence counts as unstable."""
-        kind = "static" if problem.dt is None else "dynamic"
-        qp = self._qp(problem, kind, sigma_frozen)
-        res, status, info = self._run(qp, kind, self.settings.stability_max_iter if checking else None)
-        iterations = info["osqp_iterations"]
-        if status in _PRIMAL_INFEASIBLE:
-            return IncrementResult(status="unstable", iterations=iterations, info=info)
-        if checking and status == "maximum iterations reached":
+    def _run_increment(
+        self,
+        qp: QP,
+        kind: Kind,
+        problem: Increment,
+        sigma_frozen: np.ndarray | None,
+        gap: float | None,
+        session: None,
+        checking: bool,
+    ) -> Run:
+        """A stability check (`checking`) has its own iteration limit, and not converging counts as unstable."""
+        run = self._run(qp, kind, max_iter=self.settings.stability_max_iter if checking else None)
+        if checking and run.status == "stalled":
             # near collapse the admissible set is thin and ADMM stalls, as a displacement code
             # stops converging: taken as failure, which errs on the safe side
-            info["detail"] = f"osqp did not converge in {iterations} iterations: taken as unstable"
-            return IncrementResult(status="unstable", iterations=iterations, info=info)
-        if status not in _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
-            raise self._failure(status, info, kind, qp)
-        prog, n_dofs = qp.prog, problem.load.size
-        sigma = prog.sigma(res.x, problem.ops.n_components)
-        du = prog.displacement_from_dual(qp.eq_dual(res.y), n_dofs)
-        return IncrementResult(status="solved", sigma=sigma, du=du, iterations=iterations, info=info)
-
-    def _reset_clock(self):
-        self._clock = {k: 0 * v for k, v in self._clock.items()}
-
-    def solve(self, problem: Increment) -> IncrementResult:
-        self._reset_clock()
-        result = solve_increment(problem, self._solve_associated, self.settings)
-        result.info.update(self._clock)
-        return result
+            run.info["detail"] = f"osqp did not converge in {run.iterations} iterations: taken as unstable"
+            return replace(run, status="infeasible")
+        return run
 
     # ------------------------------------------------------------------ stability
-    def load_multiplier(self, problem: Increment, sigma_frozen=None) -> Stability:
-        """Limit analysis on the polygonal yield set: an LP (P = 0), max λ with Bᵀσ = λ f."""
-        self._reset_clock()
-        qp = self._qp(problem, "limit", sigma_frozen)
-        res, status, info = self._run(qp, "limit")
-        if status in _DUAL_INFEASIBLE:
-            return conic_program.limit_stability(np.inf, info)
-        if status in _PRIMAL_INFEASIBLE:
-            return conic_program.limit_stability(None, info)
-        if status not in _SOLVED or res.x is None or not np.all(np.isfinite(res.x)):
-            raise self._failure(status, info, "limit", qp)
-        return conic_program.limit_stability(
-            float(res.x[-1]),
-            info,
-            sigma=qp.prog.sigma(res.x, problem.ops.n_components),
-            mechanism=qp.prog.displacement_from_dual(qp.eq_dual(res.y), problem.load.size),
-            label=f" ({self.settings.n_sides}-gon)",
-        )
+    def _associated_by_limit(self) -> bool:
+        return self.settings.stability == "limit"
 
-    def stability(self, problem: Increment) -> Stability:
-        s = self.settings
-        if problem.law.associated and s.stability == "limit":
-            return self.load_multiplier(problem)
-        self._reset_clock()
+    def _limit_info(self, run: Run) -> dict:
+        return run.info
 
-        def check(p, frozen):
-            return self._solve_associated(p, frozen, checking=True)
-
-        history: list[float]
-        if problem.law.associated:
-            result, history = check(problem, None), []
-            default = "static problem feasible" if result.status == "solved" else "static problem infeasible"
-        else:
-            result, history = solve_nonassociated(
-                problem, check, s.nonassociated_tol, s.nonassociated_max_iter, s.nonassociated_anderson
-            )
-            default = f"non-associated iteration converged in {len(history)} iterations"
-        limit = None if problem.law.associated else (lambda frozen: self.load_multiplier(problem, frozen))
-        return iteration_stability(result, history, default, self._clock, substitute_limit=limit)
+    def _limit_label(self) -> str:
+        return f" ({self.settings.n_sides}-gon)"
 
 
 @hookimpl
