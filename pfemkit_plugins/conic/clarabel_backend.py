@@ -252,7 +252,8 @@ class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
 
     def _failure(self, run: Run, kind: Kind, prog: conic_program.ConicProgram) -> NumericalFailure:
         if run.status == "solved":
-            return NumericalFailure(f"clarabel returned non-finite values ({run.name}) on a {kind} problem")
+            what = "the limit problem" if kind == "limit" else f"a {kind} increment"
+            return NumericalFailure(f"clarabel returned non-finite values ({run.name}) on {what}")
         if kind == "limit":
             return NumericalFailure(f"clarabel ended {run.name} after {run.iterations} iterations on the limit problem")
         return NumericalFailure(
