@@ -78,6 +78,7 @@ def main() -> None:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+
         from pfemkit.app.profiles import plot_profiles
 
         fig, ax = plt.subplots(figsize=(9, 3.2))
