@@ -19,6 +19,16 @@ class MeshConfig(Protocol):
     min_angle: float  # degrees
 
 
+class AdaptConfig(Protocol):
+    """Mesh adaptivity of a static FOS (`engine.adaptive`)."""
+
+    cycles: int  # refinements before the final search; 0: none
+    fraction: float  # Dörfler: the share of the indicator whose elements are refined, (0, 1]
+    area_ratio: float  # a refined element's area bound over its area, (0, 1)
+    min_area: float | None  # m², no area bound below it
+    indicator: Literal["dissipation", "strain-rate"]
+
+
 class MaterialConfig(Protocol):
     E: float  # Pa
     nu: float
