@@ -20,7 +20,7 @@ import numpy as np
 from pfemkit.app.build import build_model
 from pfemkit.app.results import FactorOfSafety, RunResult
 from pfemkit.app.scene import LoadedScene, default_scene_data, load_data, read_scene_data
-from pfemkit.engine import strength_reduction
+from pfemkit.engine import adaptive, strength_reduction
 from pfemkit.engine.model import Model
 from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
@@ -109,24 +109,36 @@ def factor_of_safety(
 ) -> FactorOfSafety:
     """The factor of safety by strength reduction (`pfemkit fos`), with its failure mechanism.
 
-    `progress` receives one line per trial. A solver breakdown raises `pfemkit.NumericalFailure`.
+    With `mesh.adapt.cycles` > 0 the mesh is first refined where the collapse mechanism dissipates
+    (`engine.adaptive`); the result is then on the last mesh, its `solves` and `wall_s` count every
+    cycle and `adapt` has one row per mesh. `progress` receives one line per trial. A solver
+    breakdown raises `pfemkit.NumericalFailure`.
     """
     loaded = load_scene(scene, overrides)
     model = build_model(loaded)
+    mesh_cfg = loaded.scene.mesh
     if progress:
         progress(
             f"{loaded.file}: {model.mesh.n_triangles} triangles, material {model.law.name} "
             f"({'associated' if model.law.associated else 'non-associated'}), backend {model.backend.name}"
+            + (f", {mesh_cfg.adapt.cycles} mesh adaptivity cycles" if mesh_cfg.adapt.cycles else "")
         )
-    result = strength_reduction.factor_of_safety(model, progress=progress)
+    adapted = None
+    if mesh_cfg.adapt.cycles:
+        adapted = adaptive.adaptive_factor_of_safety(
+            model, lambda mesh: build_model(loaded, mesh), mesh_cfg.adapt, progress, mesh_cfg.max_triangles
+        )
+        model, result = adapted.model, adapted.result
+    else:
+        result = strength_reduction.factor_of_safety(model, progress=progress)
     mech = _mechanism(model, result)
     cfg = loaded.scene.strength_reduction
     assoc = result.associated
     return FactorOfSafety(
         fos=result.fos if result.found else None,
         bracket=(result.bracket[0], result.bracket[1]),
-        solves=result.solves,
-        wall_s=result.wall_s,
+        solves=result.solves if adapted is None else adapted.solves,
+        wall_s=result.wall_s if adapted is None else adapted.wall_s,
         n_triangles=model.mesh.n_triangles,
         backend=model.backend.name,
         material=model.law.name,
@@ -142,6 +154,14 @@ def factor_of_safety(
         mechanism=None if mech is None else mech[0],
         plastic_strain=None if mech is None else mech[1],
         pore_pressure=node_pore_pressure(loaded.scene, model.mesh),
+        adapt=None
+        if adapted is None
+        else {
+            "cycles": adapted.cycles,
+            "solves": adapted.solves,
+            "wall_s": round(adapted.wall_s, 3),
+            "detail": adapted.detail,
+        },
     )
 
 

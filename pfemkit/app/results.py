@@ -52,6 +52,9 @@ class FactorOfSafety:
     mechanism: np.ndarray | None = field(default=None, repr=False)
     plastic_strain: np.ndarray | None = field(default=None, repr=False)
     pore_pressure: np.ndarray | None = field(default=None, repr=False)  # (n,) Pa at the nodes, with [water]
+    # with mesh.adapt.cycles > 0: {"cycles": one row per mesh (n_triangles, fos, bracket, solves, ...),
+    # "solves", "wall_s": of all of them, "detail": why refining stopped early, or ""}
+    adapt: dict[str, Any] | None = None
 
     def summary(self) -> dict[str, Any]:
         """The figures of `pfemkit fos --json`."""
@@ -75,6 +78,8 @@ class FactorOfSafety:
             out["associated_bracket"] = list(a.bracket)
         if not self.found:
             out["detail"] = self.search.detail
+        if self.adapt is not None:
+            out["adapt"] = self.adapt
         return out
 
     def to_meshio(self) -> meshio.Mesh:

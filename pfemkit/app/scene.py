@@ -128,6 +128,34 @@ class GeometrySection(Section):
         return normalize_polygon(self.polygon)
 
 
+class AdaptSection(Section):
+    cycles: int = Field(
+        0,
+        ge=0,
+        le=20,
+        description="static FOS: refinements of the mesh, each after an associated search on the current "
+        "one, before the final search; 0: none (the mesh of max_area, as without this table)",
+    )
+    fraction: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="Dörfler marking: refine the fewest elements, largest indicator first, that carry this "
+        "share of the whole",
+    )
+    area_ratio: float = Field(
+        0.25, gt=0, lt=1, description="a refined element's area bound over its area (0.25: about four triangles each)"
+    )
+    min_area: float | None = Field(
+        None, gt=0, description="no element is refined below this area, m² (default: no bound)"
+    )
+    indicator: Literal["dissipation", "strain-rate"] = Field(
+        "dissipation",
+        description="'dissipation': ∫ σ':ε̇ dA of the collapse mechanism per element; 'strain-rate': "
+        "∫ ε̇_eq dA (taken anyway where the soil dissipates nothing: no cohesion)",
+    )
+
+
 class MeshSection(Section):
     max_area: float = Field(gt=0, description="Triangle area constraint, m²")
     min_angle: float = Field(30.0, gt=0, le=34, description="Triangle minimum-angle constraint, degrees")
@@ -137,6 +165,9 @@ class MeshSection(Section):
         description="refuse a mesh whose estimated triangle count (polygon area / max_area, a "
         "lower bound of Triangle's count) exceeds this, before meshing: a huge polygon with a small max_area "
         "otherwise exhausts memory inside Triangle; the full-size synthetic Cà Mengoni case estimates 12,152 (meshes 19,284)",
+    )
+    adapt: AdaptSection = Field(
+        default_factory=AdaptSection, description="mesh adaptivity of the static FOS ([mesh.adapt])"
     )
 
 
