@@ -223,6 +223,20 @@ def _chunk(doc: str, heading: str, level: str) -> str:
     return doc[start : min(ends) if ends else len(doc)]
 
 
+def _table_model(annotation):
+    """The pydantic model of a field that is a table or a list of tables, else None."""
+    from pydantic import BaseModel
+
+    return next(
+        (
+            a
+            for a in (annotation, *getattr(annotation, "__args__", ()))
+            if isinstance(a, type) and issubclass(a, BaseModel)
+        ),
+        None,
+    )
+
+
 def _check_rows(chunk: str, model, where: str):
     from pfemkit.app.scene import _constraint_text
 
@@ -233,23 +247,18 @@ def _check_rows(chunk: str, model, where: str):
         rng = _constraint_text(model, (key,))
         if rng:
             assert f"| {rng} |" in row, f"docs/scenes.md: {where}.{key} should give the range {rng}"
+        nested = _table_model(model.model_fields[key].annotation)
+        if nested is not None:  # a sub-table ([mesh.adapt], [regions.material]) is documented in its section
+            _check_rows(chunk, nested, f"{where}.{name}")
 
 
 def test_scene_guide_documents_every_key_with_its_range():
-    from pydantic import BaseModel
 
     from pfemkit.app.scene import PLUGIN_SECTIONS, Scene
 
     doc = (REPO / "docs" / "scenes.md").read_text()
     for section, info in Scene.model_fields.items():
-        model = next(
-            (
-                a
-                for a in (info.annotation, *getattr(info.annotation, "__args__", ()))
-                if isinstance(a, type) and issubclass(a, BaseModel)
-            ),
-            None,
-        )
+        model = _table_model(info.annotation)
         if model is not None:
             _check_rows(_chunk(doc, f"## [{section}]", "##"), model, section)
     for kind, (section, key) in PLUGIN_SECTIONS.items():
