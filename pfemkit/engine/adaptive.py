@@ -110,6 +110,7 @@ def adaptive_factor_of_safety(
                 f"mesh.max_triangles = {max_triangles}"
             )
             break
+        t2 = time.perf_counter()
         try:
             mesh = adapt.refine(
                 model.mesh,
@@ -127,6 +128,7 @@ def adaptive_factor_of_safety(
                 f"{row['marked']} of them ({share:.0%} of the {name}) -> {mesh.n_triangles} triangles"
             )
         model = rebuild(mesh)
+        row["refine_s"] = round(time.perf_counter() - t2, 3)  # the refinement and the next model
         done = None
     if detail and progress:
         progress(f"  refinement stopped: {detail}")
