@@ -27,8 +27,18 @@ from scipy.interpolate import PchipInterpolator
 
 DX = 10.0  # m, sampling of every profile (coarse enough that coarse test meshes stay small)
 # (x, y) control points of the ground before the slide, m
-CONTROL = [(0, 262), (150, 256), (250, 245), (300, 232), (380, 200), (480, 152),
-           (560, 130), (640, 122), (760, 117), (1000, 112)]
+CONTROL = [
+    (0, 262),
+    (150, 256),
+    (250, 245),
+    (300, 232),
+    (380, 200),
+    (480, 152),
+    (560, 130),
+    (640, 122),
+    (760, 117),
+    (1000, 112),
+]
 X_SCARP, X_TOE, SLIP_DEPTH = 330.0, 640.0, 24.0
 X_DEPL_END, DEPLETION_DEPTH = 520.0, 13.0
 X_ACC_START, X_ACC_END, BULKING = 480.0, 780.0, 1.05
@@ -73,9 +83,12 @@ def main() -> None:
         with open(path, "w") as fh:
             fh.write("x,y\n")
             fh.writelines(f"{px:.2f},{py:.3f}\n" for px, py in xy)
-        print(f"{path}: {len(xy)} points, x {xy[0, 0]:g}..{xy[-1, 0]:g} m, y {xy[:, 1].min():.1f}..{xy[:, 1].max():.1f} m")
+        print(
+            f"{path}: {len(xy)} points, x {xy[0, 0]:g}..{xy[-1, 0]:g} m, y {xy[:, 1].min():.1f}..{xy[:, 1].max():.1f} m"
+        )
     if args.plot:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 

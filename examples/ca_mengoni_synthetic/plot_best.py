@@ -44,8 +44,17 @@ def main() -> None:
     keys = [k for k in rows[0] if k.startswith(("reduction.", "material.", "weakening."))]
     print(",".join(["rank", *keys, "mi", "max_displacement", "steps"]))
     for i, r in enumerate(rows, 1):
-        print(",".join([str(i), *(r[k] for k in keys), f"{float(r['mi']):.4f}", f"{float(r['max_displacement']):.1f}",
-                        r["steps"]]))
+        print(
+            ",".join(
+                [
+                    str(i),
+                    *(r[k] for k in keys),
+                    f"{float(r['mi']):.4f}",
+                    f"{float(r['max_displacement']):.1f}",
+                    r["steps"],
+                ]
+            )
+        )
     best = rows[: a.n]
     scene = scene_profiles(load_scene(a.scene))
     fig, axes = plt.subplots(len(best), 1, figsize=(9, 2.6 * len(best)), sharex=True, squeeze=False)
@@ -53,8 +62,9 @@ def main() -> None:
         final = read_profile(a.sweep_dir / "points" / r["point"] / "final_profile.csv")
         plot_profiles(ax, scene, legend=False)
         ax.plot(final[:, 0], final[:, 1], color="tab:green", lw=1.2, label="numerical deposit")
-        ax.set_title(", ".join(f"{k.split('.')[-1].upper()} = {r[k]}" for k in keys) + f": MI = {float(r['mi']):.3f}",
-                     fontsize=9)
+        ax.set_title(
+            ", ".join(f"{k.split('.')[-1].upper()} = {r[k]}" for k in keys) + f": MI = {float(r['mi']):.3f}", fontsize=9
+        )
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0, 0].legend(loc="lower left", fontsize=7)
