@@ -152,7 +152,7 @@ class AdaptSection(Section):
     indicator: Literal["dissipation", "strain-rate"] = Field(
         "dissipation",
         description="'dissipation': ∫ σ':ε̇ dA of the collapse mechanism per element; 'strain-rate': "
-        "∫ ε̇_eq dA (taken anyway where the soil dissipates nothing: no cohesion)",
+        "∫ ε̇_eq dA (taken anyway where the mechanism dissipates nothing)",
     )
 
 

@@ -38,8 +38,8 @@ class AdaptiveFos:
 
 def indicator(model: Model, critical: Stability, kind: str) -> tuple[np.ndarray, str]:
     """(m,) error indicator of the model's elements from a critical trial's mechanism, and its name:
-    the plastic dissipation in effective stress, or (`kind` "strain-rate", or a soil that dissipates
-    nothing: no cohesion) the integrated strain rate."""
+    the plastic dissipation in effective stress, or (`kind` "strain-rate", or a mechanism that
+    dissipates nothing, which Dörfler marking could not split) the integrated strain rate."""
     assert critical.mechanism is not None  # the caller checked
     if kind == "dissipation" and critical.sigma is not None:
         offset = model.law.stress_offset()
@@ -92,7 +92,10 @@ def adaptive_factor_of_safety(
         done = res if law is model.law else None
         critical = res.critical
         if critical is None or critical.mechanism is None:
-            detail = f"cycle {cycle}: no collapse mechanism to refine on ({res.detail or 'none reported'})"
+            # e.g. no cohesion: λ is unbounded at every stable RF, and only an unstable trial's
+            # infeasibility would show the mechanism
+            why = critical.detail if critical is not None else res.detail
+            detail = f"cycle {cycle}: no collapse mechanism to refine on ({why or 'the backend reported none'})"
             break
         eta, name = indicator(model, critical, config.indicator)
         marked = adapt.dorfler_marking(eta, config.fraction)

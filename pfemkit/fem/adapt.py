@@ -2,7 +2,7 @@
 refinement of the mesh there that keeps its boundary and region edges.
 
 The indicator of an element is its share of the mechanism's plastic dissipation,
-∫ σ:ε̇ dA (or, where the soil has no cohesion to dissipate, ∫ ‖ε̇‖ dA): the error of a
+∫ σ:ε̇ dA (or of its strain rate, ∫ ε̇_eq dA): the error of a
 discretized collapse load sits where the velocity field has to bend, on the slip surfaces
 (Borges, Zouain, Costa & Feijóo 2001; Lyamin, Sloan, Krabbenhøft & Hjiaj 2005; Ciria, Peraire
 & Bonet 2008; OptumG2's adaptivity on shear dissipation). Elements are marked by

@@ -174,6 +174,15 @@ def test_refinement_stops_before_exceeding_max_triangles():
     assert r.n_triangles == uniform.n_triangles
 
 
+def test_a_soil_without_cohesion_has_no_mechanism_to_refine_on():
+    # λ = ∞ at every stable RF: the FOS is tan φ / tan β = 1.4004 on the coarse mesh, as without adapt
+    scene = {"mesh.max_area": 16.0, "material.c": 0.0, "material.phi": 35.0, "material.psi": 35.0}
+    r = pfemkit.factor_of_safety(CASE1, {**scene, "mesh.adapt.cycles": 2})
+    uniform = pfemkit.factor_of_safety(CASE1, scene)
+    assert "no collapse mechanism" in r.adapt["detail"] and "unbounded" in r.adapt["detail"]
+    assert (r.fos, r.n_triangles, r.solves) == (uniform.fos, uniform.n_triangles, uniform.solves)
+
+
 @pytest.mark.parametrize(
     "override, message",
     [
