@@ -137,15 +137,21 @@ def factors(mode: ReductionMode, rf: float, rfc0: float, rff0: float) -> tuple[f
     return rfc0, rf
 
 
-def factor_of_safety(model: Model, progress: Callable[[str], None] | None = None) -> FosResult:
+def factor_of_safety(
+    model: Model, progress: Callable[[str], None] | None = None, start: float | None = None
+) -> FosResult:
+    """The FOS search; `start`, when given, is the first trial RF instead of `rf_start` (of the
+    associated counterpart's search, for a non-associated law bounded by it): a search that knows
+    about where the FOS is, as on a refined mesh of the same slope (`engine.adaptive`)."""
     cfg = model.config.strength_reduction
     assoc = None
     if not model.law.associated and cfg.associated_bound:
         counterpart = model.law.associated_counterpart()
         if counterpart is not None:
             say = (lambda m: progress(f"  associated: {m}")) if progress else None
-            assoc = factor_of_safety(replace(model, law=counterpart), progress=say)
-    result = _search(model, progress, assoc)
+            assoc = factor_of_safety(replace(model, law=counterpart), progress=say, start=start)
+            start = None  # the associated bracket places the first trial
+    result = _search(model, progress, assoc, start)
     result.associated = assoc
     if assoc is not None:
         result.solves += assoc.solves
@@ -153,7 +159,7 @@ def factor_of_safety(model: Model, progress: Callable[[str], None] | None = None
     return result
 
 
-def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
+def _search(model: Model, progress, assoc: FosResult | None, start: float | None = None) -> FosResult:
     cfg = model.config.strength_reduction
     red = model.config.reduction
     tol = cfg.tolerance
@@ -197,7 +203,7 @@ def _search(model: Model, progress, assoc: FosResult | None) -> FosResult:
 
     lo = hi = None
     root: float | None  # an estimate of the FOS from the trials so far (None: bisect)
-    rf = cfg.rf_start
+    rf = cfg.rf_start if start is None else start
     if assoc is not None and assoc.found:
         hi = assoc.bracket[1]
         rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)

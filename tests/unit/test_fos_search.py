@@ -57,6 +57,19 @@ def test_associated_search_brackets_the_root_of_lambda():
     assert res.solves <= 5
 
 
+def test_a_search_started_near_the_fos_brackets_the_same_root_in_fewer_solves():
+    m = model("material.psi=20", "mesh.max_area=8.0")
+    cold = factor_of_safety(m)
+    tol = m.config.strength_reduction.tolerance
+    for start in (1.01 * cold.fos, 0.99 * cold.fos):  # from the unstable side and from the stable one
+        res = factor_of_safety(m, start=start)
+        lo, hi = res.bracket
+        lam = {t["rf"]: t["margin"] + 1 for t in res.trials}
+        assert res.trials[0]["rf"] == start
+        assert res.found and hi - lo <= tol and lam[lo] >= 1.0 > lam[hi]
+        assert abs(res.fos - cold.fos) <= tol and res.solves < cold.solves
+
+
 @pytest.mark.slow
 def test_warm_started_nonassociated_search_agrees_with_cold():
     warm = factor_of_safety(model("strength_reduction.warm_start=true"))
