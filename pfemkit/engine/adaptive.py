@@ -10,6 +10,7 @@ mesh (the app's: the same scene on another mesh), so the engine needs no scene.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -80,16 +81,20 @@ def adaptive_factor_of_safety(
     rows: list[dict[str, Any]] = []
     solves, detail = 0, ""
     done: FosResult | None = None  # a cycle's search that is already the final one (associated, not refined)
+    start: float | None = None  # the first trial RF of the next search (None: rf_start)
     for cycle in range(config.cycles):
         say = (lambda m, c=cycle: progress(f"  cycle {c}: {m}")) if progress else None
         t1 = time.perf_counter()
         law = model.law.associated_counterpart()
         searched = model if law is model.law else replace(model, law=law)
-        res = factor_of_safety(searched, progress=say)
+        res = factor_of_safety(searched, progress=say, start=start)
         solves += res.solves
         row = _row(cycle, searched, res, time.perf_counter() - t1)
         rows.append(row)
         done = res if law is model.law else None
+        if res.found and math.isfinite(res.fos):
+            # the next mesh's FOS is near: starting there saves the first trials' climb from rf_start
+            start = res.fos
         critical = res.critical
         if critical is None or critical.mechanism is None:
             # e.g. no cohesion: λ is unbounded at every stable RF, and only an unstable trial's
@@ -139,7 +144,7 @@ def adaptive_factor_of_safety(
         result = done  # the scene's law is associated and this mesh was searched by the last cycle
     else:
         t1 = time.perf_counter()
-        result = factor_of_safety(model, progress=progress)
+        result = factor_of_safety(model, progress=progress, start=start)
         solves += result.solves
         rows.append(_row(len(rows), model, result, time.perf_counter() - t1))
     return AdaptiveFos(model, result, rows, solves, time.perf_counter() - t0, detail)
