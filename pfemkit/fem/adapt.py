@@ -90,10 +90,10 @@ def refined_areas(areas: np.ndarray, marked: np.ndarray, ratio: float, min_area:
     return bound
 
 
-# Triangle's refinement honours a triangle's area bound when it splits that triangle, but its edge
-# flips hand bounds between neighbours, so a new triangle over a marked element may carry an
-# unmarked neighbour's "none": up to 4.7 times its bound, with marks scattered over Case 1 at 4 m².
-# Passes that re-bound exactly those triangles end it (2-3 passes there).
+# Triangle's refinement honours a triangle's area bound when it splits that very triangle, but its
+# edge flips hand bounds between neighbours, so a new triangle over a marked element can carry an
+# unmarked neighbour's "none" (up to 4.7 times its bound with scattered marks): passes that bound
+# exactly those triangles end it (3-4 passes in all on Case 1's cycles).
 REFINE_PASSES = 8
 
 
