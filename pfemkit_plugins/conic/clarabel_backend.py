@@ -31,21 +31,21 @@ class ClarabelSettings(PluginSettings):
     tol_infeas_abs: float = Field(1e-8, gt=0, description="Clarabel infeasibility-certificate tolerance")
     max_iter: int = Field(200, ge=1, description="Clarabel interior-point iteration limit")
     direct_solve_method: Literal["qdldl", "faer"] = Field(
-        "qdldl", description="sparse LDLᵀ factorization; qdldl was faster on 2 cores"
+        "qdldl", description="sparse LDLᵀ factorization (qdldl: the faster one here)"
     )
     equilibrate: bool = Field(True, description="Clarabel's Ruiz equilibration")
     refinement: bool = Field(
         True,
         description="Clarabel's iterative refinement of each KKT solve at the full tolerance (inexact "
-        "non-associated passes skip it): without it an elastic gravity balance was good to 2.6e-6 of the stress "
-        "scale instead of 7e-9; plastic answers, good to ~6e-5 at gap 1e-8 anyway, did not change",
+        "non-associated passes and limit analyses at `limit_tol` skip it): it makes elastic answers much "
+        "more accurate",
     )
     refinement_tol: float = Field(
         1e-8,
         gt=0,
         description="with `refinement`: relative and absolute tolerance of Clarabel's iterative "
-        "refinement of each KKT solve: Clarabel's own 1e-13/1e-12 cost 15 % of a Case 2 dynamic step (3.16 s against 2.67 s) for "
-        "the same iterations and answer; 1e-6 was faster still but moved stresses by 5e-5 relative",
+        "refinement of each KKT solve; looser than Clarabel's own 1e-13/1e-12, which costs time for the same "
+        "answer, and much looser moves stresses",
     )
     time_limit: float = Field(0.0, ge=0, description="seconds per solve, 0 for none")
     verbose: bool = False
@@ -54,15 +54,13 @@ class ClarabelSettings(PluginSettings):
         50,
         ge=1,
         description="static solves: iterations after which the load multiplier decides whether the "
-        "problem is infeasible before any retry (a near-limit infeasible substitute took 139 iterations, "
-        "9 s, to its certificate on Case 1; feasible ones take 10-30)",
+        "problem is infeasible before any retry (a near-limit infeasible substitute is slow to certify)",
     )
     limit_tol: float = Field(
         1e-6,
         gt=0,
         description="duality-gap and feasibility tolerance of limit analyses (load multipliers, FOS "
-        "trials): λ to about 1e-6 (Case 1 near the limit: λ within 7e-7 of the 1e-8 answer in 23-24 instead of "
-        "29-36 interior-point iterations, several of which ended AlmostSolved at 1e-8)",
+        "trials): λ to about 1e-6, in fewer interior-point iterations than the full tolerance",
     )
     nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
     nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
