@@ -17,9 +17,8 @@ Inertia: the backward-Euler problem is min ½ΔuᵀM̃Δu + ½(σ−σ₀)ᵀC(�
 M̃ = M/Δt². With M = RᵀR element by element (`assembly.mass_root`), R̂ = R·√(U/(S h̄))/Δt:
 stationarity in r̂ gives r̂ = −R̂ẑ, so R̂ᵀr̂ = M̃Δu/(S h̄) and the KKT point is the same. Written
 with Δu as a variable instead, the KKT matrix holds M twice and its factorization fills in as
-M M⁻¹ M: 7× the time per interior-point iteration of the static problem on Case 2 (1,557
-triangles: 173 against 24 ms); with r̂ the inertia adds only the element cliques that
-equilibrium already has.
+M M⁻¹ M, many times the static problem's cost per iteration (docs/formulation.md §3); with r̂
+the inertia adds only the element cliques that equilibrium already has.
 """
 
 from __future__ import annotations

@@ -3,13 +3,10 @@
 The program comes from `conic_program.build` (scaled units, the clarabel backend's rows)
 and is written as a cvxpy problem with constant data, one per solve. cvxpy Parameters for
 the parts that change between solves (load, cone offsets h of the non-associated
-iteration) were measured and not used: cvxpy's parametrized tensor grows with
-(variables × parameter entries) (its CSC index array alone has one entry per pair),
-1.3 GB for one h vector at 4,275 stress nodes against 0.18 GB with constants, and the
-full set at 8,472 nodes exhausted 24 GB; canonicalization with constants is cheaper than
-that saves. Each run of equal-size cones is one vectorized `cp.SOC(t, X, axis=0)`
-(column i of X is node i), not one constraint per node. Canonicalization and solve
-times are reported apart (`canon_s`, `solve_s`).
+iteration) are not used: the parametrized tensor grows as variables × parameter entries,
+far beyond the constant-data program (docs/backends.md). Each run of equal-size cones is
+one vectorized `cp.SOC(t, X, axis=0)` (column i of X is node i), not one constraint per
+node. Canonicalization and solve times are reported apart (`canon_s`, `solve_s`).
 
 cvxpy is imported only when this backend is used.
 """
@@ -32,8 +29,7 @@ from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
 
 # options the backend sets unless the scene gives its own (`solver_options`)
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
-    # qdldl explicitly: cvxpy's automatic choice switched to faer at larger sizes, which was
-    # slower on 2 cores and ended optimal_inaccurate
+    # qdldl explicitly (cvxpy's automatic choice, faer at larger sizes, was slower and inaccurate here),
     # and the clarabel backend's refinement tolerance, so that the two compare like for like
     "CLARABEL": {
         "direct_solve_method": "qdldl",

@@ -5,10 +5,9 @@ are QPs and limit analysis an LP; the answer is on the safe side (smaller yield 
 lower FOS: FOS_n ≥ r·FOS, see `polygonal_cone`). Only materials whose cones are all Q³ qualify.
 
 Scaling is part of the method, not a detail: ADMM's stopping rules and step size ρ are
-absolute. Measured on a problem of this shape, unscaled OSQP stalled at its iteration
-limit from about 5,000 stress points up; in conic_program's scaled units (stresses in
-units of the problem's stress scale, B/h̄, C/c̄) with every constraint row normalized
-to unit 2-norm it converged in tens of iterations. Equilibrium rows are equalities
+absolute, and unscaled OSQP stalls at its iteration limit on large problems. The QP is in
+conic_program's scaled units (stresses in units of the problem's stress scale, B/h̄, C/c̄)
+with every constraint row normalized to unit 2-norm. Equilibrium rows are equalities
 (l = u); Δu is recovered from their multipliers (undoing the row scaling).
 
 The OSQP workspace is kept between solves of the same matrices (the substitutes of the
