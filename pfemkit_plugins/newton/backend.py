@@ -83,31 +83,24 @@ _L_ELEMENT = np.linalg.inv(LINEAR_MASS)  # 9 on the diagonal, −3 off it
 _L_NODE = np.ones((1, 1))
 
 # Continuation substeps of a dynamic increment stop once ‖R‖ has grown this much over its start
-# (after 4 iterations): on Case 2's first step the failing substeps climbed from ~1e-1 to 1e2 and
-# ran their whole 20 iterations (4-6 s each) before the homotopy halved the step. Static
-# stability checks keep the full attempts (non-convergence is their failure criterion).
+# (after 4 iterations): failing substeps climb for their whole iteration budget before the
+# homotopy halves the step. Static stability checks keep the full attempts (non-convergence is
+# their failure criterion).
 DYNAMIC_ABORT_GROWTH = 10.0
 
 # The residual line search starts from min(1, LS_GROWTH × the last accepted step) rather than 1:
-# on Case 2's dynamic steps most iterations accept 1/16-1/4, and every halving from 1 costs a
-# return mapping (9 steps: 1.90 -> 1.65 s per step, 174 -> 178 iterations).
+# most iterations accept short steps, and each halving costs a return mapping.
 LS_GROWTH = 4.0
 # ... but from at least 1/16: after a tiny accepted step (a kink of the return crossed) the next
-# Newton direction is a fresh one, and regrowing ×4 per iteration from 1e-6 took 10 iterations of
-# tiny steps (coarse real case: a step of 68 iterations in 43, another of 518 in 32, and the run
-# got 14 steps further; Case 2's replayed steps 178 -> 172 iterations, the same time).
+# Newton direction is a fresh one, and regrowing ×4 per iteration from it wastes iterations.
 LS_FLOOR = 1.0 / 16
 
 # A dynamic direct attempt that has the substitute path behind it ('auto') stops when ‖R‖ has not
-# halved in 30 iterations: the real case's first flowing step at 19,284 triangles sat at
-# ‖R‖/‖f‖ = 3e-2 from iteration 23 to 150 (240 s), with steps of 2^-12, where the substitute path
-# took 84 s. Converging steps fell at least 6x in every 30 iterations (Case 2's first step: 0.59
-# in a window of 20, 0.15 in 30; coarse real case ≤ 0.1); session 4's window of 10, without a
-# cheap fallback, cut steps that converged.
+# halved in 30 iterations: converging steps fall much faster, and the substitute path takes over.
 PROGRESS_WINDOW = 30
 PROGRESS_FACTOR = 0.5
 # ... and once an increment has needed the substitute path, 'auto' starts the next ones there
-# until one settles in this many passes (coarse real case: 1-2 near rest, 3-4 while flowing)
+# until one settles in this many passes
 EASY_PASSES = 2
 
 # `Increment.backend_state` keys: what one increment or check hands to the next (the run state
@@ -116,8 +109,8 @@ SUBSTITUTE_FIRST = "newton.substitute_first"  # 'auto': the last increment neede
 GRAVITY = "newton.gravity_sigma"  # stability of an associated law from σ₀ = 0: the gravity state at RF 1
 GRAVITY_LAW = "newton.gravity_law"  # ... and the law it belongs to
 # a non-associated check whose strength continuation stops more than this below its factors
-# (relative) is uncertified: Case 1, ψ = 0, RF 1.3611 (clarabel: stable to 1.3623) stalled from 1 at
-# t = 0.25, i.e. at RF 1.09, 20 % below; coarse Case 2's collapse verdicts stop 0.2-0.7 % below
+# (relative) is uncertified: a continuation that stops that far below says where Newton lost the
+# path, not where the slope fails
 CONTINUATION_GAP = 0.02
 SEARCH_ITERATIONS = "newton.search_iterations"  # Newton iterations of the stability checks so far (search_max_iter)
 SOLVED = ("newton.solved_rfc", "newton.solved_rff", "newton.solved_du", "newton.solved_sigma0")  # the
@@ -204,9 +197,8 @@ class NewtonSettings(PluginSettings):
     dynamic_max_iter: int = Field(
         150,
         ge=1,
-        description="iteration limit of a dynamic increment's direct attempt (the coarse real case's "
-        "flowing steps took 14-110); with dynamic_nonassociated = 'auto' it also stops when ‖R‖ has not halved "
-        "in 30 iterations, the substitute path taking over",
+        description="iteration limit of a dynamic increment's direct attempt; with dynamic_nonassociated = "
+        "'auto' it also stops when ‖R‖ has not halved in 30 iterations, the substitute path taking over",
     )
     ls_max: int = Field(8, ge=0, description="line search: largest number of step halvings")
     line_search: Literal["auto", "energy", "residual"] = Field(
@@ -246,15 +238,14 @@ class NewtonSettings(PluginSettings):
     pass_max_iter: int = Field(
         150,
         ge=1,
-        description="substitute path: iteration limit of each pass (a convex problem: the real case's "
-        "first flowing step at 19,284 triangles took 38, 18 and 9)",
+        description="substitute path: iteration limit of each pass (a convex problem)",
     )
     nonassociated_anderson: int = Field(5, ge=0, description="substitute path: Anderson mixing depth of the passes")
     polish_max_iter: int = Field(
         40,
         ge=1,
-        description="substitute path: iteration limit of the direct Newton from the passes' answer (it "
-        "took 2-14 on Case 2 and the real case); beyond it the passes' answer is kept, as a conic backend's",
+        description="substitute path: iteration limit of the direct Newton from the passes' answer; beyond "
+        "it the passes' answer is kept, as a conic backend's",
     )
     local: Literal["element", "node"] = Field(
         "element", description="'element': the conic backends' problem; 'node': stress-node-lumped return"
@@ -283,7 +274,7 @@ class NewtonSettings(PluginSettings):
         6000,
         ge=1,
         description="budget of one strength reduction: Newton iterations of all its stability checks "
-        "together (coarse Case 2, ψ = 0: about 2,100); beyond it the check under way is uncertified (exit 3)",
+        "together; beyond it the check under way is uncertified (exit 3)",
     )
 
 
@@ -363,8 +354,8 @@ class NewtonBackend(SolverBackend):
                     "the direct attempt", self._direct_attempt, nonassociated=True, after=frozenset({"substitute"})
                 ),
             )
-        # a dynamic increment tries the strength path first (Newton's own Case 2 run: steps 3 and
-        # 4 in 26 and 32 iterations, against 103 and 107 through the flow-rule path first)
+        # a dynamic increment tries the strength path first (far fewer iterations than the flow-rule
+        # path first)
         dynamic = auto + ((strength, flow) if s.continuation else ())
         return {False: static, True: dynamic}
 
@@ -420,8 +411,8 @@ class NewtonBackend(SolverBackend):
     def _local(self, st: _Setup, problem: Increment, du: np.ndarray, z0, local_cones, tangent=True):
         """Stresses, element tangent blocks (None unless `tangent`), multipliers and iterations at displacement
         increment du, and with `tangent` the `_Anchor` of this return. `z0`: a warm start, or an anchor,
-        from which the warm start is extrapolated to first order (z + dz/dσ_trial·Δσ_trial: on Case 2's
-        dynamic steps 2-3 local iterations per line-search trial instead of 4-6)."""
+        from which the warm start is extrapolated to first order (z + dz/dσ_trial·Δσ_trial: fewer local
+        iterations per line-search trial)."""
         ops = st.ops
         ns = ops.n_components
         m = ops.areas.size
@@ -586,10 +577,8 @@ class NewtonBackend(SolverBackend):
             r_new, alpha, du, (sigma, T, z, R, li, _) = best
             local_its = max(local_its, li)
             # with the energy line search every step lowers the (convex) energy, though ‖R‖ may rise
-            # for a while (a flowing substitute of the real case: 0.1 -> 0.6 for 6 iterations before
-            # falling), so no residual stall there: a static problem then either converges or runs
-            # along a mechanism to a blow-up, the certificate of collapse (Case 1 at RF 1.3867: a
-            # residual stall at ‖R‖/‖f‖ = 9.4 after 8 iterations, a blow-up after 33 without it)
+            # for a while, so no residual stall there: a static problem then either converges or runs
+            # along a mechanism to a blow-up, the certificate of collapse
             stalls = stalls + 1 if r_new >= res and not energy_ls else 0
             res = r_new
             history.append(res)
@@ -659,10 +648,9 @@ class NewtonBackend(SolverBackend):
     def _solve(self, problem: Increment) -> IncrementResult:
         s = self.settings
         # with continuation as the fallback, a slow static direct attempt is cut short; a dynamic one
-        # runs to dynamic_max_iter (it still stops on a stall or a blow-up): on Case 2 its
-        # residual kept falling and it converged in 40 and 24 iterations where the continuation took
-        # 161 and 94, and the strength continuation of a flowing step from rf = 1 rarely advances
-        # (coarse real case: "stalled at t = 0.000")
+        # runs to dynamic_max_iter (it still stops on a stall, a blow-up or, watched, no progress): its
+        # residual keeps falling where the continuation is slower, and a strength continuation from
+        # rf = 1 rarely advances on a flowing step
         if problem.dt is not None:
             direct = s.dynamic_max_iter
         else:
@@ -672,8 +660,8 @@ class NewtonBackend(SolverBackend):
         auto = mode == "auto"
         if auto and bool(problem.backend_state.get(SUBSTITUTE_FIRST, False)):
             # the previous increment's direct attempt failed and the substitute path solved it: the
-            # flow goes on, start there (real case, 19,284 triangles: auto's direct attempts cost a
-            # third of each step); back to direct once an increment takes ≤ EASY_PASSES passes
+            # flow goes on, start there (the direct attempts would cost a large share of each step);
+            # back to direct once an increment takes ≤ EASY_PASSES passes
             mode = "substitute"
         if mode == "substitute":
             result = self._substitute_path(problem)
@@ -726,10 +714,9 @@ class NewtonBackend(SolverBackend):
         static, e.g. the gravity balance, from the associated answer, damped) is Newton on an
         associated problem, whose energy is convex (strongly, with the inertia term of a dynamic
         step), so the energy line search always descends; each starts from the last pass's Δu.
-        Where the direct Newton from Δu = 0 failed (the real case's flowing steps at 19,284 triangles; a coarse run's step 20),
-        the direct Newton from the passes' answer converged in 2-14 iterations (Case 2, coarse real
-        case) and makes the answer the true non-associated one to `tol`, not only to the passes'
-        `nonassociated_tol` (their answer differed from it by 0.1-4 % of max|Δu|)."""
+        Where the direct Newton from Δu = 0 fails, the direct Newton from the passes' answer usually
+        converges in a few iterations and makes the answer the true non-associated one to `tol`, not
+        only to the passes' `nonassociated_tol` (if it does not, the passes' answer is kept)."""
         s = self.settings
         last: list = [None]
         passes: list[int] = []
@@ -737,8 +724,8 @@ class NewtonBackend(SolverBackend):
         def solve_associated(prob, frozen):
             # frozen None: the associated problem (yield cone, associated flow) that starts a static iteration
             kind = dict(frozen=frozen) if frozen is not None else dict(flow=0.0)
-            # watched as a direct attempt: a coarse real-case pass sat at ‖R‖/‖f‖ = 7e-3 from
-            # iteration 22 to 150 (a sliver element throttling the line search)
+            # dynamic passes are watched as a direct attempt is (a sliver element can throttle the line
+            # search for a hundred iterations)
             r = self._newton(prob, du0=last[0], max_iter=s.pass_max_iter, watch=prob.dt is not None, **kind)
             passes.append(r.iterations)
             if r.status == "solved":
@@ -840,7 +827,7 @@ class NewtonBackend(SolverBackend):
         limit = min(self.settings.max_iter, self.settings.direct_max_iter) if sub_iter is None else sub_iter
         if np.array_equal(start_c, problem.rfc) and np.array_equal(start_f, problem.rff):
             # no path (a problem at factors ≤ 1, e.g. the gravity balance): every substep would be
-            # the failed problem itself (Case 2 ψ = 0 gravity: 5 more failed solves, 100 iterations)
+            # the failed problem itself
             failed.info["detail"] += "; no strength continuation: the factors are already at its start"
             return failed
 
@@ -962,11 +949,10 @@ class NewtonBackend(SolverBackend):
         unbounded below along a mechanism where it does not, so only a displacement blow-up (the energy
         line search running along a mechanism) certifies collapse; an iteration limit or a stalled line
         search is also what a slowly converging stable problem gives (c = 0: the tangent vanishes at
-        the apex; clarabel's FOS 1.152 where those verdicts bracketed 1.129). Non-associated flow (no
-        energy): a blow-up, or the strength continuation from the last solved factors that cannot
-        advance (the displacement-based SSR criterion), if it stops within CONTINUATION_GAP of the
-        factors asked: a path that stops far below them says where Newton lost the path, not where
-        the slope fails."""
+        the apex). Non-associated flow (no energy): a blow-up, or the strength continuation from the
+        last solved factors that cannot advance (the displacement-based SSR criterion), if it stops
+        within CONTINUATION_GAP of the factors asked: a path that stops far below them says where
+        Newton lost the path, not where the slope fails."""
         failure = _failure(result)
         detail = result.info["detail"]
         if result.status == "solved":
