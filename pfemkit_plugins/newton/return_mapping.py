@@ -231,7 +231,7 @@ def _return_groups(st, prep: Prepared, S, z0, tol, max_iter, tangent):
                 step = -np.linalg.solve(JT @ J + (mu + 1e-12) * eye, rhs)[..., 0]
             # backtracking on ‖Φ‖: the full step for all, then the halvings 1/2 … 2^-14 of the groups
             # that refused it in one batched evaluation, each group taking its first acceptable one
-            # (the same choice as halving one at a time: 2 projection calls per iteration, not ~6)
+            # (the same choice as halving one at a time, in 2 projection calls per iteration)
             z_new = z[a].copy()
             alphas = 0.5 ** np.arange(15)  # 2^-14 < 1e-4 is always accepted
             todo = np.arange(a.size)
@@ -279,8 +279,8 @@ def _return_groups(st, prep: Prepared, S, z0, tol, max_iter, tangent):
         T = np.broadcast_to(np.eye(p * ns), (g, p * ns, p * ns)).copy()
         dz = np.zeros((g, p * k, p * ns))
         if plastic.size:
-            # J⁺Y as the Tikhonov limit (JᵀJ + εI)⁻¹JᵀY, ε = 1e-14·‖J‖²: a batched solve where the
-            # SVD of pinv cost 12 ms per call (half the Newton step's local work on Case 2)
+            # J⁺Y as the Tikhonov limit (JᵀJ + εI)⁻¹JᵀY, ε = 1e-14·‖J‖²: a batched Tikhonov solve
+            # instead of pinv's SVD, a large share of the local work
             Jq = J[plastic]
             JT = Jq.transpose(0, 2, 1)
             N = JT @ Jq

@@ -3,11 +3,10 @@
 The sparsity pattern of the tangent is that of the element cliques and does not change while
 the mesh does not, so it is found once per set of operators: each element's 12×12 block
 Bₑᵀ Gₑ Bₑ is added into the CSC data through one `np.bincount` over a fixed index map,
-instead of two sparse matrix products and a free-dof slice per Newton iteration (Case 2,
-898 triangles: about 7 -> 2 ms). The dofs are numbered in a fill-reducing order found
-once (SuperLU's minimum degree on Kᵀ + K of the first tangent), so each factorization takes
-that order as given (`permc_spec="NATURAL"`) and skips the ordering (11 -> 9 ms), and with
-`SUPERLU_OPTIONS` (5.5 ms).
+instead of two sparse matrix products and a free-dof slice per Newton iteration. The dofs are
+numbered in a fill-reducing order found once (SuperLU's minimum degree on Kᵀ + K of the first
+tangent), so each factorization takes that order as given (`permc_spec="NATURAL"`) and skips
+the ordering, with `SUPERLU_OPTIONS`.
 """
 
 from __future__ import annotations
@@ -17,15 +16,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 # Threshold partial pivoting (the tangent is non-symmetric for ψ < φ but diagonally strong), and
-# small supernodes: SuperLU's default relaxation cost 4x on these 2-D tangents (Case 2 elastic
-# tangent in the fill-reducing order: 8.6 -> 5.5 ms at 3,596 dofs, 72 -> 40 ms at 14,130 and
-# 1,104 -> 274 ms at 56,958, the same fill).
+# small supernodes: SuperLU's default relaxation is slower on these 2-D tangents (several times
+# at large sizes), for the same fill.
 SUPERLU_OPTIONS = dict(diag_pivot_thresh=0.1, relax=1, panel_size=8)
 
 
 def minimum_degree_lu(K: sp.csc_matrix):
     """Sparse LU of a structurally symmetric tangent: minimum degree on Kᵀ + K (faster than SuperLU's
-    default COLAMD here: Case 2, 3,596 dofs, 31 -> 10-18 ms timed alone) with `SUPERLU_OPTIONS`."""
+    default COLAMD here) with `SUPERLU_OPTIONS`."""
     return spla.splu(K, permc_spec="MMD_AT_PLUS_A", **SUPERLU_OPTIONS)
 
 
