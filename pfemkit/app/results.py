@@ -76,6 +76,8 @@ class FactorOfSafety:
             a = self.search.associated
             out["associated_fos"] = a.fos if a.found else None
             out["associated_bracket"] = list(a.bracket)
+        if self.search.initial_state:
+            out["initial_state"] = self.search.initial_state
         if not self.found:
             out["detail"] = self.search.detail
         if self.adapt is not None:

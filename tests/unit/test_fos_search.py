@@ -175,3 +175,56 @@ def test_a_bracket_under_two_tolerances_near_the_limit_closes_at_its_midpoint():
     assert hi2 - lo3 == pytest.approx(1.9 * tol)
     assert len(nonassoc) == 4 and nonassoc[3]["rf"] == pytest.approx(0.5 * (lo3 + hi2))
     assert res.found and res.bracket[1] - res.bracket[0] <= tol
+
+
+class _StalledGravity(_ScriptedLimits):
+    """The gravity balance stalls (an uncertified answer, as the conic backends return it); stability
+    checks answer as `_ScriptedLimits` with a stress field of their own."""
+
+    def solve(self, problem):
+        res = super().solve(problem)
+        res.status, res.certified = "unstable", False
+        res.certificate = "non-associated iteration stalled: change 5.00e-03 after 15 iterations"
+        res.info = {"nonassociated_stalled": True, "nonassociated_iterations": 15, "detail": res.certificate}
+        return res
+
+    def stability(self, problem):
+        st = super().stability(problem)
+        if st.stable and not problem.law.associated:
+            st.sigma = np.full((problem.rfc.size, problem.ops.n_components), 7.0)
+        return st
+
+
+@pytest.mark.parametrize("limit", [1.03, 0.9])
+def test_a_stalled_gravity_balance_is_judged_by_the_stability_check_at_rf_1(limit):
+    # a slope a few per cent from its non-associated limit: its gravity balance stalls and is no
+    # answer; the check at RF 1 decides, as for every trial: stable, its stress is the initial state;
+    # unstable, the reduction starts from zero stress (FOS below 1)
+    from dataclasses import replace
+
+    m = replace(model(), backend=_StalledGravity(limit, assoc=1.07))
+    res = factor_of_safety(m)
+    lo, hi = res.bracket
+    assert res.found and lo <= limit < hi
+    if limit >= 1.0:
+        assert res.sigma0 is not None and np.all(res.sigma0 == 7.0)
+        assert res.initial_state.startswith("the stability check at RF 1 (the gravity balance stalled")
+    else:
+        assert res.sigma0 is None and res.initial_state.startswith("zero stress")
+
+
+def test_a_gravity_balance_that_does_not_settle_still_stops_the_search():
+    # not stalled (the change did not come down near the tolerance): no answer and no verdict to lean
+    # on, so the search stops with the balance's own message
+    from dataclasses import replace
+
+    from pfemkit.errors import NumericalFailure
+
+    class _Diverging(_StalledGravity):
+        def solve(self, problem):
+            res = super().solve(problem)
+            res.info["nonassociated_stalled"] = False
+            return res
+
+    with pytest.raises(NumericalFailure, match="gravity balance"):
+        factor_of_safety(replace(model(), backend=_Diverging(1.03, assoc=1.07)))
