@@ -83,7 +83,11 @@ def triangulate_regions(
     """Quality mesh of the domain whose edges follow every region boundary, and its element materials."""
     import triangle
 
+    from pfemkit.fem.triangle_switches import quality_switches
+
     vertices, segments = _pslg(domain, clipped)
-    out = triangle.triangulate({"vertices": vertices, "segments": segments}, f"pq{min_angle:g}a{max_area:.12g}Q")
+    out = triangle.triangulate(
+        {"vertices": vertices, "segments": segments}, "p" + quality_switches(min_angle, max_area) + "Q"
+    )
     mesh = quadratic_mesh(out["vertices"], out["triangles"])
     return mesh, element_materials(mesh, clipped)

@@ -82,6 +82,20 @@ def test_small_max_area_in_exponent_form_meshes_as_asked():
     assert mesh.area() == pytest.approx(0.01, rel=1e-9)
 
 
+def test_small_max_area_in_exponent_form_meshes_regions_as_asked():
+    # the same through the regions mesher (it wrote `a{:.12g}`: `a5e-05`, read as `a5`)
+    from pfemkit.app.scene import RegionSection
+    from pfemkit.fem.regions import clipped_regions, triangulate_regions
+
+    square = np.array([[0, 0], [0.1, 0], [0.1, 0.1], [0, 0.1]], dtype=float)
+    lower = RegionSection(name="lower", polygon=[[0, 0], [0.1, 0], [0.1, 0.05], [0, 0.05]])
+    mesh, materials = triangulate_regions(square, clipped_regions(square, [lower]), 5e-5)
+    assert mesh.n_triangles >= 200
+    assert np.max(mesh.areas()) <= 5e-5 * (1 + 1e-12)
+    assert mesh.area() == pytest.approx(0.01, rel=1e-9)
+    assert np.sum(mesh.areas()[materials == 1]) == pytest.approx(0.005, rel=1e-9)
+
+
 def test_huge_max_area_meshes_the_polygon_once():
     poly = normalize_polygon(seed_slope(7, 20, 2, 5, 5))
     mesh = triangulate_polygon(poly, 1e16)  # `a1e+16` hung
