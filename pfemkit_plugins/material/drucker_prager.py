@@ -22,11 +22,11 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, Strength
+from pfemkit.plugin.contracts import Cone
 from pfemkit.plugin.hookspecs import hookimpl
-from pfemkit_plugins.material.strength import reduced_strength
+from pfemkit_plugins.material.strength import FrictionalLaw, FrictionalSettings, reduced_strength
 
 _I1 = np.array([1.0, 1.0, 0.0, 1.0])
 _S12 = 1 / np.sqrt(12.0)
@@ -39,19 +39,13 @@ _G_DEV_SQUARE = np.array(  # −(σx−σy)/2, −(σx+σy−2σz)/(2√3), −�
 )
 
 
-class DruckerPragerSettings(PluginSettings):
+class DruckerPragerSettings(FrictionalSettings):
     c: float = Field(ge=0.0, description="cohesion of the matched Mohr–Coulomb material, Pa")
     phi: float = Field(ge=0.0, lt=90.0, description="friction angle of the matched Mohr–Coulomb material, degrees")
     psi: float = Field(0.0, ge=0.0, lt=90.0, description="dilation angle, degrees; psi == phi is associated flow")
     match: Literal["plane-strain", "compression", "extension"] = Field(
         "plane-strain", description="how the DP cone is fitted to Mohr–Coulomb"
     )
-
-    @model_validator(mode="after")
-    def _psi_not_above_phi(self):
-        if self.psi > self.phi:
-            raise ValueError(f"psi ({self.psi}) must not exceed phi ({self.phi})")
-        return self
 
 
 def dp_parameters(c, phi, psi, match: str = "plane-strain"):
@@ -71,18 +65,11 @@ def dp_parameters(c, phi, psi, match: str = "plane-strain"):
     return alpha, k, beta
 
 
-class DruckerPrager(MaterialLaw):
+class DruckerPrager(FrictionalLaw):
     name = "drucker-prager"
     Settings = DruckerPragerSettings
     n_components = 4
     forms = frozenset({"cone", "return_mapping"})
-
-    @property
-    def associated(self) -> bool:
-        return self.settings.psi == self.settings.phi
-
-    def reference_strength(self) -> Strength:
-        return Strength(cohesion=self.settings.c, friction=self.settings.phi)
 
     def parameters(self, rfc, rff):
         s = self.settings

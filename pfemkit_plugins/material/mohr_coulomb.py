@@ -19,37 +19,24 @@ Without it, stress nodes pulled into tension can end beyond the true apex (docs/
 from __future__ import annotations
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from pfemkit.plugin.contracts import Cone, MaterialLaw, PluginSettings, Strength
+from pfemkit.plugin.contracts import Cone
 from pfemkit.plugin.hookspecs import hookimpl
-from pfemkit_plugins.material.strength import reduced_strength
+from pfemkit_plugins.material.strength import FrictionalLaw, FrictionalSettings, reduced_strength
 
 
-class MohrCoulombSettings(PluginSettings):
+class MohrCoulombSettings(FrictionalSettings):
     c: float = Field(ge=0.0, description="cohesion, Pa")
     phi: float = Field(ge=0.0, lt=90.0, description="friction angle, degrees")
     psi: float = Field(0.0, ge=0.0, lt=90.0, description="dilation angle, degrees; psi == phi is associated flow")
 
-    @model_validator(mode="after")
-    def _psi_not_above_phi(self):
-        if self.psi > self.phi:
-            raise ValueError(f"psi ({self.psi}) must not exceed phi ({self.phi})")
-        return self
 
-
-class MohrCoulomb(MaterialLaw):
+class MohrCoulomb(FrictionalLaw):
     name = "mohr-coulomb"
     Settings = MohrCoulombSettings
     n_components = 3
     forms = frozenset({"cone", "return_mapping"})
-
-    @property
-    def associated(self) -> bool:
-        return self.settings.psi == self.settings.phi
-
-    def reference_strength(self) -> Strength:
-        return Strength(cohesion=self.settings.c, friction=self.settings.phi)
 
     def _reduced(self, rfc, rff):
         s = self.settings
