@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Generic, Literal, Protocol, TypeVar
 
 import numpy as np
+from pydantic import Field
 
 from pfemkit.engine.nonassociated import AssociatedSolve, iteration_stability, solve_increment, solve_nonassociated
 from pfemkit.errors import NumericalFailure
@@ -30,6 +31,18 @@ Kind = Literal["static", "dynamic", "limit"]
 # field (an increment is unstable); unbounded: λ without bound (limit analysis); stalled: stopped
 # at an iteration or time limit; failed: any other end
 RunStatus = Literal["solved", "infeasible", "unbounded", "stalled", "failed"]
+
+
+class NonassociatedSettings(PluginSettings):
+    """The non-associated iteration's settings, the same in every conic backend."""
+
+    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
+    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
+    nonassociated_anderson: int = Field(
+        5,
+        ge=0,
+        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
+    )
 
 
 @dataclass

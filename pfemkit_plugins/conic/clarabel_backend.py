@@ -17,14 +17,14 @@ import numpy as np
 from pydantic import Field
 
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Cone, Increment, PluginSettings
+from pfemkit.plugin.contracts import Cone, Increment
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
-from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
+from pfemkit_plugins.conic.base import ConicBackend, Kind, NonassociatedSettings, Run, RunStatus
 from pfemkit_plugins.conic.limit_sensitivity import load_multiplier_slopes
 
 
-class ClarabelSettings(PluginSettings):
+class ClarabelSettings(NonassociatedSettings):
     tol_gap_abs: float = Field(1e-8, gt=0, description="Clarabel absolute duality-gap tolerance (scaled units)")
     tol_gap_rel: float = Field(1e-8, gt=0, description="Clarabel relative duality-gap tolerance")
     tol_feas: float = Field(1e-8, gt=0, description="Clarabel feasibility tolerance")
@@ -62,17 +62,10 @@ class ClarabelSettings(PluginSettings):
         description="duality-gap and feasibility tolerance of limit analyses (load multipliers, FOS "
         "trials): λ to about 1e-6, in fewer interior-point iterations than the full tolerance",
     )
-    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
-    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
     inexact_passes: bool = Field(
         True,
         description="non-associated iteration: passes stop at a duality gap of 0.1·(last change)² "
         "(at most 1e-4, at least the tolerances above) instead of the full tolerance",
-    )
-    nonassociated_anderson: int = Field(
-        5,
-        ge=0,
-        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
     )
     dynamic_passes: int = Field(
         0,

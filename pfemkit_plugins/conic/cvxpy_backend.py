@@ -22,10 +22,10 @@ import scipy.sparse as sp
 from pydantic import Field, field_validator
 
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Cone, Increment, PluginSettings
+from pfemkit.plugin.contracts import Cone, Increment
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
-from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
+from pfemkit_plugins.conic.base import ConicBackend, Kind, NonassociatedSettings, Run, RunStatus
 
 # options the backend sets unless the scene gives its own (`solver_options`)
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
@@ -56,19 +56,12 @@ def soc_solvers() -> list[str]:
     ]
 
 
-class CvxpySettings(PluginSettings):
+class CvxpySettings(NonassociatedSettings):
     solver: str = Field("CLARABEL", description="cvxpy solver name (CLARABEL, SCS, ECOS, MOSEK, ... where installed)")
     solver_options: dict[str, Any] = Field(
         default_factory=dict, description="keyword options for the solver, over the backend's defaults"
     )
     verbose: bool = False
-    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
-    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
-    nonassociated_anderson: int = Field(
-        5,
-        ge=0,
-        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
-    )
     limit_tol: float = Field(
         1e-6,
         gt=0,

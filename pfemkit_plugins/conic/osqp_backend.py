@@ -29,14 +29,14 @@ import scipy.sparse as sp
 from pydantic import Field
 
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Cone, Increment, MaterialLaw, PluginSettings
+from pfemkit.plugin.contracts import Cone, Increment, MaterialLaw
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
-from pfemkit_plugins.conic.base import ConicBackend, Kind, Run, RunStatus
+from pfemkit_plugins.conic.base import ConicBackend, Kind, NonassociatedSettings, Run, RunStatus
 from pfemkit_plugins.conic.polygonal_cone import polygon_rows
 
 
-class OsqpSettings(PluginSettings):
+class OsqpSettings(NonassociatedSettings):
     n_sides: int = Field(
         24,
         ge=3,
@@ -69,13 +69,6 @@ class OsqpSettings(PluginSettings):
     )
     warm_start: bool = Field(True, description="reuse the workspace and last answer when only bounds change")
     verbose: bool = False
-    nonassociated_tol: float = Field(2e-3, gt=0, description="non-associated iteration: relative stress change to stop")
-    nonassociated_max_iter: int = Field(30, ge=1, description="non-associated iteration limit")
-    nonassociated_anderson: int = Field(
-        5,
-        ge=0,
-        description="Anderson mixing depth of the non-associated iteration of dynamic increments (static checks iterate damped, without it)",
-    )
 
 
 _STATUS: dict[str, RunStatus] = {
