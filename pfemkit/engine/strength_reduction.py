@@ -289,38 +289,30 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
             break
         st = check(rf)
 
-    if lo is None or hi is None:
+    def result(
+        fos: float, bracket: tuple[float, float], critical_rf: float | None, found: bool, detail: str = ""
+    ) -> FosResult:
+        critical = checks[critical_rf] if critical_rf is not None else None
         wall = time.perf_counter() - t0
-        if lo is None:
-            assert hi is not None  # the search only stops without a stable end at an unstable trial
-            detail = f"unstable down to RF = {hi:.4g}"
-            return FosResult(
-                0.0,
-                (0.0, hi),
-                solves,
-                wall,
-                trials,
-                None,
-                None,
-                False,
-                detail,
-                sigma0=sigma0,
-                initial_state=initial_state,
-            )
-        detail = f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})"
         return FosResult(
-            math.inf,
-            (lo, math.inf),
+            fos,
+            bracket,
             solves,
             wall,
             trials,
-            checks[lo],
-            lo,
-            False,
+            critical,
+            critical_rf,
+            found,
             detail,
             sigma0=sigma0,
             initial_state=initial_state,
         )
+
+    if lo is None or hi is None:
+        if lo is None:
+            assert hi is not None  # the search only stops without a stable end at an unstable trial
+            return result(0.0, (0.0, hi), None, False, f"unstable down to RF = {hi:.4g}")
+        return result(math.inf, (lo, math.inf), lo, False, f"stable up to RF = {lo:.4g} (rf_max {cfg.rf_max:g})")
 
     last_end, repeats = None, 0
 
@@ -381,17 +373,4 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
             end_moved = narrow(0.5 * (lo + hi))
         repeats = repeats + 1 if end_moved == last_end else 0
         last_end = end_moved
-    wall = time.perf_counter() - t0
-    return FosResult(
-        0.5 * (lo + hi),
-        (lo, hi),
-        solves,
-        wall,
-        trials,
-        checks[lo],
-        lo,
-        True,
-        "",
-        sigma0=sigma0,
-        initial_state=initial_state,
-    )
+    return result(0.5 * (lo + hi), (lo, hi), lo, True)
