@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pfemkit.fem.frame import distinct_after_snap
+
 COINCIDENT = 1e-12  # two vertices closer than this fraction of the polygon's extent are the same vertex
 
 
@@ -39,6 +41,8 @@ def normalize_polygon(points) -> np.ndarray:
     if poly.area <= 1e-12 * extent**2:
         raise ValueError("has zero area")
     signed = 0.5 * np.sum(local[:, 0] * np.roll(local[:, 1], -1) - np.roll(local[:, 0], -1) * local[:, 1])
+    # refused here, with the scene's key, rather than when Triangle is called
+    distinct_after_snap(p)
     return p if signed > 0 else p[::-1].copy()
 
 

@@ -97,71 +97,28 @@ def polygon_area(polygon: np.ndarray) -> float:
     return 0.5 * float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
 
 
-def _exact_difference(p: np.ndarray, lo: float) -> bool:
-    """Whether p - lo is exact in floating point for every p (Knuth's two-sum error is zero)."""
-    b = -lo
-    d = p + b
-    bp = d - p
-    err = (p - (d - bp)) + (b - bp)  # the rounding error of p + b (Knuth's two-sum)
-    return bool(np.all(err == 0))
-
-
-def local_frame(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """(origin, length) of a point set, so that (points - origin) / length is of order one.
-
-    Survey coordinates (UTM, elevations) put a 20 m slope at 1e6 m: geometric tests in those
-    coordinates lose about 1e-10 of the offset, and Triangle meshes them differently. Each axis is
-    shifted by its lowest coordinate when that shift rounds no coordinate: always for a domain
-    farther from 0 than twice its extent (every coordinate is within a factor 2 of the lowest:
-    Sterbenz), and for a domain near 0 when its numbers allow it. A shift that would round
-    (y + 130 on the synthetic Cà Mengoni profile) is not made: it would only perturb the input by
-    1e-14 m, and Triangle, sensitive to that, would change the meshes of the examples.
-    `length`, the power of two nearest the extent, scales exactly: a domain scaled by a power of
-    two meshes bit for bit the same.
-    """
-    p = np.asarray(points, dtype=float)
-    lo = p.min(axis=0)
-    extent = float(np.max(p.max(axis=0) - lo))
-    if not extent > 0:
-        return np.zeros(2), 1.0
-    origin = np.array([lo[k] if _exact_difference(p[:, k], float(lo[k])) else 0.0 for k in range(2)])
-    return origin, float(2.0 ** round(np.log2(extent)))
-
-
 def estimated_triangles(polygon: np.ndarray, max_area: float) -> float:
-    """A lower bound of the triangles Triangle makes for `polygon` under `max_area` (area / max_area)."""
-    origin, length = local_frame(polygon)
-    return abs(polygon_area((np.asarray(polygon, float) - origin) / length)) / (max_area / length**2)
+    """A lower bound of the triangles Triangle makes for `polygon` under `max_area` (area / max_area),
+    in the canonical frame Triangle meshes it in (`pfemkit.fem.frame`)."""
+    from pfemkit.fem.frame import MeshingFrame
+
+    frame = MeshingFrame.of(polygon)
+    return abs(polygon_area(frame.canonical(polygon))) / frame.canonical_area(max_area)
 
 
 def triangulate_polygon(polygon: np.ndarray, max_area: float, min_angle: float = 30.0) -> Mesh:
     """Quality-constrained Delaunay mesh of a simple polygon (counter-clockwise, not closed).
 
-    Meshed in the polygon's local frame (`local_frame`), returned in the user's coordinates.
+    Meshed in the canonical frame (`pfemkit.fem.frame`: translated and scaled scenes mesh alike),
+    returned in the user's coordinates with the polygon's vertices as the first corner nodes.
     Raises MeshError when the mesh does not cover the polygon to `AREA_TOLERANCE`.
     """
-    import triangle
-
-    from pfemkit.fem.triangle_switches import quality_switches
+    from pfemkit.fem.frame import triangulate_pslg
 
     polygon = np.asarray(polygon, dtype=float)
-    origin, length = local_frame(polygon)
-    local = (polygon - origin) / length
     n = polygon.shape[0]
     segments = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
-    switches = "p" + quality_switches(min_angle, max_area / length**2) + "Q"
-    out = triangle.triangulate({"vertices": local, "segments": segments}, switches)
-    mesh_local = quadratic_mesh(out["vertices"], out["triangles"])
-    expected = abs(polygon_area(local))
-    got = mesh_local.area()
-    if not abs(got - expected) <= AREA_TOLERANCE * expected:
-        raise MeshError(
-            f"the mesh covers {got * length**2:.12g} m² of the polygon's {expected * length**2:.12g} m² "
-            f"(Triangle switches {switches!r})"
-        )
-    return Mesh(
-        nodes=mesh_local.nodes * length + origin, triangles=mesh_local.triangles, n_corners=mesh_local.n_corners
-    )
+    return triangulate_pslg(polygon, segments, polygon, max_area, min_angle)
 
 
 def straight_sided(mesh: Mesh, corners: np.ndarray) -> Mesh:

@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from pfemkit.errors import SceneError
+from pfemkit.fem.frame import MeshingFrame, triangulate_pslg
 from pfemkit.fem.geometry import normalize_polygon
-from pfemkit.fem.mesh import Mesh, quadratic_mesh
+from pfemkit.fem.mesh import Mesh
 
 
 def clipped_regions(domain: np.ndarray, regions: Sequence[Any], file: str | None = None) -> list:
@@ -47,7 +48,6 @@ def _pslg(domain: np.ndarray, clipped: list) -> tuple[np.ndarray, np.ndarray]:
     lines = [Polygon(domain).exterior] + [g.boundary for g in clipped]
     noded = unary_union(lines)  # splits every line where another crosses or touches it
     parts = list(noded.geoms) if isinstance(noded, BaseMultipartGeometry) else [noded]
-    extent = float(np.ptp(domain, axis=0).max())
     coords, segments, k = [], [], 0
     for part in parts:
         if not isinstance(part, LineString):
@@ -58,8 +58,11 @@ def _pslg(domain: np.ndarray, clipped: list) -> tuple[np.ndarray, np.ndarray]:
         k += len(xy)
         segments.append(np.column_stack([idx[:-1], idx[1:]]))
     xy = np.vstack(coords)
-    # one vertex per position (noding leaves the same point at the ends of several lines)
-    key = np.round(xy / (1e-9 * extent)).astype(np.int64)
+    # one vertex per position (noding leaves the same point at the ends of several lines), judged in
+    # the domain's frame: the order of the vertices, sorted by key, is then that of a translated or
+    # scaled scene, and the keys fit an int64 at any offset
+    frame = MeshingFrame.of(domain)
+    key = np.round((xy - frame.origin) / (1e-9 * frame.length)).astype(np.int64)
     _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     seg = inverse.ravel()[np.vstack(segments)]
     seg = np.unique(np.sort(seg[seg[:, 0] != seg[:, 1]], axis=1), axis=0)
@@ -80,14 +83,9 @@ def element_materials(mesh: Mesh, clipped: list) -> np.ndarray:
 def triangulate_regions(
     domain: np.ndarray, clipped: list, max_area: float, min_angle: float = 30.0
 ) -> tuple[Mesh, np.ndarray]:
-    """Quality mesh of the domain whose edges follow every region boundary, and its element materials."""
-    import triangle
+    """Quality mesh of the domain whose edges follow every region boundary, and its element materials.
 
-    from pfemkit.fem.triangle_switches import quality_switches
-
+    Meshed in the canonical frame, as a polygon without regions (`pfemkit.fem.frame`)."""
     vertices, segments = _pslg(domain, clipped)
-    out = triangle.triangulate(
-        {"vertices": vertices, "segments": segments}, "p" + quality_switches(min_angle, max_area) + "Q"
-    )
-    mesh = quadratic_mesh(out["vertices"], out["triangles"])
+    mesh = triangulate_pslg(vertices, segments, domain, max_area, min_angle)
     return mesh, element_materials(mesh, clipped)
