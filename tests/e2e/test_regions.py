@@ -126,9 +126,15 @@ def test_a_region_covering_the_domain_scales_an_undrained_fos_exactly():
         max_area=1.0,
         **undrained,
     )
-    a = factor_of_safety(build_model(_loaded(base)))
+    plain = build_model(_loaded(base))
+    a = factor_of_safety(plain)
     model = build_model(_loaded(everywhere))
     assert np.all(model.element_material == 1)
+    # both meshed in the domain's canonical frame: the same corners, in another order (points on a
+    # segment to rounding: the region graph may list its ends the other way round)
+    corners = lambda m: np.unique(m.mesh.nodes[: m.mesh.n_corners], axis=0)  # noqa: E731
+    assert model.mesh.n_triangles == plain.mesh.n_triangles
+    assert np.allclose(corners(model), corners(plain), rtol=0, atol=1e-12)
     b = factor_of_safety(model)
     assert a.found and b.found
     assert b.fos == pytest.approx(2 * a.fos, abs=2 * 0.01)

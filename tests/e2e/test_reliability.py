@@ -116,15 +116,14 @@ def test_polygon_far_from_the_origin_keeps_its_vertices_and_area(offset):
 
 
 @pytest.mark.parametrize(
-    "example, n", [("case1.toml", 2824), ("case2.toml", 898), ("ca_mengoni_synthetic/static.toml", 19284)]
+    "example, n", [("case1.toml", 2825), ("case2.toml", 893), ("ca_mengoni_synthetic/static.toml", 19202)]
 )
-def test_the_local_frame_keeps_the_examples_meshes(example, n):
+def test_the_examples_meshes_in_the_canonical_frame(example, n):
+    # the triangle counts the docs quote (before the canonical frame: 2824, 898, 19284)
     from pfemkit.app.scene import load_scene
-    from pfemkit.fem.mesh import local_frame
 
     sc = load_scene(REPO / "examples" / example, kinds=()).scene
     v = sc.geometry.vertices()
-    assert local_frame(v)[0].tolist() == [0.0, 0.0]  # near the origin, or a shift that would round
     assert triangulate_polygon(v, sc.mesh.max_area, sc.mesh.min_angle).n_triangles == n
 
 
@@ -149,6 +148,24 @@ def test_mesh_area_check_refuses_a_mesh_that_misses_its_polygon(monkeypatch):
 
     monkeypatch.setattr(triangle, "triangulate", drop_one)
     with pytest.raises(MeshError, match="covers"):
+        triangulate_polygon(normalize_polygon(seed_slope(7, 20, 2, 5, 5)), 1.0)
+
+
+def test_mesh_check_refuses_a_triangle_turned_inside_out(monkeypatch):
+    # what putting the input vertices back off the grid could do to vertices a few grid steps apart
+    import triangle
+
+    from pfemkit.fem.mesh import MeshError
+
+    real = triangle.triangulate
+
+    def flip_one(tri, switches):
+        out = real(tri, switches)
+        out["triangles"][0] = out["triangles"][0][[0, 2, 1]]
+        return out
+
+    monkeypatch.setattr(triangle, "triangulate", flip_one)
+    with pytest.raises(MeshError, match="inside out"):
         triangulate_polygon(normalize_polygon(seed_slope(7, 20, 2, 5, 5)), 1.0)
 
 
