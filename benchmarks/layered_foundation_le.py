@@ -38,7 +38,7 @@ H = 10.0
 C_U1 = 0.25 * GAMMA * H  # kPa
 Y_FOUNDATION = 10.0  # top of the foundation, m
 # pfemkit FOS at mesh.max_area = 0.25 m², from docs/scenes.md ([regions]); not recomputed here
-PFEMKIT_025 = {0.5: 0.855, 1.0: 1.452, 1.5: 2.026, 2.0: 2.067}
+PFEMKIT_025 = {0.5: 0.852, 1.0: 1.451, 1.5: 2.027, 2.0: 2.073}
 
 
 def depth_label(y_low: float) -> str:
