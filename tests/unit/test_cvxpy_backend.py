@@ -42,7 +42,10 @@ def test_static_matches_clarabel(pair, rf, plastic):
 
 def test_dynamic_step_matches_clarabel(pair):
     ref, cvx = pair
-    rf, dt = 2.2, 0.05  # statically inadmissible strength: the step moves plastically
+    # statically inadmissible strength: the step moves plastically. 14 % past the FOS (2.015): within
+    # about 10 % of it cvxpy's CLARABEL ends the static problem with NumericalError instead of
+    # proving it infeasible (RF 2.05-2.2 on this mesh, 2.05-2.1 on the one before the canonical frame)
+    rf, dt = 2.3, 0.05
     v0 = np.zeros(ref.ops.f.size)
     assert cvx.backend.solve(cvx.increment(rf, rf)).status == "unstable"
     a = ref.backend.solve(ref.increment(rf, rf, dt=dt, v0=v0))
