@@ -114,9 +114,9 @@ def test_fos_equals_clarabel():
     assert all("converged" in t["detail"] for t in fn.trials if t["stable"])
 
 
-def first_weakened_step(extra=()):
-    """Case 2's first dynamic step at RF 1.953 (456 triangles) from the gravity state."""
-    m = build_model(load_scene(CASE2, ["solver.backend=newton", "mesh.max_area=0.32", *extra]))
+def first_weakened_step(extra=(), max_area=0.32):
+    """Case 2's first dynamic step at RF 1.953 (437 triangles) from the gravity state."""
+    m = build_model(load_scene(CASE2, ["solver.backend=newton", f"mesh.max_area={max_area}", *extra]))
     g = m.backend.solve(m.increment(1.0, 1.0))
     return m, m.increment(1.953, 1.953, sigma0=g.sigma, dt=0.5, v0=np.zeros(2 * m.mesh.n_nodes))
 
@@ -126,14 +126,21 @@ def test_a_dynamic_direct_attempt_runs_past_direct_max_iter():
     """The first weakened step converges directly in more than `direct_max_iter` = 20 iterations
     (its residual keeps falling); cut at 20 (dynamic_max_iter = 20) it needs a fallback (the
     substitute path by default; with the direct path only, a continuation, the strength path
-    first for a dynamic increment) and costs more iterations for the same answer."""
-    m, inc = first_weakened_step()
+    first for a dynamic increment) and costs more iterations for the same answer.
+
+    At max_area 0.31 (453 triangles): whether the strength continuation gets through or the
+    flow-rule one takes over depends on the mesh (measured, before the canonical meshing frame:
+    strength at 0.32 and 0.34, flow-rule at 0.30, 0.31 and 0.33; after it: strength at 0.31,
+    flow-rule at 0.30, 0.32, 0.33 and 0.34), and this test is about the strength path."""
+    m, inc = first_weakened_step(max_area=0.31)
     direct = m.backend.solve(inc)
     assert direct.status == "solved" and "substeps" not in direct.info["detail"]
     assert "substitute" not in direct.info["detail"]
     assert m.backend.settings.direct_max_iter < direct.iterations <= m.backend.settings.dynamic_max_iter
     for mode, fallback in (("auto", "substitute passes"), ("direct", "strength substeps")):
-        m20, inc20 = first_weakened_step(["solver.dynamic_max_iter=20", f"solver.dynamic_nonassociated={mode}"])
+        m20, inc20 = first_weakened_step(
+            ["solver.dynamic_max_iter=20", f"solver.dynamic_nonassociated={mode}"], max_area=0.31
+        )
         cut = m20.backend.solve(inc20)
         assert cut.status == "solved" and fallback in cut.info["detail"]
         assert cut.iterations > direct.iterations
