@@ -24,7 +24,7 @@ and otherwise rounds by 2^-53 of the length), the length by 2ε, and u by
     |δu| ≤ 4ε / length + 2^-52 = 2^-51·R / length + 2^-52,
 
 that is |δu| / h ≤ 2^-27·R / length. At offsets of 1e7 m: a 20 m slope (Case 2) is at most 1/270
-of a step off, a 45 m one (Case 1) 1/600, Case 2 in feet scaled back to metres (k = 0.3048, 6.1 m)
+of a step off, a 45 m one (Case 1) 1/600, Case 2 scaled by k = 0.3048 (ft to m: 6.1 m long)
 1/80. A coordinate changes its grid point only if it lies that close to a middle between two grid
 points. A simple fraction of the extent, u = m/q, does not: u·2^24 has a fractional part j/q_odd
 (q_odd the odd part of q) at least 1/(2·q_odd) of a step from a middle, or none (a dyadic u is
@@ -125,7 +125,7 @@ def triangulate_pslg(
 ) -> Mesh:
     """Quality mesh (Triangle `pq<min_angle>a<max_area>`) of the planar straight-line graph
     (`vertices` (n, 2), `segments` (s, 2)) whose outer boundary is the polygon `domain`, meshed in the
-    canonical frame of the vertices and returned in their coordinates.
+    canonical frame of `domain` and returned in the vertices' coordinates.
 
     The first n corner nodes are the vertices, bit for bit; Triangle's points on a segment lie on it.
     Raises MeshError for vertices that share a grid point, or a mesh that does not cover `domain` to
