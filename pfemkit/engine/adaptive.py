@@ -23,7 +23,8 @@ from pfemkit.engine.model import Model
 from pfemkit.engine.strength_reduction import FosResult, factor_of_safety
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem import adapt
-from pfemkit.fem.mesh import Mesh, MeshError, local_frame
+from pfemkit.fem.frame import MeshingFrame
+from pfemkit.fem.mesh import Mesh, MeshError
 from pfemkit.plugin.contracts import Stability
 
 
@@ -77,7 +78,7 @@ def adaptive_factor_of_safety(
     unmarked elements plus area / bound for the marked ones, a lower bound) is not made: the
     searches stop refining there and say so in `detail`."""
     t0 = time.perf_counter()
-    frame = local_frame(model.polygon)
+    frame = MeshingFrame.of(model.polygon)
     rows: list[dict[str, Any]] = []
     solves, detail = 0, ""
     done: FosResult | None = None  # a cycle's search that is already the final one (associated, not refined)

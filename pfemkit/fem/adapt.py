@@ -12,11 +12,14 @@ vertex and edge constraint stays), with a per-triangle area bound and the mesh's
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from pfemkit.fem.assembly import Operators
 from pfemkit.fem.fields import equivalent_strain, strain_at_stress_nodes
-from pfemkit.fem.mesh import AREA_TOLERANCE, Mesh, MeshError, corner_boundary_edges, local_frame, quadratic_mesh
+from pfemkit.fem.frame import MeshingFrame, points_on_segments
+from pfemkit.fem.mesh import AREA_TOLERANCE, Mesh, MeshError, corner_boundary_edges, quadratic_mesh
 from pfemkit.fem.point_location import locate
 from pfemkit.fem.triangle_switches import fixed_point
 
@@ -102,23 +105,24 @@ def refine(
     max_areas: np.ndarray,
     edges: np.ndarray,
     min_angle: float = 30.0,
-    frame: tuple[np.ndarray, float] | None = None,
+    frame: MeshingFrame | None = None,
 ) -> Mesh:
     """The mesh refined by Triangle so that every new triangle whose centroid lies in triangle e has
     an area of at most `max_areas[e]` m² (≤ 0: no bound), keeping the corner edges `edges` (k, 2) as
     mesh edges (split where needed) and every vertex at its coordinates, with angles of at least
     `min_angle` (where the input's own angles allow it).
 
-    Meshed in `frame` (origin, length; default `local_frame` of the corners), as
-    `triangulate_polygon` meshes. Raises MeshError when the result does not cover the same area.
+    Meshed in `frame` (default: the corners'), from the coordinates Triangle made the mesh in
+    (`Mesh.canonical`, as `triangulate_polygon` and this function leave them), so a translated or
+    scaled scene refines alike. Raises MeshError when the result does not cover the same area.
     """
     corners = mesh.nodes[: mesh.n_corners]
-    origin, length = local_frame(corners) if frame is None else frame
+    frame = MeshingFrame.of(corners) if frame is None else frame
     target = np.asarray(max_areas, dtype=float)
     bounds = target
     current, segments = mesh, np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     for _ in range(REFINE_PASSES):
-        current, segments = _triangle_refine(current, bounds, segments, min_angle, origin, length)
+        current, segments = _triangle_refine(current, bounds, segments, min_angle, frame)
         owner, _, _ = locate(mesh, current.nodes[current.corner_triangles].mean(axis=1))
         wanted = target[owner]
         over = (wanted > 0) & (current.areas() > wanted * (1 + 1e-9))
@@ -131,27 +135,46 @@ def refine(
     return current
 
 
+def _area_ratio(mesh: Mesh, local: np.ndarray, frame: MeshingFrame) -> np.ndarray:
+    """(m,) canonical area per user m² of each triangle: 1 / length², up to the snapping of the
+    vertices (relative 1e-6 next to a vertex off the grid), which a bound in m² must carry so that
+    Triangle's areas meet it in the user's coordinates."""
+    p = local[mesh.corner_triangles]
+    canonical = 0.5 * (
+        (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
+    )
+    user = mesh.areas()
+    return np.where(user > 0, canonical / np.where(user > 0, user, 1.0), frame.length**-2)
+
+
 def _triangle_refine(
-    mesh: Mesh, bounds: np.ndarray, segments: np.ndarray, min_angle: float, origin: np.ndarray, length: float
+    mesh: Mesh, bounds: np.ndarray, segments: np.ndarray, min_angle: float, frame: MeshingFrame
 ) -> tuple[Mesh, np.ndarray]:
-    """One pass of Triangle's refinement (`rpq<angle>a`, per-triangle bounds) in the frame (origin,
-    length), and the segments as Triangle split them (corner pairs of the new mesh)."""
+    """One pass of Triangle's refinement (`rpq<angle>a`, per-triangle bounds) in the canonical frame,
+    and the segments as Triangle split them (corner pairs of the new mesh)."""
     import triangle
 
     corners = mesh.nodes[: mesh.n_corners]
-    local = (corners - origin) / length
+    # where Triangle made the mesh when it did; otherwise shifted and scaled but not snapped, since
+    # snapping would move the mesh's own small elements (toe wedges) by up to half a grid step
+    made = mesh.canonical
+    local = made if made is not None and made.shape == corners.shape else (corners - frame.origin) / frame.length
     data = {
         "vertices": local,
         "triangles": mesh.corner_triangles.astype(np.int32),
         "segments": segments.astype(np.int32),
-        "triangle_max_area": np.where(bounds > 0, bounds / length**2, -1.0)[:, None],
+        "segment_markers": np.arange(1, len(segments) + 1, dtype=np.int32),
+        "triangle_max_area": np.where(bounds > 0, bounds * _area_ratio(mesh, local, frame), -1.0)[:, None],
     }
     switches = f"rpq{fixed_point(min_angle)}aQ"
     out = triangle.triangulate(data, switches)
     vertices = np.asarray(out["vertices"], dtype=float)
     n = mesh.n_corners
-    if vertices.shape[0] < n or not np.allclose(vertices[:n], local, rtol=0, atol=1e-12):
+    if vertices.shape[0] < n or not np.array_equal(vertices[:n], local):
         raise MeshError(f"Triangle did not keep the {n} vertices of the mesh it refined (switches {switches!r})")
-    xy = vertices * length + origin
+    xy = vertices * frame.length + frame.origin
     xy[:n] = corners  # the old vertices exactly where they were, not rounded through the frame
-    return quadratic_mesh(xy, out["triangles"]), np.asarray(out["segments"], dtype=np.int64).reshape(-1, 2)
+    k, a, b, t = points_on_segments(out, segments, local, n)
+    xy[k] = corners[a] + t[:, None] * (corners[b] - corners[a])  # on the edges they split, not off by the snapping
+    refined = replace(quadratic_mesh(xy, out["triangles"]), canonical=vertices)
+    return refined, np.asarray(out["segments"], dtype=np.int64).reshape(-1, 2)

@@ -47,7 +47,7 @@ more when the vertices are put back.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -120,6 +120,27 @@ def distinct_after_snap(points: np.ndarray, frame: MeshingFrame | None = None) -
         )
 
 
+def points_on_segments(
+    out: dict, segments: np.ndarray, canon: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where Triangle's output `out` (triangulated with `segment_markers` 1..s for `segments` (s, 2))
+    put points on an input segment: their indices k, the segment's ends a, b (indices of the n input
+    vertices, canonical coordinates `canon`) and the parameter t along it, so that a point goes back
+    onto the user's segment as x_a + t (x_b − x_a) instead of off it by the snapping."""
+    v = np.asarray(out["vertices"], dtype=float)
+    sub = np.asarray(out["segments"], dtype=np.int64).reshape(-1, 2)
+    sub_marker = np.asarray(out["segment_markers"]).ravel()
+    on_segment = np.full(v.shape[0], -1, dtype=np.int64)
+    for end in (0, 1):
+        on_segment[sub[:, end]] = sub_marker - 1
+    on_segment[:n] = -1
+    k = np.flatnonzero(on_segment >= 0)
+    a, b = segments[on_segment[k], 0], segments[on_segment[k], 1]
+    d = canon[b] - canon[a]
+    t = np.einsum("ij,ij->i", v[k] - canon[a], d) / np.einsum("ij,ij->i", d, d)
+    return k, a, b, t
+
+
 def triangulate_pslg(
     vertices: np.ndarray, segments: np.ndarray, domain: np.ndarray, max_area: float, min_angle: float = 30.0
 ) -> Mesh:
@@ -148,17 +169,7 @@ def triangulate_pslg(
     if v.shape[0] < n or not np.array_equal(v[:n], canon):
         raise MeshError(f"Triangle reordered or moved the input vertices (switches {switches!r})")
 
-    # which input segment each point Triangle put on a segment lies on, and where along it
-    sub = np.asarray(out["segments"], dtype=np.int64)
-    sub_marker = np.asarray(out["segment_markers"]).ravel()
-    on_segment = np.full(v.shape[0], -1, dtype=np.int64)
-    for end in (0, 1):
-        on_segment[sub[:, end]] = sub_marker - 1
-    on_segment[:n] = -1
-    k = np.flatnonzero(on_segment >= 0)
-    a, b = segments[on_segment[k], 0], segments[on_segment[k], 1]
-    d = canon[b] - canon[a]
-    t = np.einsum("ij,ij->i", v[k] - canon[a], d) / np.einsum("ij,ij->i", d, d)
+    k, a, b, t = points_on_segments(out, segments, canon, n)
 
     # shifted but not scaled: where the coverage is checked, free of the offset's rounding
     local = v * frame.length
@@ -185,4 +196,4 @@ def triangulate_pslg(
     nodes = local + frame.origin
     nodes[:n] = vertices
     nodes[k] = vertices[a] + t[:, None] * (vertices[b] - vertices[a])  # exact on axis-parallel segments
-    return quadratic_mesh(nodes, tri)
+    return replace(quadratic_mesh(nodes, tri), canonical=np.asarray(v, dtype=float))

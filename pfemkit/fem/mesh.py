@@ -7,7 +7,7 @@ mid-side nodes after them, so the particles of a PFEM run are `nodes[:n_corners]
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,6 +19,10 @@ class Mesh:
     nodes: np.ndarray  # (n, 2) m
     triangles: np.ndarray  # (m, 6) int
     n_corners: int
+    # the corners where Triangle made them, in the canonical frame of `pfemkit.fem.frame` (None for
+    # meshes made otherwise): a refinement starts from these, not from the nodes mapped back and
+    # forth, whose rounding would let Triangle flip edges of the mesh it was given
+    canonical: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def n_nodes(self) -> int:

@@ -16,7 +16,8 @@ from pfemkit.errors import SceneError
 from pfemkit.fem import adapt
 from pfemkit.fem.assembly import assemble
 from pfemkit.fem.elasticity import compliance
-from pfemkit.fem.mesh import corner_boundary_edges, local_frame
+from pfemkit.fem.frame import MeshingFrame
+from pfemkit.fem.mesh import corner_boundary_edges
 from pfemkit.fem.point_location import locate
 from pfemkit.fem.regions import clipped_regions, element_materials, triangulate_regions
 
@@ -107,7 +108,7 @@ def test_refinement_keeps_vertices_boundary_and_region_edges_and_shrinks_the_mar
     marked = np.abs(centroid[:, 1] - 5.0) < 2.0  # the elements along the region edge y = 5 m
     bounds = adapt.refined_areas(areas, marked, 0.25)
     edges = adapt.constraint_edges(mesh, material)
-    new = adapt.refine(mesh, bounds, edges, 30.0, local_frame(domain))
+    new = adapt.refine(mesh, bounds, edges, 30.0, MeshingFrame.of(domain))
 
     assert new.n_triangles > mesh.n_triangles + 2 * np.count_nonzero(marked)
     assert np.array_equal(new.nodes[: mesh.n_corners], mesh.nodes[: mesh.n_corners])  # bit for bit
