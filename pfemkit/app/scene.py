@@ -213,6 +213,12 @@ class TimeSection(Section):
         "update adds beyond the volumetric strain, ∝ Δt²) exceeds this is redone as two half steps; 0 never splits",
     )
     max_splits: int = Field(3, ge=0, le=10, description="halvings of dt at most within one step (dt / 2^max_splits)")
+    preserve_boundary_area: bool = Field(
+        True,
+        description="move each free boundary particle out along its normal by the area its boundary edges "
+        "would lose when straightened (their mid-side nodes put back halfway; docs/pfem.md); false: the plain "
+        "straight-sided update",
+    )
     max_area_change: float = Field(
         0.05,
         ge=0,

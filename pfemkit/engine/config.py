@@ -60,6 +60,7 @@ class TimeConfig(Protocol):
     stop_velocity: float  # m/s
     split_area_change: float
     max_splits: int
+    preserve_boundary_area: bool  # free boundary particles keep the area of their curved edges
     max_area_change: float  # relative change of the domain's area that stops the run
     max_step_displacement: float  # largest particle move in one step, relative to the domain's extent
 

@@ -47,6 +47,7 @@ from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.fem.element import geometry
 from pfemkit.fem.fields import equivalent_strain, plastic_strain
 from pfemkit.fem.mesh import Mesh, compact, straight_sided
+from pfemkit.fem.straightening import area_preserving_corners
 from pfemkit.plugin.contracts import IncrementResult, Mapper, MaterialLaw, Remesher, WeakeningLaw
 
 # A mapped stress counts as outside the yield set when its violation exceeds both this
@@ -371,8 +372,15 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     du = res.du.reshape(-1, 2)
     peeq = s.peeq + equivalent_strain(plastic_strain(ops, res.du, res.sigma - s.sigma, model.compliance))
     k = s.mesh.n_corners
-    corners, stopped = contained(s.mesh.nodes[:k] + du[:k], s.bounds)
     tm = loop.time
+    if tm.preserve_boundary_area:
+        held = np.zeros(2 * s.mesh.n_nodes, dtype=bool)
+        held[fixed] = True
+        free = np.logical_not(np.any(held.reshape(-1, 2)[:k], axis=1))
+        moved_corners = area_preserving_corners(s.mesh, s.mesh.nodes + du, free)
+    else:
+        moved_corners = s.mesh.nodes[:k] + du[:k]
+    corners, stopped = contained(moved_corners, s.bounds)
     guards.check_jump(step, t_new, corners - s.mesh.nodes[:k], guards.domain_extent(s), tm.max_step_displacement)
     if tm.split_area_change > 0 and depth < tm.max_splits:
         added = abs(second_order_area_change(s.mesh, corners - s.mesh.nodes[:k])) / s.mesh.area()

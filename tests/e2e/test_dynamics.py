@@ -44,8 +44,15 @@ def test_stable_slope_stays_put_and_stops_at_once(psi, rel):
 
 def test_weakened_slope_accelerates_kinematics_consistent():
     loop, s0, _, steps = run_all(
-        ["reduction.rfc=3", "reduction.rff=3", "time.t_end=1.5", "remesh.enabled=false", "time.split_area_change=0"]
-    )  # one solve per step: Δu = v·Δt exactly
+        [
+            "reduction.rfc=3",
+            "reduction.rff=3",
+            "time.t_end=1.5",
+            "remesh.enabled=false",
+            "time.split_area_change=0",
+            "time.preserve_boundary_area=false",
+        ]
+    )  # one solve per step, particles where the solution puts them: Δu = v·Δt exactly
     assert [s.step for s, _ in steps] == [1, 2, 3]
     assert steps[-1][0].stop_reason == "t_end" and steps[-1][0].t == pytest.approx(1.5)
     v = [r["mean_velocity"] for _, r in steps]

@@ -109,7 +109,10 @@ def test_limit_lp_matches_polygon_optimum():
     from pfemkit_plugins.conic import conic_program
     from pfemkit_plugins.conic.osqp_backend import QP
 
-    ref, qp = model("clarabel", ASSOCIATED), model("osqp", ASSOCIATED)
+    # ADMM to eps 1e-5 (37k iterations): the comparison is of the LP, not of where ADMM stops; at the
+    # default 1e-4 the multiplier is 0.04 % (old mesh) to 0.2 % (canonical-frame mesh) above the optimum
+    tight = ["solver.eps_abs=1e-5", "solver.eps_rel=1e-5", "solver.max_iter=100000"]
+    ref, qp = model("clarabel", ASSOCIATED), model("osqp", ASSOCIATED + tight)
     rf = 1.9
     pb = qp.increment(rf, rf)
     got = qp.backend.load_multiplier(pb)
@@ -122,7 +125,8 @@ def test_limit_lp_matches_polygon_optimum():
     exact = x.value[-1]
     circle = ref.backend.load_multiplier(ref.increment(rf, rf)).info["load_multiplier"]
     assert exact < circle
-    assert abs(got.info["load_multiplier"] / exact - 1) < 2e-3
+    assert got.info["osqp_status"] == "solved"
+    assert abs(got.info["load_multiplier"] / exact - 1) < 2e-4
 
 
 @pytest.mark.slow
