@@ -24,6 +24,7 @@ from pfemkit.app.scene import LoadedScene, Scene
 from pfemkit.app.vtk_output import write_pvd, write_vtu
 from pfemkit.engine import checkpoint
 from pfemkit.engine.dynamics import Loop, gravity_balance, run
+from pfemkit.engine.initial_state import GRAVITY_BALANCE
 from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.fem.fields import nodal_average
@@ -140,6 +141,8 @@ def _run(
         say(_describe(loaded, loop))
         state, record = gravity_balance(loop)
         record["elapsed_s"] = time.perf_counter() - wall0
+        if record["initial_state"] != GRAVITY_BALANCE:
+            say(f"initial state: {record['initial_state']}")
         resumed_from, frames = None, []
         history = History(None if out is None else out / "history.csv")
         history.append(record)

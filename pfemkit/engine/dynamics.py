@@ -37,7 +37,8 @@ import numpy as np
 
 from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, SiteConfig, TimeConfig
-from pfemkit.engine.model import Model, checked_answer, gravity_answer, material_arrays, on_mesh
+from pfemkit.engine.initial_state import initial_stress
+from pfemkit.engine.model import Model, checked_answer, material_arrays, on_mesh
 from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_materials
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
@@ -161,25 +162,32 @@ def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None) 
 
 
 def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
-    """Step 0: the static stresses under gravity at the unreduced strength, from zero stress."""
+    """Step 0: the stress the run starts from (`initial_state.initial_stress`: the static stresses
+    under gravity at the unreduced strength, from zero stress, as for a strength-reduction search);
+    the record's `initial_state` says which."""
     model = loop.model
     t0 = time.perf_counter()
-    answer = gravity_answer(model)
+    init = initial_stress(model)
     solve_s = time.perf_counter() - t0
-    if answer is None:
+    if init.sigma is None:
         raise NumericalFailure(
             "gravity balance: the static problem at the unreduced strength (rfc = rff = 1) "
             "has no solution: the slope does not stand under its own weight, so there is no "
-            "initial state to weaken"
+            f"initial state to weaken ({init.how})"
         )
-    res = answer
-    assert res.sigma is not None  # checked_answer
+    res = IncrementResult(
+        status="solved",
+        sigma=init.sigma,
+        iterations=init.iterations,
+        info={"nonassociated_iterations": max(init.solves - 1, 0)},
+        backend_state=init.backend_state,
+    )
     mesh = model.mesh
     n = mesh.n_nodes
     x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
     state = RunState(
         mesh=mesh,
-        sigma=res.sigma,
+        sigma=init.sigma,
         velocity=np.zeros((n, 2)),
         displacement=np.zeros((n, 2)),
         peeq=np.zeros(model.n_stress_nodes),
@@ -189,16 +197,17 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         bounds=np.array([x.min(), x.max(), y.min()]),
         area_initial=mesh.area(),
         stress_scale=float(model.stress_scale),
-        unconverged=int(res.status != "solved"),
+        unconverged=0,
         remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
         backend_state=dict(res.backend_state),
         **_initial_materials(model),
     )
     record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
-    f = model.law.yield_function(res.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
+    f = model.law.yield_function(init.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
     record["yield_violation"] = max(float(np.max(f)), 0.0) / state.stress_scale
     record["substeps"] = 0  # not a step
     record["wall_s"] = time.perf_counter() - t0
+    record["initial_state"] = init.how
     return state, record
 
 

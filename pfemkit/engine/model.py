@@ -171,12 +171,3 @@ def checked_answer(res: IncrementResult, what: str) -> IncrementResult:
             f"{res.certificate or res.info.get('detail', res.status)}"
         )
     return res
-
-
-def gravity_answer(model: Model) -> IncrementResult | None:
-    """The static stresses under the model's loads at the unreduced strength (rfc = rff = 1), from
-    zero stress: the checked answer, or None when the slope does not stand under them."""
-    res = model.backend.solve(model.increment(1.0, 1.0))
-    if res.status != "solved" and res.sigma is None:
-        return None
-    return checked_answer(res, "gravity balance")

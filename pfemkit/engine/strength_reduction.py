@@ -31,7 +31,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pfemkit.engine.config import ReductionMode
-from pfemkit.engine.model import Model, checked_answer
+from pfemkit.engine.initial_state import initial_stress
+from pfemkit.engine.model import Model
 from pfemkit.errors import NumericalFailure
 from pfemkit.plugin.contracts import Stability
 
@@ -65,37 +66,6 @@ def _secant_root(checks: dict[float, Stability]):
     if l1 == l2 or r1 == r2:
         return None
     return math.exp(math.log(r1) + (math.log(r2) - math.log(r1)) * l1 / (l1 - l2))
-
-
-def initial_stress(model: Model) -> tuple[np.ndarray | None, dict, int, str]:
-    """The stress a non-associated reduction starts from: (σ₀ or None for zero stress, the backend state
-    it hands on, solves spent, how it was found).
-
-    The gravity balance at the unreduced strength, as a checked answer. Where its non-associated
-    iteration stalls (a slope standing only a few per cent below its limit) the balance is no answer,
-    and the slope is judged as every trial of the search is: by the backend's stability check at
-    RF 1, whose stalled iterations are decided by the substitute's load multiplier. Stable, its
-    stress (statically admissible, carrying the load) is σ₀; unstable, the slope does not stand at
-    RF 1 and is reduced from zero stress, as when the balance has no answer at all.
-    """
-    res = model.backend.solve(model.increment(1.0, 1.0))
-    spent = int(res.info.get("nonassociated_iterations", 1)) + 1
-    if res.status != "solved" and res.sigma is None:
-        return None, {}, spent, "zero stress (the slope does not stand at RF 1)"
-    if res.certified or not res.info.get("nonassociated_stalled"):
-        grav = checked_answer(res, "gravity balance")
-        return grav.sigma, dict(grav.backend_state), spent, "gravity balance"
-    st = model.backend.stability(model.increment(1.0, 1.0))
-    spent += st.solves
-    if not st.certified:
-        raise NumericalFailure(
-            f"gravity balance: {res.certificate or res.info.get('detail', res.status)}; the stability check "
-            f"at RF 1 cannot certify its verdict either: {st.certificate or st.detail}"
-        )
-    why = "the gravity balance stalled"
-    if not st.stable or st.sigma is None:
-        return None, {}, spent, f"zero stress ({why}; the stability check at RF 1 is unstable: {st.detail})"
-    return st.sigma, dict(st.backend_state), spent, f"the stability check at RF 1 ({why}; {st.detail})"
 
 
 def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dict]) -> str:
@@ -206,8 +176,9 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
     if not model.law.associated:
         # non-associated: reduce from the gravity-balanced state with the unreduced strength
         # (a slope that does not stand even so is reduced from zero stress: its FOS is below 1)
-        sigma0, backend_state, spent, initial_state = initial_stress(model)
-        solves += spent
+        init = initial_stress(model)
+        sigma0, backend_state, initial_state = init.sigma, dict(init.backend_state), init.how
+        solves += init.solves
         if progress and initial_state:
             progress(f"initial state: {initial_state}")
 
