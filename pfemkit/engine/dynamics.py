@@ -175,13 +175,6 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
             "has no solution: the slope does not stand under its own weight, so there is no "
             f"initial state to weaken ({init.how})"
         )
-    res = IncrementResult(
-        status="solved",
-        sigma=init.sigma,
-        iterations=init.iterations,
-        info={"nonassociated_iterations": max(init.solves - 1, 0)},
-        backend_state=init.backend_state,
-    )
     mesh = model.mesh
     n = mesh.n_nodes
     x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
@@ -199,10 +192,10 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         stress_scale=float(model.stress_scale),
         unconverged=0,
         remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
-        backend_state=dict(res.backend_state),
+        backend_state=dict(init.backend_state),
         **_initial_materials(model),
     )
-    record = _record(state, res, {"solve_s": solve_s}, detached=0, projected=0)
+    record = _record(state, init.balance, {"solve_s": solve_s}, detached=0, projected=0)
     f = model.law.yield_function(init.sigma, np.ones(state.peeq.size), np.ones(state.peeq.size))
     record["yield_violation"] = max(float(np.max(f)), 0.0) / state.stress_scale
     record["substeps"] = 0  # not a step

@@ -18,6 +18,7 @@ import numpy as np
 
 from pfemkit.engine.model import Model, checked_answer
 from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import IncrementResult
 
 GRAVITY_BALANCE = "gravity balance"
 
@@ -27,7 +28,7 @@ class InitialStress:
     sigma: np.ndarray | None  # (n_stress_nodes, ns) Pa; None: the slope does not stand at RF 1
     how: str  # "gravity balance", or which other state and why
     solves: int  # conic solves spent
-    iterations: int  # solver iterations of the balance
+    balance: IncrementResult  # the gravity balance as the backend answered it (stalled or not)
     backend_state: dict = field(default_factory=dict)  # for the next increment
 
 
@@ -37,10 +38,10 @@ def initial_stress(model: Model) -> InitialStress:
     res = model.backend.solve(model.increment(1.0, 1.0))
     spent = int(res.info.get("nonassociated_iterations", 1)) + 1
     if res.status != "solved" and res.sigma is None:
-        return InitialStress(None, "zero stress (the slope does not stand at RF 1)", spent, res.iterations)
+        return InitialStress(None, "zero stress (the slope does not stand at RF 1)", spent, res)
     if res.certified or not res.info.get("nonassociated_stalled"):
         grav = checked_answer(res, GRAVITY_BALANCE)
-        return InitialStress(grav.sigma, GRAVITY_BALANCE, spent, res.iterations, dict(grav.backend_state))
+        return InitialStress(grav.sigma, GRAVITY_BALANCE, spent, grav, dict(grav.backend_state))
     st = model.backend.stability(model.increment(1.0, 1.0))
     spent += st.solves
     if not st.certified:
@@ -51,6 +52,6 @@ def initial_stress(model: Model) -> InitialStress:
     why = "the gravity balance stalled"
     if not st.stable or st.sigma is None:
         how = f"zero stress ({why}; the stability check at RF 1 is unstable: {st.detail})"
-        return InitialStress(None, how, spent, res.iterations)
+        return InitialStress(None, how, spent, res)
     how = f"the stability check at RF 1 ({why}; {st.detail})"
-    return InitialStress(st.sigma, how, spent, res.iterations, dict(st.backend_state))
+    return InitialStress(st.sigma, how, spent, res, dict(st.backend_state))

@@ -19,7 +19,7 @@ import numpy as np
 from pfemkit.fem.assembly import Operators
 from pfemkit.fem.fields import equivalent_strain, strain_at_stress_nodes
 from pfemkit.fem.frame import MeshingFrame, points_on_segments
-from pfemkit.fem.mesh import AREA_TOLERANCE, Mesh, MeshError, corner_boundary_edges, quadratic_mesh
+from pfemkit.fem.mesh import AREA_TOLERANCE, Mesh, MeshError, corner_boundary_edges, quadratic_mesh, signed_areas
 from pfemkit.fem.point_location import locate
 from pfemkit.fem.triangle_switches import fixed_point
 
@@ -139,10 +139,7 @@ def _area_ratio(mesh: Mesh, local: np.ndarray, frame: MeshingFrame) -> np.ndarra
     """(m,) canonical area per user m² of each triangle: 1 / length², up to the snapping of the
     vertices (relative 1e-6 next to a vertex off the grid), which a bound in m² must carry so that
     Triangle's areas meet it in the user's coordinates."""
-    p = local[mesh.corner_triangles]
-    canonical = 0.5 * (
-        (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
-    )
+    canonical = signed_areas(local[mesh.corner_triangles])
     user = mesh.areas()
     return np.where(user > 0, canonical / np.where(user > 0, user, 1.0), frame.length**-2)
 

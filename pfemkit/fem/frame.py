@@ -51,7 +51,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pfemkit.fem.mesh import AREA_TOLERANCE, Mesh, MeshError, polygon_area, quadratic_mesh
+from pfemkit.fem.mesh import AREA_TOLERANCE, Mesh, MeshError, polygon_area, quadratic_mesh, signed_areas
 
 GRID_BITS = 24  # canonical coordinates are multiples of 2^-24 (see the error analysis above)
 AREA_BITS = 20  # significant bits of the canonical area constraint
@@ -177,17 +177,15 @@ def triangulate_pslg(
     local[:n] = shifted
     local[k] = shifted[a] + t[:, None] * (shifted[b] - shifted[a])
     p = local[tri]
-    twice = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (
-        p[:, 1, 1] - p[:, 0, 1]
-    )
-    if np.any(twice <= 0):
-        c = p[int(np.argmin(twice))].mean(axis=0) + frame.origin
+    areas = signed_areas(p)
+    if np.any(areas <= 0):
+        c = p[int(np.argmin(areas))].mean(axis=0) + frame.origin
         raise MeshError(
             f"putting the input vertices back off the meshing grid (step {frame.step:.3g} m) turns a triangle "
             f"near {_xy(c)} inside out: vertices there are too close together"
         )
     expected = abs(polygon_area(np.asarray(domain, dtype=float) - frame.origin))
-    got = 0.5 * float(twice.sum())
+    got = float(areas.sum())
     if not abs(got - expected) <= AREA_TOLERANCE * expected:
         raise MeshError(
             f"the mesh covers {got:.12g} m² of the domain's {expected:.12g} m² (Triangle switches {switches!r})"

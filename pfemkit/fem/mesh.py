@@ -37,11 +37,7 @@ class Mesh:
         return self.triangles[:, :3]
 
     def areas(self) -> np.ndarray:
-        p = self.nodes[self.corner_triangles]
-        return 0.5 * (
-            (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
-            - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
-        )
+        return signed_areas(self.nodes[self.corner_triangles])
 
     def area(self) -> float:
         return float(self.areas().sum())
@@ -61,6 +57,13 @@ class Mesh:
         return float(np.min(angles))
 
 
+def signed_areas(p: np.ndarray) -> np.ndarray:
+    """Areas (m,) of triangles given by their corners (m, 3, 2), positive counter-clockwise, m²."""
+    return 0.5 * (
+        (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])
+    )
+
+
 def quadratic_mesh(points: np.ndarray, corner_triangles: np.ndarray) -> Mesh:
     """Add one mid-side node per unique edge to a linear triangulation.
 
@@ -69,11 +72,7 @@ def quadratic_mesh(points: np.ndarray, corner_triangles: np.ndarray) -> Mesh:
     """
     points = np.asarray(points, dtype=float)
     tri = np.asarray(corner_triangles, dtype=np.int64).copy()
-    p = points[tri]
-    twice_area = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 2, 0] - p[:, 0, 0]) * (
-        p[:, 1, 1] - p[:, 0, 1]
-    )
-    cw = twice_area < 0
+    cw = signed_areas(points[tri]) < 0
     tri[cw] = tri[cw][:, [0, 2, 1]]
     edges = np.sort(tri[:, EDGES].reshape(-1, 2), axis=1)
     # one integer key per edge: a 1-D unique, same order as np.unique(axis=0) and many times faster

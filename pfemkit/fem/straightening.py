@@ -26,18 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfemkit.fem.element import EDGES
+from pfemkit.fem.loads import boundary_edges
 from pfemkit.fem.mesh import Mesh
-
-
-def oriented_boundary_edges(mesh: Mesh) -> np.ndarray:
-    """(k, 3) node indices (a, b, mid) of the edges used by one triangle, oriented as in it
-    (counter-clockwise triangles: the domain on the left of a → b)."""
-    t = mesh.triangles
-    edges = np.vstack([t[:, [i, j, 3 + k]] for k, (i, j) in enumerate(EDGES)])
-    key = np.sort(edges[:, :2], axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return edges[counts[inverse.ravel()] == 1]
 
 
 def boundary_bulges(edges: np.ndarray, nodes: np.ndarray) -> np.ndarray:
@@ -56,7 +46,7 @@ def area_preserving_corners(mesh: Mesh, moved: np.ndarray, free: np.ndarray) -> 
     """
     k = mesh.n_corners
     corners = np.array(moved[:k], dtype=float)
-    edges = oriented_boundary_edges(mesh)
+    edges = boundary_edges(mesh)
     if edges.shape[0] == 0:
         return corners
     bulge = boundary_bulges(edges, moved)

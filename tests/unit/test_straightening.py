@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from pfemkit.fem.element import EDGES
+from pfemkit.fem.loads import boundary_edges
 from pfemkit.fem.mesh import Mesh, straight_sided, triangulate_polygon
-from pfemkit.fem.straightening import area_preserving_corners, boundary_bulges, oriented_boundary_edges
+from pfemkit.fem.straightening import area_preserving_corners, boundary_bulges
 
 
 def curved_area(mesh: Mesh, nodes: np.ndarray) -> float:
@@ -46,7 +47,7 @@ def test_bulge_of_a_parabolic_edge_is_two_thirds_of_chord_times_height():
 
 def test_boundary_edges_run_counter_clockwise_and_enclose_the_mesh():
     mesh = triangulate_polygon(SQUARE, 0.5)
-    e = oriented_boundary_edges(mesh)
+    e = boundary_edges(mesh)
     p = mesh.nodes
     assert 0.5 * np.sum(p[e[:, 0], 0] * p[e[:, 1], 1] - p[e[:, 1], 0] * p[e[:, 0], 1]) == pytest.approx(12.0)
     # every mid node is the middle of its straight edge: no bulge
