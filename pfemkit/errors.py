@@ -18,3 +18,7 @@ class SceneError(Exception):
 
 class NumericalFailure(Exception):
     """A solver breakdown or a NaN; the message says what was tried."""
+
+
+class Interrupted(Exception):
+    """A solve stopped because its answer is no longer wanted (`SolverBackend.interrupted`)."""

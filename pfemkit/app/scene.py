@@ -249,6 +249,14 @@ class StrengthReductionSection(Section):
         "trial below it (a failed warm start is confirmed from the associated answer); off by default: it does not "
         "save solves on finer meshes",
     )
+    workers: int = Field(
+        2,
+        ge=1,
+        le=64,
+        description="solves of one search at the same time, in threads, with backends that allow it (clarabel): "
+        "the gravity balance beside the associated search, and the trial that follows an unstable one beside "
+        "it; the same trials and FOS as 1 (one at a time), which a machine with one free core wants",
+    )
 
 
 class RemeshSection(PluginSection):

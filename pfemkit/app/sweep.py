@@ -163,13 +163,16 @@ def _point_mi(loaded, final) -> float | None:
     return misfit_index(initial, profiles["observed"], final).mi
 
 
-def _run_command(spec: dict, point_dir: Path, log) -> dict:
+def _run_command(spec: dict, point_dir: Path, log, search_workers: int | None) -> dict:
     """The point's command through the Python API, in this process; its summary figures."""
     from pfemkit.app import api
     from pfemkit.app.commands.fos import write_outputs
     from pfemkit.app.profiles import ground_surface, write_profile
 
-    loaded = api.load_scene(spec["scene"], list(spec["overrides"]))
+    overrides = list(spec["overrides"])
+    if search_workers is not None:  # points already run side by side: no threads of their own (same FOS)
+        overrides.append(f"strength_reduction.workers={search_workers}")
+    loaded = api.load_scene(spec["scene"], overrides)
     if spec["command"] == "fos":
         result = api.factor_of_safety(loaded, progress=log)
         write_outputs(result, point_dir, loaded.scene)
@@ -183,8 +186,9 @@ def _run_command(spec: dict, point_dir: Path, log) -> dict:
     return {**run.summary, "mi": mi}
 
 
-def run_point(spec: dict) -> dict:
-    """Run one grid point (a top-level function, so process pools and Dask can ship it)."""
+def run_point(spec: dict, search_workers: int | None = None) -> dict:
+    """Run one grid point (a top-level function, so process pools and Dask can ship it);
+    `search_workers`: the point's `strength_reduction.workers`, where points run side by side."""
     point_dir = Path(spec["dir"])
     point_dir.mkdir(parents=True, exist_ok=True)
     (point_dir / "error.json").unlink(missing_ok=True)
@@ -202,7 +206,7 @@ def run_point(spec: dict) -> dict:
             fh.flush()
 
         try:
-            summary = _run_command(spec, point_dir, log)
+            summary = _run_command(spec, point_dir, log, search_workers)
             row.update({k: summary.get(k) for k in COMMAND_FIGURES[spec["command"]]})
             if spec["command"] == "run":
                 row["mi"] = summary.get("mi")
@@ -277,14 +281,14 @@ def _executor(workers: int, scheduler: str | None):
             client = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError) as exc:
             raise SceneError(f"--scheduler {scheduler}: cannot connect ({exc})", key="--scheduler") from None
-        return (lambda spec: client.submit(run_point, spec, pure=False)), as_completed, client.close
+        return (lambda spec: client.submit(run_point, spec, 1, pure=False)), as_completed, client.close
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
         from concurrent.futures import as_completed as futures_completed
 
         pool = ProcessPoolExecutor(max_workers=workers)
         return (
-            (lambda spec: pool.submit(run_point, spec)),
+            (lambda spec: pool.submit(run_point, spec, 1)),
             futures_completed,
             (lambda: pool.shutdown(cancel_futures=True)),
         )

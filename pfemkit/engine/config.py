@@ -52,6 +52,7 @@ class SearchConfig(Protocol):
     rf_max: float
     associated_bound: bool
     warm_start: bool  # non-associated trials start from the nearest stable trial below
+    workers: int  # trials solved at the same time, in threads (`engine.trial_workers`)
 
 
 class TimeConfig(Protocol):

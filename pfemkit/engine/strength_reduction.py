@@ -26,15 +26,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from pfemkit.engine.config import ReductionMode
-from pfemkit.engine.initial_state import initial_stress
+from pfemkit.engine.initial_state import InitialStress, initial_stress
 from pfemkit.engine.model import Model
+from pfemkit.engine.trial_workers import TrialWorkers, interrupted_result
 from pfemkit.errors import NumericalFailure
-from pfemkit.plugin.contracts import Stability
+from pfemkit.plugin.contracts import SolverBackend, Stability
 
 
 @dataclass
@@ -145,16 +147,33 @@ def factor_of_safety(
 ) -> FosResult:
     """The FOS search; `start`, when given, is the first trial RF instead of `rf_start` (of the
     associated counterpart's search, for a non-associated law bounded by it): a search that knows
-    about where the FOS is, as on a refined mesh of the same slope (`engine.adaptive`)."""
+    about where the FOS is, as on a refined mesh of the same slope (`engine.adaptive`).
+
+    With `strength_reduction.workers` > 1 and a backend whose checks may run at the same time
+    (`engine.trial_workers`), some solves run beside the search's own: the same trials and FOS."""
+    with TrialWorkers(model.backend, model.config.strength_reduction.workers) as workers:
+        return _factor_of_safety(model, progress, start, workers)
+
+
+def _factor_of_safety(
+    model: Model, progress: Callable[[str], None] | None, start: float | None, workers: TrialWorkers
+) -> FosResult:
     cfg = model.config.strength_reduction
     assoc = None
-    if not model.law.associated and cfg.associated_bound:
-        counterpart = model.law.associated_counterpart()
-        if counterpart is not None:
-            say = (lambda m: progress(f"  associated: {m}")) if progress else None
-            assoc = factor_of_safety(replace(model, law=counterpart), progress=say, start=start)
-            start = None  # the associated bracket places the first trial
-    result = _search(model, progress, assoc, start)
+    init = None
+    if not model.law.associated:
+        # non-associated: reduce from the gravity-balanced state with the unreduced strength
+        # (a slope that does not stand even so is reduced from zero stress: its FOS is below 1); it
+        # does not depend on the associated search, so a spare worker finds it meanwhile
+        balance = workers.submit(lambda backend: initial_stress(replace(model, backend=backend)))
+        if cfg.associated_bound:
+            counterpart = model.law.associated_counterpart()
+            if counterpart is not None:
+                say = (lambda m: progress(f"  associated: {m}")) if progress else None
+                assoc = _factor_of_safety(replace(model, law=counterpart), say, start, workers)
+                start = None  # the associated bracket places the first trial
+        init = initial_stress(model) if balance is None else balance.result()
+    result = _search(model, progress, assoc, start, init, workers)
     result.associated = assoc
     if assoc is not None:
         result.solves += assoc.solves
@@ -162,7 +181,20 @@ def factor_of_safety(
     return result
 
 
-def _search(model: Model, progress, assoc: FosResult | None, start: float | None = None) -> FosResult:
+def _down_step(rf: float, steps_down: int, tol: float) -> float:
+    """The trial after an unstable one below the associated bound, before a stable one (`_search`)."""
+    shrink = 1.0 - DOWN_STEP * tol * 2.0 ** min(steps_down, 3) / rf
+    return rf * min(max(shrink, 0.5), 1.0)
+
+
+def _search(
+    model: Model,
+    progress,
+    assoc: FosResult | None,
+    start: float | None,
+    init: InitialStress | None,
+    workers: TrialWorkers,
+) -> FosResult:
     cfg = model.config.strength_reduction
     red = model.config.reduction
     tol = cfg.tolerance
@@ -173,31 +205,55 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
     sigma0 = None
     backend_state: dict = {}  # what the backend hands from one trial to the next (`Increment.backend_state`)
     initial_state = ""
-    if not model.law.associated:
-        # non-associated: reduce from the gravity-balanced state with the unreduced strength
-        # (a slope that does not stand even so is reduced from zero stress: its FOS is below 1)
-        init = initial_stress(model)
+    if init is not None:
         sigma0, backend_state, initial_state = init.sigma, dict(init.backend_state), init.how
         solves += init.solves
         if progress and initial_state:
             progress(f"initial state: {initial_state}")
+    # trials solved beside the search before it asks for them, each the trial that follows another one
+    # (its parent RF) if that is unstable: only where a trial depends on its RF alone
+    ahead: dict[float, tuple[Future[Stability], float]] = {}
+    speculate = workers.enabled and not backend_state and (model.law.associated or not cfg.warm_start)
+
+    def stability(backend: SolverBackend, rf: float, guess: np.ndarray | None) -> Stability:
+        rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
+        return backend.stability(
+            model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess, backend_state=backend_state)
+        )
+
+    def solve_ahead(rf: float, parent: float) -> None:
+        """Start the trial at `rf`, the one after `parent` if that is unstable, on a spare worker if one is idle."""
+        if speculate and rf not in checks and rf not in ahead:
+            future = workers.submit(lambda backend: stability(backend, rf, None))
+            if future is not None:
+                ahead[rf] = (future, parent)
+
+    def drop_ahead(keep) -> None:
+        for r, (_, parent) in list(ahead.items()):
+            if not keep(r, parent):
+                workers.cancel(ahead.pop(r)[0])
 
     def check(rf: float) -> Stability:
         nonlocal solves, backend_state
-        rfc, rff = factors(cfg.mode, rf, red.rfc, red.rff)
         guess = None
         if not model.law.associated and cfg.warm_start:
             below = [r for r, c in checks.items() if c.stable and c.sigma is not None and r < rf]
             guess = checks[max(below)].sigma if below else None
-        st = model.backend.stability(
-            model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess, backend_state=backend_state)
-        )
-        solves += st.solves
+        # a trial whose parent is decided and which is not the one asked for now is not needed
+        drop_ahead(lambda r, parent: r == rf or parent not in checks)
+        future = ahead.pop(rf, (None, None))[0]
+        done = interrupted_result(future) if future is not None else None
+        st = stability(model.backend, rf, guess) if done is None else done
         checks[rf] = st
+        if st.stable:  # the trials solved ahead of this one assumed it unstable
+            drop_ahead(lambda r, parent: parent != rf)
+        solves += st.solves
         backend_state = dict(st.backend_state)
         trials.append(
             {"rf": rf, "stable": st.stable, "margin": st.margin, "detail": st.detail, "certified": st.certified}
         )
+        if done is not None:
+            trials[-1]["solved_ahead"] = True
         if progress:
             progress(f"RF {rf:.4f}: {'stable' if st.stable else 'unstable'} ({st.detail})")
         if not st.certified:
@@ -212,8 +268,13 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
         hi = assoc.bracket[1]
         rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
         trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
-    st = check(rf)
     steps_down = 0  # unstable trials below the associated bound so far, without a stable one
+    # below the associated bound an unstable non-associated trial has no margin, so the trial after it
+    # is known beforehand (`_down_step`): solve it beside this one
+    stepping_down = assoc is not None and not model.law.associated
+    if stepping_down:
+        solve_ahead(_down_step(rf, steps_down, tol), rf)
+    st = check(rf)
     while lo is None or hi is None:
         newton = _newton_root(checks, cfg.mode)
         if st.stable:
@@ -237,6 +298,7 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
             if lo is not None:
                 break
             ceiling = 1.0 - 2 * tol
+            down: float | None = None
             if st.margin is not None and st.margin > -1:
                 shrink = (1.0 + st.margin) ** 0.5
             elif assoc is not None:
@@ -245,7 +307,7 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
                 # (iterated to convergence): probe down from the unstable end in steps just inside the
                 # tolerance, doubling up to 8× (a wider last step would leave a bracket to bisect with
                 # stable trials), so that the first stable trial most likely closes the bracket
-                shrink, ceiling = 1.0 - DOWN_STEP * tol * 2.0 ** min(steps_down, 3) / rf, 1.0
+                down = _down_step(rf, steps_down, tol)
                 steps_down += 1
             else:
                 shrink = 0.8
@@ -253,11 +315,14 @@ def _search(model: Model, progress, assoc: FosResult | None, start: float | None
                 root, curved = newton
                 shrink = (root - (0.4 * tol if curved or rf - root < 0.5 * tol else 0.0)) / rf
                 ceiling = 1.0 - 0.5 * tol / rf
-            rf = rf * min(max(shrink, 0.5), ceiling)
+                down = None
+            rf = rf * min(max(shrink, 0.5), ceiling) if down is None else down
             if rf < 1e-3:
                 break
         if lo is not None and hi is not None:
             break
+        if stepping_down and lo is None:
+            solve_ahead(_down_step(rf, steps_down, tol), rf)
         st = check(rf)
 
     def result(

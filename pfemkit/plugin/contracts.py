@@ -9,6 +9,7 @@ material through the same two arrays.
 
 from __future__ import annotations
 
+import threading
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, TypedDict
@@ -272,9 +273,14 @@ class SolverBackend(ABC):
     Settings: ClassVar[type[PluginSettings]]
     requires: ClassVar[Form] = "cone"  # the material form this backend uses
     uniform_elasticity: ClassVar[bool] = False  # True: needs one E and nu over the model (no per-element C)
+    # True: a check depends on its increment only (no `backend_state`, nothing kept between calls), so
+    # separate instances may solve checks at the same time in threads (`engine.trial_workers`)
+    concurrent_checks: ClassVar[bool] = False
 
     def __init__(self, settings: PluginSettings):
         self.settings = settings
+        # set from another thread: a check running on this instance raises `Interrupted` at its next solve
+        self.interrupted = threading.Event()
 
     def check_material(self, law: MaterialLaw) -> str | None:
         """A reason why this backend cannot use `law`, or None (checked at validation)."""

@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import Field
 
 from pfemkit.engine.nonassociated import AssociatedSolve, iteration_stability, solve_increment, solve_nonassociated
-from pfemkit.errors import NumericalFailure
+from pfemkit.errors import Interrupted, NumericalFailure
 from pfemkit.plugin.contracts import Cone, Increment, IncrementResult, PluginSettings, SolverBackend, Stability
 from pfemkit_plugins.conic import conic_program
 
@@ -133,6 +133,10 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
     def _limit_label(self) -> str:
         return ""
 
+    def _stop_if_interrupted(self) -> None:
+        if self.interrupted.is_set():
+            raise Interrupted(f"{self.name}: interrupted")
+
     # ------------------------------------------------------------------ clocks
     def _reset_clock(self) -> None:
         self._clock = dict(self.CLOCK)
@@ -155,6 +159,7 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         checking: bool = False,
     ) -> IncrementResult:
         """The increment at the associated (substitute) cone frozen at `sigma_frozen`."""
+        self._stop_if_interrupted()
         kind: Kind = "static" if problem.dt is None else "dynamic"
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = self._program(problem, cones, kind)
@@ -181,6 +186,7 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
     # ------------------------------------------------------------------ stability
     def load_multiplier(self, problem: Increment, sigma_frozen: np.ndarray | None = None) -> Stability:
         """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
+        self._stop_if_interrupted()
         self._reset_clock()
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = self._program(problem, cones, "limit")

@@ -120,6 +120,7 @@ def _status_name(status) -> str:
 class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
     name = "clarabel"
     Settings = ClarabelSettings
+    concurrent_checks = True  # Clarabel releases the GIL while it solves; the kept solver is per check (`_Reuse`)
 
     def _settings(self, relaxed: bool = False, max_iter: int | None = None, gap: float | None = None):
         import clarabel
