@@ -11,6 +11,9 @@ Items, each in its own subprocess (wall and CPU seconds of that child, its peak 
                 elements from its gmsh mesher at target size --xslope-size, bracket [1, 2], bracket
                 width --xslope-tol like pfemkit's 0.005); needs `pip install -e ".[bench]"`
   case1         `pfemkit fos examples/case1.toml` (ψ = 0, 2,824 triangles)
+  gl_pfemkit_w1, case1_w1
+                the same with `strength_reduction.workers=1` (one solve at a time; the default 2
+                solves the gravity balance and some trials beside the search), for the ratio
   case1_assoc   the same with `material.psi=20` (associated)
   readme_run    `pfemkit run examples/case2.toml`, the README's run
   real_step     (--real-case only: ~20k triangles, 1.3 GB) one dynamic step of
@@ -34,7 +37,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE1 = ROOT / "examples" / "case1.toml"
-ITEMS = ("gl_pfemkit", "gl_xslope", "case1", "case1_assoc", "readme_run", "real_step")
+ITEMS = ("gl_pfemkit", "gl_pfemkit_w1", "gl_xslope", "case1", "case1_w1", "case1_assoc", "readme_run", "real_step")
+ONE_WORKER = ["--set", "strength_reduction.workers=1"]
 
 
 def xslope_gl_ex1(target_size: float, tol: float) -> dict:
@@ -152,8 +156,8 @@ def main() -> None:
     results: dict[str, dict] = {"loadavg_start": Path("/proc/loadavg").read_text().split()[:3]}
     for item in items:
         print(f"{item} ...", flush=True)
-        if item == "gl_pfemkit":
-            r = pfemkit_fos([str(CASE1), "--set", f"mesh.max_area={a.gl_area}"])
+        if item in ("gl_pfemkit", "gl_pfemkit_w1"):
+            r = pfemkit_fos([str(CASE1), "--set", f"mesh.max_area={a.gl_area}"] + (ONE_WORKER if "w1" in item else []))
         elif item == "gl_xslope":
             cmd = [
                 sys.executable,
@@ -171,6 +175,8 @@ def main() -> None:
                 r = dict(last_json(proc.stdout), command_s=round(wall, 2), cpu_s=round(cpu, 2), peak_mb=round(rss))
         elif item == "case1":
             r = pfemkit_fos([str(CASE1)])
+        elif item == "case1_w1":
+            r = pfemkit_fos([str(CASE1)] + ONE_WORKER)
         elif item == "case1_assoc":
             r = pfemkit_fos([str(CASE1), "--set", "material.psi=20"])
         elif item == "readme_run":
@@ -193,6 +199,11 @@ def main() -> None:
             f"{gl['fos']:.3f} in {gl['solve_s']:.1f} s ({gl['n_triangles']} T6/3): {results['gl_ratio_solve']}x "
             f"(whole commands {results['gl_ratio_command']}x, CPU {results['gl_ratio_cpu']}x)"
         )
+    for two, one in (("gl_pfemkit", "gl_pfemkit_w1"), ("case1", "case1_w1")):
+        if "solve_s" in results.get(two, {}) and "solve_s" in results.get(one, {}):
+            ratio = round(results[one]["solve_s"] / max(results[two]["solve_s"], 1e-9), 2)
+            results[f"{two}_ratio_workers"] = ratio
+            print(f"{two}: one worker {results[one]['solve_s']:.1f} s, two {results[two]['solve_s']:.1f} s: {ratio}x")
     results["loadavg_end"] = Path("/proc/loadavg").read_text().split()[:3]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

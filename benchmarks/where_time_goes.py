@@ -47,7 +47,9 @@ def profile(scene: str, extra: list[str]) -> dict:
     path, overrides = SCENES[scene]
     stats = {p: {"solves": 0, "ipm_iterations": 0, "solver_s": 0.0, "wall_s": 0.0} for p in PHASES}
     t0 = time.perf_counter()
-    model = build_model(load_scene(path, overrides + extra))
+    # one solve at a time: the phases are attributed through this backend instance's methods, and the
+    # spare instances of `strength_reduction.workers` > 1 would solve outside them
+    model = build_model(load_scene(path, overrides + extra + ["strength_reduction.workers=1"]))
     stats["setup"]["wall_s"] = time.perf_counter() - t0
     backend = model.backend
     if backend.name != "clarabel":

@@ -42,8 +42,13 @@ def initial_stress(model: Model) -> InitialStress:
     if res.certified or not res.info.get("nonassociated_stalled"):
         grav = checked_answer(res, GRAVITY_BALANCE)
         return InitialStress(grav.sigma, GRAVITY_BALANCE, spent, grav, dict(grav.backend_state))
-    st = model.backend.stability(model.increment(1.0, 1.0))
-    spent += st.solves
+    problem = model.increment(1.0, 1.0)
+    # the check without repeating the balance's passes, where the backend can (plugins written before
+    # `stability_of` was in the contract have none)
+    judge = getattr(model.backend, "stability_of", None)
+    judged = judge(problem, res) if judge is not None else None
+    st = model.backend.stability(problem) if judged is None else judged
+    spent += st.solves if judged is None else 1
     if not st.certified:
         raise NumericalFailure(
             f"gravity balance: {res.certificate or res.info.get('detail', res.status)}; the stability check "

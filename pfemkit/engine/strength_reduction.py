@@ -159,6 +159,7 @@ def _factor_of_safety(
     model: Model, progress: Callable[[str], None] | None, start: float | None, workers: TrialWorkers
 ) -> FosResult:
     cfg = model.config.strength_reduction
+    t0 = time.perf_counter()
     assoc = None
     init = None
     if not model.law.associated:
@@ -175,9 +176,9 @@ def _factor_of_safety(
         init = initial_stress(model) if balance is None else balance.result()
     result = _search(model, progress, assoc, start, init, workers)
     result.associated = assoc
+    result.wall_s = time.perf_counter() - t0  # the associated search and the initial state included
     if assoc is not None:
         result.solves += assoc.solves
-        result.wall_s += assoc.wall_s
     return result
 
 

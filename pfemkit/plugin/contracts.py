@@ -300,6 +300,12 @@ class SolverBackend(ABC):
         """Whether the static problem is feasible (the slope stands); used by strength reduction
         (`certified` False where the verdict has no certificate of the backend's)."""
 
+    def stability_of(self, problem: Increment, solved: IncrementResult) -> Stability | None:
+        """`stability(problem)` from `solved`, this backend's `solve(problem)` of the same static increment,
+        where the check would repeat that solve (the same iteration) and only add to it; None otherwise,
+        and by default (the caller then runs `stability`)."""
+        return None
+
 
 # --------------------------------------------------------------------------- PFEM pieces
 

@@ -211,6 +211,26 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
             label=self._limit_label(),
         )
 
+    # whether a stability check runs its passes as `solve` does (`_run_increment` ignores `checking`)
+    _checks_repeat_solves: ClassVar[bool] = True
+
+    def stability_of(self, problem: Increment, solved: IncrementResult) -> Stability | None:
+        """A non-associated static check iterates exactly as `solve` did (the same passes from the same
+        start): judge that iteration by its substitute's load multiplier without iterating again."""
+        history = solved.info.get("nonassociated_history")
+        if (
+            not self._checks_repeat_solves
+            or problem.law.associated
+            or problem.dt is not None
+            or problem.sigma_guess is not None
+            or history is None
+        ):
+            return None
+        history = list(history)
+        default = f"non-associated iteration converged in {len(history)} iterations"
+        limit = lambda frozen: self.load_multiplier(problem, frozen)  # noqa: E731
+        return iteration_stability(solved, history, default, substitute_limit=limit)
+
     def stability(self, problem: Increment) -> Stability:
         associated = problem.law.associated
         if associated and self._associated_by_limit():

@@ -125,6 +125,7 @@ class QP:
 
 class OsqpBackend(ConicBackend[QP]):
     name = "osqp"
+    _checks_repeat_solves = False  # a check has its own iteration limit (`_run_increment`)
     Settings = OsqpSettings
     CLOCK = {"solve_s": 0.0, "setup_s": 0.0, "osqp_iterations": 0, "osqp_solves": 0}
 
