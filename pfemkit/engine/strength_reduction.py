@@ -23,6 +23,7 @@ infeasible substitute, so stable trials are the dear ones (docs/benchmarks.md, T
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -211,9 +212,9 @@ def _search(
         solves += init.solves
         if progress and initial_state:
             progress(f"initial state: {initial_state}")
-    # trials solved beside the search before it asks for them, each the trial that follows another one
-    # (its parent RF) if that is unstable: only where a trial depends on its RF alone
-    ahead: dict[float, tuple[Future[Stability], float]] = {}
+    # trials solved beside the search before it asks for them, each the one that follows another trial
+    # (its parent) if that comes out stable or unstable as assumed: only where a trial depends on its RF alone
+    ahead: dict[float, tuple[Future[Stability], float, bool]] = {}  # rf: (answer, parent, parent stable)
     speculate = workers.enabled and not backend_state and (model.law.associated or not cfg.warm_start)
 
     def stability(backend: SolverBackend, rf: float, guess: np.ndarray | None) -> Stability:
@@ -222,17 +223,21 @@ def _search(
             model.increment(rfc, rff, sigma0=sigma0, sigma_guess=guess, backend_state=backend_state)
         )
 
-    def solve_ahead(rf: float, parent: float) -> None:
-        """Start the trial at `rf`, the one after `parent` if that is unstable, on a spare worker if one is idle."""
-        if speculate and rf not in checks and rf not in ahead:
-            future = workers.submit(lambda backend: stability(backend, rf, None))
-            if future is not None:
-                ahead[rf] = (future, parent)
+    def solve_ahead(parent: float, successors: list[tuple[float, bool]]) -> None:
+        """Solve the trials that follow `parent` ((rf, if parent stable) each), one after the other on
+        a spare worker if one is idle."""
+        todo = [(rf, outcome) for rf, outcome in successors if rf not in checks and rf not in ahead]
+        if not speculate or not todo:
+            return
+        futures = workers.submit_chain([functools.partial(stability, rf=rf, guess=None) for rf, _ in todo])
+        for (rf, outcome), future in zip(todo, futures or []):
+            ahead[rf] = (future, parent, outcome)
 
-    def drop_ahead(keep) -> None:
-        for r, (_, parent) in list(ahead.items()):
-            if not keep(r, parent):
-                workers.cancel(ahead.pop(r)[0])
+    def drop_ahead(needed: Callable[[float, float, bool], bool]) -> None:
+        for r, (future, parent, outcome) in list(ahead.items()):
+            if not needed(r, parent, outcome):
+                del ahead[r]
+                workers.cancel(future)
 
     def check(rf: float) -> Stability:
         nonlocal solves, backend_state
@@ -241,13 +246,13 @@ def _search(
             below = [r for r, c in checks.items() if c.stable and c.sigma is not None and r < rf]
             guess = checks[max(below)].sigma if below else None
         # a trial whose parent is decided and which is not the one asked for now is not needed
-        drop_ahead(lambda r, parent: r == rf or parent not in checks)
-        future = ahead.pop(rf, (None, None))[0]
+        drop_ahead(lambda r, parent, outcome: r == rf or parent not in checks)
+        future = ahead.pop(rf, (None, 0.0, False))[0]
         done = interrupted_result(future) if future is not None else None
         st = stability(model.backend, rf, guess) if done is None else done
         checks[rf] = st
-        if st.stable:  # the trials solved ahead of this one assumed it unstable
-            drop_ahead(lambda r, parent: parent != rf)
+        # the trials solved ahead of this one that assumed the other outcome are not needed
+        drop_ahead(lambda r, parent, outcome: parent != rf or outcome == st.stable)
         solves += st.solves
         backend_state = dict(st.backend_state)
         trials.append(
@@ -270,11 +275,18 @@ def _search(
         rf = min(cfg.rf_start, assoc.bracket[0]) if cfg.rf_start < 1.0 else assoc.bracket[0] * (1 - 3 * tol)
         trials.append({"rf": hi, "stable": False, "margin": None, "detail": "associated counterpart unstable"})
     steps_down = 0  # unstable trials below the associated bound so far, without a stable one
-    # below the associated bound an unstable non-associated trial has no margin, so the trial after it
-    # is known beforehand (`_down_step`): solve it beside this one
     stepping_down = assoc is not None and not model.law.associated
+
+    def successors(rf: float) -> list[tuple[float, bool]]:
+        """The trial solved beside `rf` below the associated bound, (rf, if `rf` is stable): the one after
+        it if it is unstable, which has no margin, so that the next trial is known beforehand
+        (`_down_step`). The one after a stable trial depends on its λ*; solving a guess of it as well,
+        before or after the step down, gained on some searches what it lost on others (measured:
+        docs/benchmarks.md, Tuning notes)."""
+        return [(_down_step(rf, steps_down, tol), False)]
+
     if stepping_down:
-        solve_ahead(_down_step(rf, steps_down, tol), rf)
+        solve_ahead(rf, successors(rf))
     st = check(rf)
     while lo is None or hi is None:
         newton = _newton_root(checks, cfg.mode)
@@ -323,7 +335,7 @@ def _search(
         if lo is not None and hi is not None:
             break
         if stepping_down and lo is None:
-            solve_ahead(_down_step(rf, steps_down, tol), rf)
+            solve_ahead(rf, successors(rf))
         st = check(rf)
 
     def result(

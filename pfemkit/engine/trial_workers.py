@@ -2,18 +2,19 @@
 
 A backend whose checks depend on nothing but their increment (`SolverBackend.concurrent_checks`:
 no `backend_state`, no state kept on the instance between calls) and whose solver releases the
-GIL (Clarabel) lets a search solve the trial it will need next if the current one comes out a
-certain way while the current one runs: on 2 cores two Case 1 limit analyses took 2.33 s one after
-the other and 1.36 s in two threads (docs/benchmarks.md, Tuning notes). The search asks for
-exactly the trials it would ask for one at a time, so its trials, bracket and FOS are the same;
-a trial solved beside it and then not asked for is interrupted at its next solve.
+GIL (Clarabel) lets a search solve the trials it may need next while the current one runs: on 2
+cores two Case 1 limit analyses took 2.33 s one after the other and 1.36 s in two threads
+(docs/benchmarks.md, Tuning notes). The search asks for exactly the trials it would ask for one at
+a time, so its trials, bracket and FOS are the same; a trial solved ahead and then not needed is
+cancelled before it starts or interrupted at its next solve.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 from pfemkit.errors import Interrupted
 from pfemkit.plugin.contracts import SolverBackend
@@ -21,45 +22,75 @@ from pfemkit.plugin.contracts import SolverBackend
 T = TypeVar("T")
 
 
+class _Task(Generic[T]):
+    def __init__(self, work: Callable[[SolverBackend], T]):
+        self.work = work
+        self.future: Future[T] = Future()
+        self.stop = threading.Event()  # set: the task's solves raise `Interrupted`
+
+
 class TrialWorkers:
-    """`workers − 1` spare backend instances, each solving one task at a time in its own thread."""
+    """`workers − 1` spare backend instances, each running one chain of tasks at a time in its thread."""
 
     def __init__(self, backend: SolverBackend, workers: int):
         n = workers - 1 if workers > 1 and getattr(backend, "concurrent_checks", False) else 0
         self._idle: list[SolverBackend] = [type(backend)(backend.settings) for _ in range(n)]
-        self._busy: dict[Future, SolverBackend] = {}
+        self._lock = threading.Lock()
+        self._tasks: dict[Future, _Task] = {}
         self._executor = ThreadPoolExecutor(max_workers=n, thread_name_prefix="pfemkit-trial") if n else None
 
     @property
     def enabled(self) -> bool:
         return self._executor is not None
 
-    def submit(self, task: Callable[[SolverBackend], T]) -> Future[T] | None:
-        """Run `task(backend)` on an idle spare backend; None when every spare is busy (or there are none)."""
-        if self._executor is None or not self._idle:
-            return None
-        backend = self._idle.pop()
-        future = self._executor.submit(task, backend)
-        self._busy[future] = backend
-        future.add_done_callback(self._release)
-        return future
+    def submit(self, work: Callable[[SolverBackend], T]) -> Future[T] | None:
+        """Run `work(backend)` on an idle spare backend; None when every spare is busy (or there are none)."""
+        chain = self.submit_chain([work])
+        return None if chain is None else chain[0]
 
-    def _release(self, future: Future) -> None:
-        backend = self._busy.pop(future, None)
-        if backend is not None:
-            backend.interrupted.clear()
-            self._idle.append(backend)
+    def submit_chain(self, works: Sequence[Callable[[SolverBackend], T]]) -> list[Future[T]] | None:
+        """Run the works one after the other on one idle spare backend (a cancelled one is skipped);
+        their futures, or None when every spare is busy (or there are none)."""
+        with self._lock:
+            if self._executor is None or not self._idle:
+                return None
+            backend = self._idle.pop()
+            tasks = [_Task(w) for w in works]
+            for task in tasks:
+                self._tasks[task.future] = task
+        self._executor.submit(self._run_chain, backend, tasks)
+        return [task.future for task in tasks]
+
+    def _run_chain(self, backend: SolverBackend, tasks: list[_Task]) -> None:
+        try:
+            for task in tasks:
+                if not task.future.set_running_or_notify_cancel():
+                    continue  # cancelled before it started
+                backend.interrupted = task.stop
+                try:
+                    task.future.set_result(task.work(backend))
+                except BaseException as exc:  # handed to whoever asks for the answer
+                    task.future.set_exception(exc)
+        finally:
+            backend.interrupted = threading.Event()
+            with self._lock:
+                for task in tasks:
+                    self._tasks.pop(task.future, None)
+                self._idle.append(backend)
 
     def cancel(self, future: Future) -> None:
         """Stop a task no longer needed: not started, it never runs; running, it stops at its next solve."""
         if not future.cancel():
-            backend = self._busy.get(future)
-            if backend is not None:
-                backend.interrupted.set()
+            with self._lock:
+                task = self._tasks.get(future)
+            if task is not None:
+                task.stop.set()
 
     def close(self) -> None:
-        """Stop every task still running and wait for the threads (no solve outlives the search)."""
-        for future in list(self._busy):
+        """Stop every task still pending or running and wait for the threads (no solve outlives the search)."""
+        with self._lock:
+            pending = list(self._tasks)
+        for future in pending:
             self.cancel(future)
         if self._executor is not None:
             self._executor.shutdown(wait=True)

@@ -29,6 +29,7 @@ def model(*overrides: str):
 class _Script:
     limit: float  # the non-associated slope stands up to this RF
     assoc: float = 1.3820  # the associated load multiplier is assoc / RF
+    near: bool = False  # stable checks report λ* = 1.001, as just below a non-associated limit
     calls: list = field(default_factory=list)  # (rf, associated, thread name, interrupted) of every check
 
 
@@ -61,11 +62,13 @@ class _ConcurrentScripted:
                 raise Interrupted("scripted")
             time.sleep(0.002)
         s.calls.append((rf, False, threading.current_thread().name, False))
+        if stable and s.near:
+            return Stability(stable=True, margin=1e-3, solves=20, info={"substitute_load_multiplier": 1.001})
         return Stability(stable=stable, solves=20 if stable else 5)
 
 
-def _search(limit: float, workers: int):
-    script = _Script(limit)
+def _search(limit: float, workers: int, near: bool = False):
+    script = _Script(limit, near=near)
     m = model(f"strength_reduction.workers={workers}")
     m = replace(m, backend=_ConcurrentScripted(script))
     before = threading.active_count()
@@ -78,10 +81,11 @@ def _plain(trials):
     return [{k: v for k, v in t.items() if k != "solved_ahead"} for t in trials]
 
 
-@pytest.mark.parametrize("limit", [1.3586, 1.3575, 1.3539, 1.3479, 1.2, 1.05])
-def test_two_workers_run_the_same_search_as_one(limit):
-    one, _ = _search(limit, 1)
-    two, script = _search(limit, 2)
+@pytest.mark.parametrize("near", [False, True])
+@pytest.mark.parametrize("limit", [1.3700, 1.3586, 1.3575, 1.3539, 1.3479, 1.2, 1.05])
+def test_two_workers_run_the_same_search_as_one(limit, near):
+    one, _ = _search(limit, 1, near)
+    two, script = _search(limit, 2, near)
     assert (two.fos, two.bracket, two.solves) == (one.fos, one.bracket, one.solves)
     assert _plain(two.trials) == _plain(one.trials)
     assert not any("solved_ahead" in t for t in one.trials)
@@ -140,3 +144,29 @@ def test_clarabel_search_in_two_workers_is_the_search_in_one():
     two = factor_of_safety(model("strength_reduction.workers=2"))
     assert (two.fos, two.bracket, two.solves) == (one.fos, one.bracket, one.solves)
     assert _plain(two.trials) == _plain(one.trials)
+
+
+def test_a_chain_skips_a_cancelled_task_and_stops_only_the_running_one():
+    gate, ran = threading.Event(), []
+
+    def work(name):
+        def run(backend):
+            gate.wait(5)
+            if backend.interrupted.is_set():
+                raise Interrupted(name)
+            ran.append(name)
+            return name
+
+        return run
+
+    with TrialWorkers(_ConcurrentScripted(_Script(1.0)), 2) as workers:
+        chain = workers.submit_chain([work("a"), work("b"), work("c")])
+        assert chain is not None
+        a, b, c = chain
+        while not a.running():
+            time.sleep(0.001)
+        workers.cancel(a)  # running: stopped at its next solve
+        workers.cancel(b)  # pending: never runs
+        gate.set()
+        assert c.result(5) == "c"  # the next task runs with its own stop flag
+    assert interrupted_result(a) is None and b.cancelled() and ran == ["c"]
