@@ -62,21 +62,36 @@ class TrialWorkers:
         return [task.future for task in tasks]
 
     def _run_chain(self, backend: SolverBackend, tasks: list[_Task]) -> None:
+        released = False
+
+        def release() -> None:
+            # before the last answer is handed over, so that a caller woken by it finds the worker idle
+            nonlocal released
+            if not released:
+                released = True
+                backend.interrupted = threading.Event()
+                with self._lock:
+                    for task in tasks:
+                        self._tasks.pop(task.future, None)
+                    self._idle.append(backend)
+
         try:
-            for task in tasks:
+            for i, task in enumerate(tasks):
                 if not task.future.set_running_or_notify_cancel():
                     continue  # cancelled before it started
                 backend.interrupted = task.stop
                 try:
-                    task.future.set_result(task.work(backend))
+                    answer, error = task.work(backend), None
                 except BaseException as exc:  # handed to whoever asks for the answer
-                    task.future.set_exception(exc)
+                    answer, error = None, exc
+                if i == len(tasks) - 1:
+                    release()
+                if error is None:
+                    task.future.set_result(answer)
+                else:
+                    task.future.set_exception(error)
         finally:
-            backend.interrupted = threading.Event()
-            with self._lock:
-                for task in tasks:
-                    self._tasks.pop(task.future, None)
-                self._idle.append(backend)
+            release()
 
     def cancel(self, future: Future) -> None:
         """Stop a task no longer needed: not started, it never runs; running, it stops at its next solve."""

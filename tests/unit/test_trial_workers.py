@@ -170,3 +170,11 @@ def test_a_chain_skips_a_cancelled_task_and_stops_only_the_running_one():
         gate.set()
         assert c.result(5) == "c"  # the next task runs with its own stop flag
     assert interrupted_result(a) is None and b.cancelled() and ran == ["c"]
+
+
+def test_a_worker_is_idle_again_when_its_last_answer_arrives():
+    # the search asks for the next trial ahead right after taking an answer (the gravity balance)
+    with TrialWorkers(_ConcurrentScripted(_Script(1.0)), 2) as workers:
+        for k in range(20):
+            future = workers.submit(lambda backend, k=k: k)
+            assert future is not None and future.result(5) == k
