@@ -217,3 +217,38 @@ def test_moving_the_shipped_case2_leaves_the_nonassociated_fos_unchanged(k, offs
     assert n == n0 == 893
     assert f0 == pytest.approx(1.932, abs=5e-4)
     assert f == pytest.approx(f0, rel=1e-6)
+
+
+# ------------------------------------------------------------------ adaptive refinement
+
+
+@pytest.fixture(scope="module")
+def adapted_reference():
+    return _adapted(1.0, (0.0, 0.0))
+
+
+def _adapted(k: float, offset):
+    from pfemkit.app import api
+
+    data = case2(offset=offset, k=k, max_area=8.0)
+    data["mesh"]["adapt"] = {"cycles": 3}
+    return api.factor_of_safety(data)
+
+
+@pytest.mark.parametrize(
+    "k, offset",
+    [
+        (3.28084, (1e7 + 0.3, -5e6 + 0.7)),
+        pytest.param(1.0, (3.7, 0.0), marks=pytest.mark.slow),
+        pytest.param(1 / 3, (0.1, -2.3), marks=pytest.mark.slow),
+        pytest.param(1e3, (0.0, 0.0), marks=pytest.mark.slow),
+    ],
+)
+def test_adaptive_refinement_is_the_same_wherever_the_slope_is(adapted_reference, k, offset):
+    # the refinement works in the canonical frame too (`fem.adapt`): the same cycles mark the same
+    # elements, so the last mesh (687 triangles after 3 cycles from 22) is the image of the reference's
+    res = _adapted(k, offset)
+    ref = adapted_reference
+    assert [c["n_triangles"] for c in res.adapt["cycles"]] == [c["n_triangles"] for c in ref.adapt["cycles"]]
+    assert_image(res.mesh, ref.mesh, k, offset)
+    assert res.fos == pytest.approx(ref.fos, rel=1e-6)
