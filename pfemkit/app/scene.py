@@ -254,9 +254,9 @@ class StrengthReductionSection(Section):
         ge=1,
         le=64,
         description="solves of one search at the same time, in threads, with backends that allow it (clarabel): "
-        "the gravity balance beside the associated search, and below the associated bound the trials that may "
-        "follow the current one beside it; the same trials and FOS as 1 (one at a time), which a machine with one "
-        "free core wants",
+        "the gravity balance beside the associated search, and below the associated bound the trial that "
+        "follows the current one if that is unstable beside it; the same trials and FOS as 1 (one at a time), "
+        "which a machine with one free core wants",
     )
 
 
