@@ -48,8 +48,7 @@ def plot_profile(path: str | Path, state: RunState, threshold: float | None = No
     width = np.ptp(state.initial_polygon[:, 0])
     height = np.ptp(state.initial_polygon[:, 1])
     fig, ax = plt.subplots(figsize=(9, max(2.5, 9 * height / max(width, 1e-9) + 1.2)))
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_under("lightgrey")
+    cmap = plt.get_cmap("viridis").with_extremes(under="lightgrey")
     vmax = max(float(d.max()) if d.size else 0.0, 1e-12)
     if threshold is None:
         threshold = min(0.2, 0.1 * vmax)

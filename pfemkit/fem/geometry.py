@@ -7,6 +7,9 @@ import numpy as np
 from pfemkit.fem.frame import distinct_after_snap
 
 COINCIDENT = 1e-12  # two vertices closer than this fraction of the polygon's extent are the same vertex
+# |x|, |y| beyond this are no slope in metres (1e9 km), and squares of coordinates, lengths and areas
+# beyond about 1e154 m overflow double precision
+MAX_COORDINATE = 1e12
 
 
 def normalize_polygon(points) -> np.ndarray:
@@ -22,6 +25,11 @@ def normalize_polygon(points) -> np.ndarray:
         raise ValueError("must be a list of [x, y] pairs")
     if not np.all(np.isfinite(p)):
         raise ValueError("has a non-finite coordinate")
+    if p.size and np.max(np.abs(p)) > MAX_COORDINATE:
+        i = int(np.argmax(np.max(np.abs(p), axis=1)))
+        raise ValueError(
+            f"has a coordinate beyond ±{MAX_COORDINATE:g} m at index {i} ({p[i, 0]:g}, {p[i, 1]:g}): lengths are in metres"
+        )
     # coincidence is judged relative to the polygon's size, never to its distance from the origin
     # (np.allclose's relative tolerance merges vertices 10 m apart at y = 1e6 m)
     same = COINCIDENT * max(float(np.max(np.ptp(p, axis=0))), np.finfo(float).tiny) if len(p) else 0.0

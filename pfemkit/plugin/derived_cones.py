@@ -163,9 +163,10 @@ def contract_reason(law: MaterialLaw) -> str | None:
     one = np.ones(n)
     ns = law.n_components
     try:
-        yield_cones = law.yield_cones(one, one)
-        flow = law.flow_cones(one, one)
-        strength = law.reference_strength()
+        with np.errstate(over="ignore", invalid="ignore"):  # overflowing parameters: the finiteness check below
+            yield_cones = law.yield_cones(one, one)
+            flow = law.flow_cones(one, one)
+            strength = law.reference_strength()
     except Exception as exc:  # noqa: BLE001 (a third-party law's own failure, reported as a scene error)
         return f"material {law.name!r} failed to declare its cones or strength: {type(exc).__name__}: {exc}"
     if not isinstance(strength, Strength):
@@ -185,6 +186,13 @@ def contract_reason(law: MaterialLaw) -> str | None:
                 return (
                     f"material {law.name!r}: {what} cone {i} has G {G.shape} and h {h.shape}; expected h "
                     f"({n}, k) and G (k, {ns}) or ({n}, k, {ns})"
+                )
+            if not (np.all(np.isfinite(G)) and np.all(np.isfinite(h))):
+                # a solver handed an infinite bound fails far from the cause (clarabel: InsufficientProgress)
+                return (
+                    f"material {law.name!r}: {what} cone {i} is not finite ({'h' if np.all(np.isfinite(G)) else 'G'} "
+                    f"holds inf or NaN): a strength parameter (cohesion, friction angle) too large for double "
+                    f"precision"
                 )
     if flow is not None and [c.dim for c in flow] != [c.dim for c in yield_cones]:
         return f"material {law.name!r}: flow_cones must pair with yield_cones (same number, same dimensions)"

@@ -134,6 +134,17 @@ def test_closing_vertex_is_judged_relative_to_the_polygon_size():
     assert normalize_polygon(closed).shape == (4, 2)
 
 
+def test_coordinates_whose_squares_overflow_are_refused_by_name():
+    # |x| = 1e200 m: lengths and areas of such a polygon overflow (a RuntimeWarning deep in numpy before)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=r"coordinate beyond ±1e\+12 m at index 1 \(1e\+200, 0\)"):
+            normalize_polygon([[0, 0], [1e200, 0], [0, 1e200]])
+    assert normalize_polygon([[-7.3e6, -2.5e6], [-7.3e6 + 20, -2.5e6], [-7.3e6, -2.5e6 + 7]]).shape == (3, 2)
+
+
 def test_mesh_area_check_refuses_a_mesh_that_misses_its_polygon(monkeypatch):
     import triangle
 

@@ -192,3 +192,14 @@ def test_a_region_may_use_another_law():
         ).law.name
         == "mohr-coulomb+tresca"
     )
+
+
+def test_a_strength_beyond_double_precision_is_a_scene_error():
+    # Mohr-Coulomb's 2c·cos φ overflows to inf: a scene error naming the material, not a solver failure
+    # (clarabel: InsufficientProgress, exit 3) later
+    from pfemkit.app import api
+    from pfemkit.errors import SceneError
+
+    with pytest.raises(SceneError, match="is not finite .*too large for double precision") as info:
+        api.load_scene(None, ["material.c=1e308"])
+    assert info.value.key == "material.law"
