@@ -376,9 +376,7 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     k = s.mesh.n_corners
     tm = loop.time
     if tm.preserve_boundary_area:
-        held = np.zeros(2 * s.mesh.n_nodes, dtype=bool)
-        held[fixed] = True
-        free = np.logical_not(np.any(held.reshape(-1, 2)[:k], axis=1))
+        free = np.logical_not(fixed.reshape(-1, 2)[:k].any(axis=1))  # corners with no fixed dof
         moved_corners = area_preserving_corners(s.mesh, s.mesh.nodes + du, free)
     else:
         moved_corners = s.mesh.nodes[:k] + du[:k]

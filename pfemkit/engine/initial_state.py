@@ -35,14 +35,14 @@ class InitialStress:
 def initial_stress(model: Model) -> InitialStress:
     """The gravity balance, or the stability check's stress at RF 1 where the balance stalls
     (module docstring). Raises NumericalFailure where neither can be certified."""
-    res = model.backend.solve(model.increment(1.0, 1.0))
+    problem = model.increment(1.0, 1.0)
+    res = model.backend.solve(problem)
     spent = int(res.info.get("nonassociated_iterations", 1)) + 1
     if res.status != "solved" and res.sigma is None:
         return InitialStress(None, "zero stress (the slope does not stand at RF 1)", spent, res)
     if res.certified or not res.info.get("nonassociated_stalled"):
         grav = checked_answer(res, GRAVITY_BALANCE)
         return InitialStress(grav.sigma, GRAVITY_BALANCE, spent, grav, dict(grav.backend_state))
-    problem = model.increment(1.0, 1.0)
     # the check without repeating the balance's passes, where the backend can (plugins written before
     # `stability_of` was in the contract have none)
     judge = getattr(model.backend, "stability_of", None)

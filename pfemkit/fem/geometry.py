@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pfemkit.fem.frame import distinct_after_snap
+from pfemkit.fem.mesh import polygon_area
 
 COINCIDENT = 1e-12  # two vertices closer than this fraction of the polygon's extent are the same vertex
 # |x|, |y| beyond this are no slope in metres (1e9 km), and squares of coordinates, lengths and areas
@@ -48,7 +49,7 @@ def normalize_polygon(points) -> np.ndarray:
     extent = max(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
     if poly.area <= 1e-12 * extent**2:
         raise ValueError("has zero area")
-    signed = 0.5 * np.sum(local[:, 0] * np.roll(local[:, 1], -1) - np.roll(local[:, 0], -1) * local[:, 1])
+    signed = polygon_area(local)
     # refused here, with the scene's key, rather than when Triangle is called
     distinct_after_snap(p)
     return p if signed > 0 else p[::-1].copy()

@@ -22,7 +22,15 @@ from pydantic import Field
 
 from pfemkit.engine.nonassociated import AssociatedSolve, iteration_stability, solve_increment, solve_nonassociated
 from pfemkit.errors import Interrupted, NumericalFailure
-from pfemkit.plugin.contracts import Cone, Increment, IncrementResult, PluginSettings, SolverBackend, Stability
+from pfemkit.plugin.contracts import (
+    Cone,
+    Increment,
+    IncrementResult,
+    PluginSettings,
+    SolveInfo,
+    SolverBackend,
+    Stability,
+)
 from pfemkit_plugins.conic import conic_program
 
 Kind = Literal["static", "dynamic", "limit"]
@@ -226,10 +234,15 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
             or history is None
         ):
             return None
-        history = list(history)
+        return self._nonassociated_verdict(problem, solved, list(history))
+
+    def _nonassociated_verdict(
+        self, problem: Increment, result: IncrementResult, history: list[float], extra_info: SolveInfo | None = None
+    ) -> Stability:
+        """The verdict of a static non-associated iteration, with its substitute's limit analysis."""
         default = f"non-associated iteration converged in {len(history)} iterations"
         limit = lambda frozen: self.load_multiplier(problem, frozen)  # noqa: E731
-        return iteration_stability(solved, history, default, substitute_limit=limit)
+        return iteration_stability(result, history, default, extra_info, substitute_limit=limit)
 
     def stability(self, problem: Increment) -> Stability:
         associated = problem.law.associated
@@ -238,19 +251,16 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         self._reset_clock()
         s = self.settings
         check = self._passes(checking=True)
-        history: list[float]
         if associated:
-            result, history = check(problem, None), []
+            result = check(problem, None)
             default = "static problem feasible" if result.status == "solved" else "static problem infeasible"
-        else:
-            result, history = solve_nonassociated(
-                problem,
-                check,
-                s.nonassociated_tol,
-                s.nonassociated_max_iter,
-                s.nonassociated_anderson,
-                inexact=getattr(s, "inexact_passes", False),
-            )
-            default = f"non-associated iteration converged in {len(history)} iterations"
-        limit = None if associated else (lambda frozen: self.load_multiplier(problem, frozen))
-        return iteration_stability(result, history, default, self._totals(), substitute_limit=limit)
+            return iteration_stability(result, [], default, self._totals())
+        result, history = solve_nonassociated(
+            problem,
+            check,
+            s.nonassociated_tol,
+            s.nonassociated_max_iter,
+            s.nonassociated_anderson,
+            inexact=getattr(s, "inexact_passes", False),
+        )
+        return self._nonassociated_verdict(problem, result, history, self._totals())
