@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -104,6 +105,28 @@ def _mechanism(model: Model, result: strength_reduction.FosResult) -> tuple[np.n
     return du.reshape(-1, 2) / scale, nodal_average(model.mesh, eq)
 
 
+# the coarse start (`strength_reduction.coarse_start`) pays where a limit analysis on the scene's mesh
+# costs far more than the coarse search and its meshing (measured: docs/benchmarks.md, "Coarse start")
+COARSE_START_MIN_TRIANGLES = 1000
+
+
+def _coarse_model(loaded: LoadedScene, model: Model) -> Model | None:
+    """The model of the scene at `coarse_start` × max_area whose FOS places an associated search's first
+    trial, or None where the scene's search starts as it says."""
+    scene = loaded.scene
+    factor = scene.strength_reduction.coarse_start
+    if (
+        factor <= 1
+        or not model.law.associated
+        or model.mesh.n_triangles < COARSE_START_MIN_TRIANGLES
+        or "rf_start" in scene.strength_reduction.model_fields_set
+    ):
+        return None
+    mesh = scene.mesh.model_copy(update={"max_area": factor * scene.mesh.max_area})
+    coarse = replace(loaded, scene=scene.model_copy(update={"mesh": mesh}))
+    return build_model(coarse)
+
+
 def factor_of_safety(
     scene: SceneSource = None, overrides: Overrides = None, *, progress: Progress | None = None
 ) -> FactorOfSafety:
@@ -130,7 +153,8 @@ def factor_of_safety(
         )
         model, result = adapted.model, adapted.result
     else:
-        result = strength_reduction.factor_of_safety(model, progress=progress)
+        coarse = _coarse_model(loaded, model)
+        result = strength_reduction.factor_of_safety(model, progress=progress, coarse=coarse)
     mech = _mechanism(model, result)
     cfg = loaded.scene.strength_reduction
     assoc = result.associated

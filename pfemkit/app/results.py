@@ -78,6 +78,14 @@ class FactorOfSafety:
             out["associated_bracket"] = list(a.bracket)
         if self.search.initial_state:
             out["initial_state"] = self.search.initial_state
+        if self.search.coarse is not None:
+            c = self.search.coarse
+            out["coarse_start"] = {
+                "n_triangles": self.search.coarse_triangles,
+                "fos": c.fos if c.found else None,
+                "solves": c.solves,
+                "wall_s": round(c.wall_s, 3),
+            }
         if not self.found:
             out["detail"] = self.search.detail
         if self.adapt is not None:

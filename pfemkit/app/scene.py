@@ -258,6 +258,20 @@ class StrengthReductionSection(Section):
         "follows the current one if that is unstable beside it; the same trials and FOS as 1 (one at a time), "
         "which a machine with one free core wants",
     )
+    coarse_start: float = Field(
+        16.0,
+        ge=0,
+        description="associated laws on meshes of at least 1,000 triangles: first find the FOS on the scene's "
+        "mesh at this many times its max_area, and start the search there (about 3 limit analyses on the "
+        "scene's mesh instead of 5); 0 or 1: off. Not with mesh.adapt, nor when rf_start is given",
+    )
+
+    @field_validator("coarse_start")
+    @classmethod
+    def _coarser(cls, v: float) -> float:
+        if 0 < v < 1:
+            raise ValueError(f"must be 0 or 1 (off) or above 1 (an area factor), got {v:g}")
+        return v
 
 
 class RemeshSection(PluginSection):

@@ -54,6 +54,8 @@ class FosResult:
     associated: FosResult | None = None  # the associated counterpart's search, when run
     sigma0: np.ndarray | None = None  # the gravity-balanced state the reduction started from, if any
     initial_state: str = ""  # how sigma0 was found (non-associated laws; `initial_stress`)
+    coarse: FosResult | None = None  # the search on a coarser mesh that placed the first trial, when run
+    coarse_triangles: int = 0  # that mesh's triangles
 
 
 def _secant_root(checks: dict[float, Stability]):
@@ -144,16 +146,66 @@ def factors(mode: ReductionMode, rf: float, rfc0: float, rff0: float) -> tuple[f
 
 
 def factor_of_safety(
-    model: Model, progress: Callable[[str], None] | None = None, start: float | None = None
+    model: Model,
+    progress: Callable[[str], None] | None = None,
+    start: float | None = None,
+    coarse: Model | None = None,
 ) -> FosResult:
     """The FOS search; `start`, when given, is the first trial RF instead of `rf_start` (of the
     associated counterpart's search, for a non-associated law bounded by it): a search that knows
     about where the FOS is, as on a refined mesh of the same slope (`engine.adaptive`).
 
+    `coarse` (an associated law's model on a coarser mesh of the same slope, without `start`): its
+    search runs first and its FOS, less the drop a refinement makes (`coarse_guess`), is the first trial
+    here; its solves and seconds count in the result's.
+
     With `strength_reduction.workers` > 1 and a backend whose checks may run at the same time
     (`engine.trial_workers`), some solves run beside the search's own: the same trials and FOS."""
+    t0 = time.perf_counter()
+    first = None
+    if coarse is not None and start is None and model.law.associated:
+        first = coarse_start(coarse, progress)
+        if first.found and math.isfinite(first.fos):
+            start = coarse_guess(first.fos, coarse.config.mesh.max_area / model.config.mesh.max_area)
     with TrialWorkers(model.backend, model.config.strength_reduction.workers) as workers:
-        return _factor_of_safety(model, progress, start, workers)
+        result = _factor_of_safety(model, progress, start, workers)
+    if coarse is not None and first is not None:
+        result.coarse, result.coarse_triangles = first, coarse.mesh.n_triangles
+        result.solves += first.solves
+        result.wall_s = time.perf_counter() - t0
+    return result
+
+
+# The mixed T6/3 FOS falls with refinement, about linearly in the element size h ∝ √max_area: from
+# 16 × max_area to the examples' meshes (about 2,800 triangles) by 2.1-2.8 % (Case 1, its water table,
+# surcharge and layered variants, associated; docs/benchmarks.md, "Coarse start")
+COARSE_DROP_AT_16 = 0.025
+
+
+def coarse_guess(fos: float, area_factor: float) -> float:
+    """The first trial of a search from the FOS on a mesh of `area_factor` × its max_area: that FOS less
+    the drop the refinement makes, so that the first trial lands next to the root (a guess: the search
+    verifies its bracket either way, and a guess off by a tolerance costs one more limit analysis)."""
+    drop = COARSE_DROP_AT_16 * (math.sqrt(max(area_factor, 1.0)) - 1.0) / 3.0
+    return fos * (1.0 - min(drop, 0.2))
+
+
+def coarse_start(coarse: Model, progress: Callable[[str], None] | None = None) -> FosResult:
+    """The search on a coarser mesh whose FOS places the first trial of an associated search.
+
+    A limit analysis on a mesh of 16 × the max_area costs a small fraction of one on the scene's, and
+    its FOS is a few per cent above the fine one: the fine search then starts next to its root and
+    closes its bracket in 2-3 limit analyses instead of 3-8 (docs/benchmarks.md, "Coarse start").
+    A coarse search that cannot certify a verdict only costs its solves: the fine search starts at
+    `rf_start` as without it."""
+    say = (lambda m: progress(f"  coarse mesh ({coarse.mesh.n_triangles} triangles): {m}")) if progress else None
+    try:
+        with TrialWorkers(coarse.backend, 1) as none:
+            return _factor_of_safety(coarse, say, None, none)
+    except NumericalFailure as exc:
+        if progress:
+            progress(f"  coarse mesh: no FOS ({exc}); the search starts at rf_start")
+        return FosResult(math.nan, (math.nan, math.nan), 0, 0.0, found=False, detail=str(exc))
 
 
 def _factor_of_safety(
