@@ -24,6 +24,7 @@ from pfemkit.app.scene import LoadedScene, default_scene_data, load_data, read_s
 from pfemkit.engine import adaptive, strength_reduction
 from pfemkit.engine.model import Model
 from pfemkit.engine.site_conditions import node_pore_pressure
+from pfemkit.errors import NumericalFailure
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
 
 if TYPE_CHECKING:
@@ -124,7 +125,12 @@ def _coarse_model(loaded: LoadedScene, model: Model) -> Model | None:
         return None
     mesh = scene.mesh.model_copy(update={"max_area": factor * scene.mesh.max_area})
     coarse = replace(loaded, scene=scene.model_copy(update={"mesh": mesh}))
-    return build_model(coarse)
+    try:
+        # larger elements can overflow where the scene's own did not (ρ near 1e308): no coarse start then
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            return build_model(coarse)
+    except (FloatingPointError, NumericalFailure):
+        return None
 
 
 def factor_of_safety(

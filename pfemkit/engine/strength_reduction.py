@@ -196,13 +196,15 @@ def coarse_start(coarse: Model, progress: Callable[[str], None] | None = None) -
     A limit analysis on a mesh of 16 × the max_area costs a small fraction of one on the scene's, and
     its FOS is a few per cent above the fine one: the fine search then starts next to its root and
     closes its bracket in 2-3 limit analyses instead of 3-8 (docs/benchmarks.md, "Coarse start").
-    A coarse search that cannot certify a verdict only costs its solves: the fine search starts at
-    `rf_start` as without it."""
+    A coarse search that cannot certify a verdict (or overflows) only costs its solves: the fine search
+    starts at `rf_start` as without it."""
     say = (lambda m: progress(f"  coarse mesh ({coarse.mesh.n_triangles} triangles): {m}")) if progress else None
     try:
-        with TrialWorkers(coarse.backend, 1) as none:
+        # a scene at the edge of double precision (ρ = 1e308) can overflow on the coarser mesh's larger
+        # elements where its own mesh does not: then the coarse mesh says nothing
+        with TrialWorkers(coarse.backend, 1) as none, np.errstate(over="raise", invalid="raise", divide="raise"):
             return _factor_of_safety(coarse, say, None, none)
-    except NumericalFailure as exc:
+    except (NumericalFailure, FloatingPointError) as exc:
         if progress:
             progress(f"  coarse mesh: no FOS ({exc}); the search starts at rf_start")
         return FosResult(math.nan, (math.nan, math.nan), 0, 0.0, found=False, detail=str(exc))

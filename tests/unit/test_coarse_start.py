@@ -113,3 +113,18 @@ def test_the_first_trial_is_the_coarse_fos_less_the_drop_of_refinement():
     assert coarse_guess(1.4, 16.0) == pytest.approx(1.4 * (1 - 0.025))
     assert coarse_guess(1.4, 4.0) == pytest.approx(1.4 * (1 - 0.025 / 3))  # linear in h ∝ √max_area
     assert coarse_guess(1.4, 1e6) == pytest.approx(1.4 * 0.8)  # never below 0.8 × the coarse FOS
+
+
+def test_a_coarse_model_that_overflows_gives_no_coarse_start(monkeypatch):
+    # larger elements can overflow where the scene's own mesh did not (a density near 1e308): the
+    # overflow is caught where it happens and the search starts as the scene says
+    import numpy as np
+
+    scene = loaded("material.psi=20")
+    fine = build_model(scene)
+
+    def overflowing(loaded_scene):
+        return np.float64(1e308) * np.float64(10.0)
+
+    monkeypatch.setattr(api, "build_model", overflowing)
+    assert api._coarse_model(scene, fine) is None
