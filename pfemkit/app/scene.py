@@ -262,8 +262,9 @@ class StrengthReductionSection(Section):
         16.0,
         ge=0,
         description="associated laws on meshes of at least 1,000 triangles: first find the FOS on the scene's "
-        "mesh at this many times its max_area, and start the search there (about 3 limit analyses on the "
-        "scene's mesh instead of 5); 0 or 1: off. Not with mesh.adapt, nor when rf_start is given",
+        "mesh at this many times its max_area, and start the search at it less the drop a refinement makes "
+        "(2.5 % from 16 ×): 2-3 limit analyses on the scene's mesh instead of 3-8; 0 or 1: off. Not with "
+        "mesh.adapt, nor when rf_start is given",
     )
 
     @field_validator("coarse_start")
