@@ -123,7 +123,10 @@ def _coarse_model(loaded: LoadedScene, model: Model) -> Model | None:
         or "rf_start" in scene.strength_reduction.model_fields_set
     ):
         return None
-    mesh = scene.mesh.model_copy(update={"max_area": factor * scene.mesh.max_area})
+    update: dict[str, Any] = {"max_area": factor * scene.mesh.max_area}
+    if scene.mesh.grading is not None:  # the same grading, every bound scaled alike
+        update["grading"] = scene.mesh.grading.model_copy(update={"deep_area": factor * scene.mesh.grading.deep_area})
+    mesh = scene.mesh.model_copy(update=update)
     coarse = replace(loaded, scene=scene.model_copy(update={"mesh": mesh}))
     try:
         # larger elements can overflow where the scene's own did not (ρ near 1e308): no coarse start then

@@ -156,6 +156,18 @@ class AdaptSection(Section):
     )
 
 
+class GradingSection(Section):
+    depth: float = Field(
+        ge=0,
+        description="elements within this distance of the free surface (the boundary not on a support) "
+        "keep max_area, m",
+    )
+    transition: float = Field(
+        ge=0, description="below `depth`, the element size √area grows linearly to √deep_area over this distance, m"
+    )
+    deep_area: float = Field(gt=0, description="the area bound from depth + transition down, m² (≥ max_area)")
+
+
 class MeshSection(Section):
     max_area: float = Field(gt=0, description="Triangle area constraint, m²")
     min_angle: float = Field(30.0, gt=0, le=34, description="Triangle minimum-angle constraint, degrees")
@@ -169,6 +181,20 @@ class MeshSection(Section):
     adapt: AdaptSection = Field(
         default_factory=AdaptSection, description="mesh adaptivity of the static FOS ([mesh.adapt])"
     )
+    grading: GradingSection | None = Field(
+        None,
+        description="a mesh graded with depth below the free surface ([mesh.grading]): max_area near the "
+        "surface, coarser at depth, kept so at every remesh of a run; default: uniform at max_area",
+    )
+
+    @model_validator(mode="after")
+    def _graded_coarser(self) -> MeshSection:
+        if self.grading is not None and self.grading.deep_area < self.max_area:
+            raise ValueError(
+                f"mesh.grading.deep_area ({self.grading.deep_area:g} m²) must be at least mesh.max_area "
+                f"({self.max_area:g} m²): the grading coarsens with depth"
+            )
+        return self
 
 
 class MaterialSection(PluginSection):
@@ -602,7 +628,8 @@ def _check_mesh_size(scene: Scene, file: str | None) -> None:
     from pfemkit.fem.mesh import estimated_triangles
 
     m = scene.mesh
-    estimate = estimated_triangles(scene.geometry.vertices(), m.max_area)
+    # a graded mesh: a lower bound from its coarsest elements (its fine layer is below the uniform count)
+    estimate = estimated_triangles(scene.geometry.vertices(), m.max_area if m.grading is None else m.grading.deep_area)
     if estimate > m.max_triangles:
         raise SceneError(
             f"mesh.max_area = {m.max_area:g} m² gives at least {estimate:.3g} triangles for this "

@@ -14,9 +14,20 @@ ReductionMode = Literal["both", "c", "phi"]  # which strengths a trial RF divide
 Support = Literal["roller", "fixed"]  # a boundary's condition: u_n = 0 or u = 0
 
 
+class GradingConfig(Protocol):
+    """A mesh graded with depth below the free surface (`fem.grading`)."""
+
+    depth: float  # m: max_area within it
+    transition: float  # m: over which √area grows to √deep_area
+    deep_area: float  # m², the bound below depth + transition
+
+
 class MeshConfig(Protocol):
     max_area: float  # m², Triangle's area constraint (also the remesher's element size)
     min_angle: float  # degrees
+
+    @property
+    def grading(self) -> GradingConfig | None: ...  # None (or absent): a uniform mesh of max_area
 
 
 class AdaptConfig(Protocol):

@@ -38,7 +38,7 @@ import numpy as np
 from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, SiteConfig, TimeConfig
 from pfemkit.engine.initial_state import initial_stress
-from pfemkit.engine.model import Model, checked_answer, material_arrays, on_mesh
+from pfemkit.engine.model import Model, checked_answer, material_arrays, mesh_grading, on_mesh
 from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_materials
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
@@ -47,6 +47,7 @@ from pfemkit.fem.assembly import Operators
 from pfemkit.fem.boundary import default_fixed_dofs
 from pfemkit.fem.element import geometry
 from pfemkit.fem.fields import equivalent_strain, plastic_strain
+from pfemkit.fem.grading import Grading
 from pfemkit.fem.mesh import Mesh, compact, straight_sided
 from pfemkit.fem.straightening import area_preserving_corners
 from pfemkit.plugin.contracts import IncrementResult, Mapper, MaterialLaw, Remesher, WeakeningLaw
@@ -88,9 +89,11 @@ class Loop:
         return self.config.time
 
     @property
-    def element_size(self) -> float:
-        """The remesher's element size: the scene's maximum triangle area (m²), kept at every remesh."""
-        return self.config.mesh.max_area
+    def element_size(self) -> float | Grading:
+        """The remesher's element size, kept at every remesh: the scene's maximum triangle area (m²), or
+        its grading below the free surface (`[mesh.grading]`)."""
+        grading = mesh_grading(self.config.mesh)
+        return self.config.mesh.max_area if grading is None else grading
 
 
 def weakening(plugin: WeakeningLaw, config: RunConfig, law: MaterialLaw) -> tuple[Factors, float]:
@@ -190,6 +193,7 @@ def gravity_balance(loop: Loop) -> tuple[RunState, dict]:
         bounds=np.array([x.min(), x.max(), y.min()]),
         area_initial=mesh.area(),
         stress_scale=float(model.stress_scale),
+        area_weighted=mesh_grading(loop.config.mesh) is not None,
         unconverged=0,
         remeshed_at=mesh.nodes[: mesh.n_corners].copy(),  # the initial mesh is fresh
         backend_state=dict(init.backend_state),
@@ -324,7 +328,7 @@ def remesh_due(loop: Loop, s: RunState, corners: np.ndarray) -> bool:
     if frac <= 0 or s.remeshed_at.shape != corners.shape:
         return True
     moved = float(np.max(np.linalg.norm(corners - s.remeshed_at, axis=1))) if corners.size else 0.0
-    return moved > frac * np.sqrt(loop.element_size)
+    return moved > frac * np.sqrt(loop.config.mesh.max_area)
 
 
 _SUMMED = (

@@ -7,12 +7,14 @@ from typing import Any
 
 import numpy as np
 
-from pfemkit.engine.config import ModelConfig
+from pfemkit.engine.config import MeshConfig, ModelConfig
 from pfemkit.engine.materials import Materials
 from pfemkit.engine.site_conditions import domain_polygon, site_fixed_dofs, site_law, site_operators
 from pfemkit.errors import NumericalFailure
+from pfemkit.fem.adapt import constraint_edges
 from pfemkit.fem.assembly import Operators
 from pfemkit.fem.elasticity import compliance
+from pfemkit.fem.grading import Grading, graded_mesh, mesh_free_surface
 from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
 from pfemkit.fem.regions import element_materials, triangulate_regions
 from pfemkit.plugin.contracts import Increment, IncrementResult, MaterialLaw, SolverBackend
@@ -95,17 +97,24 @@ def build_model(
     element takes its region's material (or `element_material`, (m,), for a given mesh).
     """
     polygon = domain_polygon(vertices, config.loads)
+    grading = mesh_grading(config.mesh)
+    area = config.mesh.max_area if grading is None else grading.deep_area
     try:
         if materials is not None:
             if mesh is None:
-                mesh, element_material = triangulate_regions(
-                    polygon, regions or [], config.mesh.max_area, config.mesh.min_angle
-                )
+                mesh, element_material = triangulate_regions(polygon, regions or [], area, config.mesh.min_angle)
+                if grading is not None:
+                    mesh = _graded(
+                        mesh, grading, config, lambda m: constraint_edges(m, element_materials(m, regions or []))
+                    )
+                    element_material = element_materials(mesh, regions or [])
             elif element_material is None:
                 element_material = element_materials(mesh, regions or [])
             law = materials.law(element_material)
         elif mesh is None:
-            mesh = triangulate_polygon(polygon, config.mesh.max_area, config.mesh.min_angle)
+            mesh = triangulate_polygon(polygon, area, config.mesh.min_angle)
+            if grading is not None:
+                mesh = _graded(mesh, grading, config, constraint_edges)
     except MeshError as exc:
         raise NumericalFailure(f"meshing: {exc}") from None
     m = config.material
@@ -123,6 +132,20 @@ def build_model(
     return Model(
         config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon, materials, element_material
     )
+
+
+def mesh_grading(mesh: MeshConfig) -> Grading | None:
+    """The scene's mesh grading (`[mesh.grading]`), None for a uniform mesh of max_area."""
+    g = getattr(mesh, "grading", None)
+    if g is None:
+        return None
+    return Grading(surface_area=mesh.max_area, depth=g.depth, transition=g.transition, deep_area=g.deep_area)
+
+
+def _graded(mesh: Mesh, grading: Grading, config: ModelConfig, kept_edges) -> Mesh:
+    """The mesh of deep_area refined towards its free surface, the boundary not held by the supports."""
+    surface = mesh_free_surface(mesh, site_fixed_dofs(config, mesh))
+    return graded_mesh(mesh, grading, surface, kept_edges, config.mesh.min_angle)
 
 
 def material_arrays(

@@ -38,6 +38,9 @@ class RunState:
     bounds: np.ndarray  # (3,) x_min, x_max, y_min of the initial mesh: where the default BCs act
     area_initial: float  # m²
     stress_scale: float  # Pa, the solver scaling of the first mesh, kept so a resumed run solves the same programs
+    # statistics (D, mean speed) weight each particle by its area, a third of its triangles': on a graded
+    # mesh particles stand for unequal areas, and a plain mean would be one of the fine region's
+    area_weighted: bool = False
     # running figures for the summary (carried so a resumed run reports the same)
     peak_mean_velocity: float = 0.0
     t_peak: float = 0.0
@@ -88,6 +91,8 @@ class RunState:
                 v = int(v)
             elif f.type in ("str",):
                 v = str(v)
+            elif f.type in ("bool",):
+                v = bool(v)
             kw[f.name] = v
         n = len(BACKEND_STATE_PREFIX)
         backend_state = {k[n:]: np.array(data[k]) for k in data if k.startswith(BACKEND_STATE_PREFIX)}
@@ -102,18 +107,36 @@ def distances(state: RunState) -> np.ndarray:
     return np.linalg.norm(state.displacement[: state.mesh.n_corners], axis=1)
 
 
+def particle_areas(mesh: Mesh) -> np.ndarray:
+    """The area each particle stands for (n_corners,): a third of each of its triangles', m²."""
+    t = mesh.corner_triangles
+    share = np.repeat(mesh.areas() / 3.0, 3)
+    return np.bincount(t.ravel(), weights=share, minlength=mesh.n_corners)[: mesh.n_corners]
+
+
+def particle_mean(state: RunState, values: np.ndarray, selected: np.ndarray) -> float:
+    """The mean of `values` (n_corners,) over the `selected` particles: plain, or weighted by their areas
+    (`RunState.area_weighted`); 0 when none is selected."""
+    if not np.any(selected):
+        return 0.0
+    if state.area_weighted:
+        w = particle_areas(state.mesh)[selected]
+        total = float(w.sum())
+        if total > 0:
+            return float(np.dot(values[selected], w) / total)
+    return float(values[selected].mean())
+
+
 def mean_velocity(state: RunState, threshold: float = MOVING_SPEED) -> float:
     """Mean speed of the particles faster than `threshold`; 0 when none moves (seed Fig. 5)."""
     s = speeds(state)
-    moving = s > threshold
-    return float(s[moving].mean()) if np.any(moving) else 0.0
+    return particle_mean(state, s, s > threshold)
 
 
 def mean_displacement(state: RunState, threshold: float = MOVED_DISTANCE) -> float:
     """The seed's D: mean displacement of the particles that moved more than `threshold`; 0 if none."""
     d = distances(state)
-    moved = d > threshold
-    return float(d[moved].mean()) if np.any(moved) else 0.0
+    return particle_mean(state, d, d > threshold)
 
 
 def max_displacement(state: RunState) -> float:

@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import ConfigDict
 
 from pfemkit.fem.assembly import Operators
+from pfemkit.fem.grading import Grading
 from pfemkit.fem.mesh import Mesh
 from pfemkit.plugin.strict_numbers import StrictNumbers
 
@@ -325,8 +326,12 @@ class Remesher(ABC):
         self.settings = settings
 
     @abstractmethod
-    def remesh(self, particles: np.ndarray, mesh: Mesh, element_size: float, fixed: np.ndarray) -> RemeshResult:
-        """A new mesh whose corners are the particles (n, 2)."""
+    def remesh(
+        self, particles: np.ndarray, mesh: Mesh, element_size: float | Grading, fixed: np.ndarray
+    ) -> RemeshResult:
+        """A new mesh whose corners are the particles (n, 2): of triangles up to `element_size` m², or
+        graded (`Grading`: the bound at a point's depth below the new domain's free surface, the boundary
+        edges not held by the `fixed` dofs)."""
 
 
 class Mapper(ABC):

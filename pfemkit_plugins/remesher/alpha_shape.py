@@ -44,6 +44,7 @@ the domain come after them (new particles: map their state), then the mid-side n
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -52,6 +53,7 @@ from scipy.spatial import Delaunay
 
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.element import EDGES
+from pfemkit.fem.grading import Grading, free_surface
 from pfemkit.fem.mesh import Mesh, corner_boundary_edges, quadratic_mesh
 from pfemkit.fem.point_location import locate_in
 from pfemkit.plugin.contracts import PluginSettings, Remesher, RemeshResult
@@ -120,9 +122,10 @@ def mean_spacing(points: np.ndarray, triangles: np.ndarray) -> float:
     return float((area * mean_edge).sum() / total) if total > 0 else float(mean_edge.mean())
 
 
-def coarsened(x: np.ndarray, candidates: np.ndarray, movable: np.ndarray, distance: float) -> np.ndarray:
+def coarsened(x: np.ndarray, candidates: np.ndarray, movable: np.ndarray, distance: float | np.ndarray) -> np.ndarray:
     """Particles to drop (sorted indices) so that no `movable` one of `candidates` is within
-    `distance` of another remaining candidate.
+    `distance` of another remaining candidate (a graded mesh: `distance` (n,) per particle, a pair
+    being close within the smaller of its two).
 
     Rounds over all close pairs at once: a movable particle goes when it has the highest
     index among the movable particles it is close to (so of two close movable particles one
@@ -133,12 +136,17 @@ def coarsened(x: np.ndarray, candidates: np.ndarray, movable: np.ndarray, distan
     from scipy.spatial import cKDTree
 
     candidates = np.asarray(candidates, dtype=np.int64)
-    if not distance > 0 or candidates.size < 2:
+    reach = np.broadcast_to(np.asarray(distance, dtype=float), (x.shape[0],))
+    largest = float(reach[candidates].max()) if candidates.size else 0.0
+    if not largest > 0 or candidates.size < 2:
         return np.zeros(0, dtype=np.int64)
-    pairs = cKDTree(x[candidates]).query_pairs(distance, output_type="ndarray")
+    pairs = cKDTree(x[candidates]).query_pairs(largest, output_type="ndarray")
     if len(pairs) == 0:
         return np.zeros(0, dtype=np.int64)
     i, j = candidates[pairs.min(axis=1)], candidates[pairs.max(axis=1)]  # i < j
+    if np.ndim(distance):  # graded: close within the smaller reach of the two
+        close = np.linalg.norm(x[i] - x[j], axis=1) <= np.minimum(reach[i], reach[j])
+        i, j = i[close], j[close]
     gone = np.zeros(x.shape[0], dtype=bool)
     while True:
         live = ~gone[i] & ~gone[j] & (movable[i] | movable[j])
@@ -188,8 +196,15 @@ def element_spacing(element_size: float) -> float:
     return float(np.sqrt(4.0 * element_size / np.sqrt(3.0))) if element_size > 0 else 0.0
 
 
-def split_segments(v: np.ndarray, segments: np.ndarray, max_length: float):
-    """Split segments longer than `max_length` into equal pieces no longer than 2/3 of it.
+def element_spacings(element_sizes: np.ndarray) -> np.ndarray:
+    """`element_spacing` of each area (m²)."""
+    a = np.asarray(element_sizes, dtype=float)
+    return np.sqrt(4.0 * np.maximum(a, 0.0) / np.sqrt(3.0))
+
+
+def split_segments(v: np.ndarray, segments: np.ndarray, max_length: float | np.ndarray):
+    """Split segments longer than `max_length` (one for all, or (s,) per segment) into equal pieces
+    no longer than 2/3 of it.
 
     Returns the new points (k, 2), numbered after the `v` ones, and the segments with the
     long ones replaced by their pieces. With `YY` Triangle cannot split a segment itself:
@@ -199,10 +214,11 @@ def split_segments(v: np.ndarray, segments: np.ndarray, max_length: float):
     """
     a, b = v[segments[:, 0]], v[segments[:, 1]]
     length = np.linalg.norm(b - a, axis=1)
-    long_ = length > max_length if max_length > 0 else np.zeros(len(segments), dtype=bool)
+    limit = np.broadcast_to(np.asarray(max_length, dtype=float), length.shape)
+    long_ = (limit > 0) & (length > limit)
     if not long_.any():
         return np.zeros((0, 2)), segments
-    pieces = np.ceil(length[long_] / (max_length * 2.0 / 3.0)).astype(np.int64)  # >= 2
+    pieces = np.ceil(length[long_] / (limit[long_] * 2.0 / 3.0)).astype(np.int64)  # >= 2
     m = pieces - 1  # new points per split segment
     seg = np.repeat(np.arange(m.size), m)
     start = np.cumsum(m) - m
@@ -269,11 +285,15 @@ class AlphaShapeRemesher(Remesher):
     name = "alpha-shape"
     Settings = AlphaShapeSettings
 
-    def remesh(self, particles: np.ndarray, mesh: Mesh, element_size: float, fixed: np.ndarray | None = None):
+    def remesh(self, particles: np.ndarray, mesh: Mesh, element_size: float | Grading, fixed: np.ndarray | None = None):
         """New mesh of the domain the particles (n, 2) occupy; `mesh` is the old mesh.
 
         `particles` must be the old corner nodes in their current positions (n ==
-        mesh.n_corners). `element_size` is the maximum triangle area (m²) for `refine`.
+        mesh.n_corners). `element_size` is the maximum triangle area (m²) for `refine`, or a
+        `Grading`: the bound at each point's depth below the free surface of the new domain (its
+        boundary segments not between two particles of `fixed` dofs), for the coarsening distances,
+        the segment splits and Triangle's area bounds; the alpha test then takes the `local` spacing
+        (the area-weighted mean would delete the coarse elements at depth).
         `fixed` (2 n_old_nodes,) bool marks the fixed dofs of the old mesh; particles with a
         fixed dof are never detached nor coarsened. None: no such guard.
 
@@ -323,7 +343,8 @@ class AlphaShapeRemesher(Remesher):
         corners = x[simplices]
         radius = circumradius(corners)
 
-        if s.spacing == "local":
+        grading = element_size if isinstance(element_size, Grading) else None
+        if s.spacing == "local" or grading is not None:
             hv = h_node[simplices]
             known = np.isfinite(hv)
             count = known.sum(axis=1)
@@ -380,8 +401,13 @@ class AlphaShapeRemesher(Remesher):
         segments = corner_boundary_edges(kept)
         dropped = np.zeros(0, dtype=np.int64)
         if s.refine and len(kept):
+            if grading is None:
+                sizes = _uniform(float(element_size))
+            else:
+                surface = free_surface(x, segments, pinned)
+                sizes = lambda points: grading.areas(points, surface)  # noqa: E731
             if s.coarsen:
-                spacing = element_spacing(element_size)
+                spacing = element_spacings(sizes(x)) if grading is not None else element_spacing(float(element_size))
                 movable = np.zeros(n, dtype=bool)
                 movable[kept.ravel()] = True
                 movable[segments.ravel()] = False
@@ -392,7 +418,7 @@ class AlphaShapeRemesher(Remesher):
                     near_boundary,
                     coarsened(x, np.setdiff1d(np.unique(kept), near_boundary), movable, s.coarsen_distance * spacing),
                 )
-            points, tris = self._refine(x, kept, segments, element_size, dropped)
+            points, tris = self._refine(x, kept, segments, sizes, dropped, graded=grading is not None)
         else:
             points, tris = x, kept
         used = np.zeros(points.shape[0], dtype=bool)
@@ -440,28 +466,41 @@ class AlphaShapeRemesher(Remesher):
         gone[drop] = True
         return np.flatnonzero(~gone)
 
-    def _refine(self, x: np.ndarray, kept: np.ndarray, segments: np.ndarray, element_size: float, dropped: np.ndarray):
+    def _refine(
+        self,
+        x: np.ndarray,
+        kept: np.ndarray,
+        segments: np.ndarray,
+        sizes: Callable[[np.ndarray], np.ndarray],
+        dropped: np.ndarray,
+        graded: bool = False,
+    ):
         """Triangle on the PSLG (the kept particles, alpha-shape boundary), no boundary Steiner points.
 
         Triangle sees only the particles of kept triangles that are not `dropped` (interior
         ones, so the domain is the same), renumbered, and the points that split long
         segments (`split_segments`; on the segments, so the domain is the same again); its
         output is mapped back so the particles keep their indices and the new points follow them.
+        `sizes(points) -> (k,)` is the area bound (m²) at points: one for all, or (`graded`) a bound
+        that Triangle then meets by refining its mesh (`r`) until every triangle is within the bound
+        at its centroid.
         """
         import triangle
 
-        if not element_size > 0:
-            raise ValueError(f"element_size must be a positive area (m²), got {element_size}")
+        from pfemkit.fem.triangle_switches import quality_switches
+
         n = x.shape[0]
         inputs = np.setdiff1d(np.unique(kept), dropped)
         local = np.full(n, -1, dtype=np.int64)
         local[inputs] = np.arange(inputs.size)
+        a, b = x[segments[:, 0]], x[segments[:, 1]]
         extra, pslg = split_segments(
-            x[inputs], local[segments], self.settings.split_length * element_spacing(element_size)
+            x[inputs], local[segments], self.settings.split_length * element_spacings(sizes(0.5 * (a + b)))
         )
-        from pfemkit.fem.triangle_switches import quality_switches
-
-        flags = "p" + quality_switches(self.settings.min_angle, element_size) + "YYQ"
+        largest = float(np.max(sizes(x[inputs])))
+        if not largest > 0:
+            raise ValueError(f"element_size must be a positive area (m²), got {largest}")
+        flags = "p" + quality_switches(self.settings.min_angle, largest) + "YYQ"
         try:
             out = triangle.triangulate({"vertices": np.vstack([x[inputs], extra]), "segments": pslg}, flags)
         except Exception as exc:
@@ -476,6 +515,8 @@ class AlphaShapeRemesher(Remesher):
         if _area(p).sum() > _area(x[kept]).sum() * (1 + 1e-9):
             _, _, inside = locate_in(x, kept, p.mean(axis=1))
             t = t[inside]
+        if graded:
+            v, t = self._graded_passes(v, t, out["segments"], sizes)
         # back to particle numbering; Steiner points (of kept triangles only) after the particles
         steiner = np.zeros(v.shape[0], dtype=bool)
         steiner[np.unique(t)] = True
@@ -484,6 +525,44 @@ class AlphaShapeRemesher(Remesher):
         index[: inputs.size] = inputs
         index[steiner] = n + np.arange(int(steiner.sum()))
         return np.vstack([x, v[steiner]]), index[t]
+
+    def _graded_passes(self, v: np.ndarray, t: np.ndarray, segments: np.ndarray, sizes: Callable):
+        """Triangle's refinement (`rpq…aYY`, per-triangle bounds) of its mesh (v, t) until every
+        triangle's area is within `sizes` at its centroid; the vertices stay where and as they are."""
+        import triangle
+
+        from pfemkit.fem.grading import GRADING_PASSES
+        from pfemkit.fem.triangle_switches import fixed_point
+
+        flags = f"rpq{fixed_point(self.settings.min_angle)}aYYQ"
+        area = _area(v[t]).sum()
+        for _ in range(GRADING_PASSES):
+            bound = sizes(v[t].mean(axis=1))
+            over = _area(v[t]) > bound * (1 + 1e-9)
+            if not over.any():
+                break
+            data = {
+                "vertices": v,
+                "triangles": t.astype(np.int32),
+                "segments": np.asarray(segments, dtype=np.int32).reshape(-1, 2),
+                "triangle_max_area": np.where(over, bound, -1.0)[:, None],
+            }
+            try:
+                out = triangle.triangulate(data, flags)
+            except Exception as exc:
+                raise NumericalFailure(f"remesh: Triangle failed with flags {flags!r}: {exc}") from exc
+            if out["vertices"].shape[0] < v.shape[0] or not np.array_equal(out["vertices"][: v.shape[0]], v):
+                raise NumericalFailure(f"remesh: Triangle moved the vertices it refined (flags {flags!r})")
+            v, t, segments = out["vertices"], out["triangles"], out.get("segments", segments)
+        got = _area(v[t]).sum()
+        if not abs(got - area) <= 1e-9 * area:
+            raise NumericalFailure(f"remesh: the graded refinement covers {got:.12g} m² of the domain's {area:.12g}")
+        return v, t
+
+
+def _uniform(element_size: float) -> Callable[[np.ndarray], np.ndarray]:
+    """The area bound `element_size` (m²) at any points."""
+    return lambda points: np.full(len(points), element_size)
 
 
 @hookimpl
