@@ -87,6 +87,13 @@ class Program(Protocol):
 ProgramT = TypeVar("ProgramT", bound=Program)
 
 
+# A limit analysis solved at duality-gap tolerance t had λ within about t/2 of the tight answer near
+# λ = 1 and within 3.5 t·λ far from it (Cases 1 and 2, the water table: docs/benchmarks.md, Tuning
+# notes): its verdict λ ≥ 1 stands where |λ − 1| exceeds this many times t·max(λ, 1), and is solved
+# again at `limit_tol` otherwise
+VERDICT_GUARD = 5.0
+
+
 class ConicBackend(SolverBackend, Generic[ProgramT]):
     """A solver backend over `conic_program`: adapters implement `_program` and `_run`."""
 
@@ -192,13 +199,16 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         return result
 
     # ------------------------------------------------------------------ stability
-    def load_multiplier(self, problem: Increment, sigma_frozen: np.ndarray | None = None) -> Stability:
-        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual."""
+    def load_multiplier(
+        self, problem: Increment, sigma_frozen: np.ndarray | None = None, tol: float | None = None
+    ) -> Stability:
+        """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual. Solved at the
+        duality-gap tolerance `tol` (default: the settings' `limit_tol`, where the backend has one)."""
         self._stop_if_interrupted()
         self._reset_clock()
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = self._program(problem, cones, "limit")
-        run = self._run(prog, "limit", getattr(self.settings, "limit_tol", None))
+        run = self._run(prog, "limit", getattr(self.settings, "limit_tol", None) if tol is None else tol)
         info = self._limit_info(run)
         if run.status == "unbounded":
             return conic_program.limit_stability(np.inf, info)
@@ -244,10 +254,26 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         limit = lambda frozen: self.load_multiplier(problem, frozen)  # noqa: E731
         return iteration_stability(result, history, default, extra_info, substitute_limit=limit)
 
+    def _limit_verdict(self, problem: Increment) -> Stability:
+        """The stability of an associated law by its load multiplier: solved at `verdict_tol` first, and
+        again at `limit_tol` only where that λ is too near 1 for its accuracy (`VERDICT_GUARD`)."""
+        screen = getattr(self.settings, "verdict_tol", None)
+        tight = getattr(self.settings, "limit_tol", None)
+        if screen is None or (tight is not None and screen <= tight):
+            return self.load_multiplier(problem)
+        first = self.load_multiplier(problem, tol=screen)
+        lam = first.info.get("load_multiplier")
+        if lam is None or abs(lam - 1.0) > VERDICT_GUARD * screen * max(lam, 1.0):
+            return first  # a clear verdict, an unbounded λ or no admissible stress field
+        again = self.load_multiplier(problem)
+        again.solves += first.solves
+        again.info["screened_load_multiplier"] = lam
+        return again
+
     def stability(self, problem: Increment) -> Stability:
         associated = problem.law.associated
         if associated and self._associated_by_limit():
-            return self.load_multiplier(problem)
+            return self._limit_verdict(problem)
         self._reset_clock()
         s = self.settings
         check = self._passes(checking=True)

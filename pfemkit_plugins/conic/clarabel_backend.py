@@ -62,6 +62,13 @@ class ClarabelSettings(NonassociatedSettings):
         description="duality-gap and feasibility tolerance of limit analyses (load multipliers, FOS "
         "trials): λ to about 1e-6, in fewer interior-point iterations than the full tolerance",
     )
+    verdict_tol: float = Field(
+        1e-4,
+        gt=0,
+        description="FOS trials of associated flow: the limit analysis is solved at this duality-gap "
+        "tolerance first, and again at limit_tol only where |λ − 1| ≤ 5 × it × max(λ, 1), too near 1 for "
+        "its accuracy (about half of it); at or below limit_tol: every trial at limit_tol",
+    )
     inexact_passes: bool = Field(
         True,
         description="non-associated iteration: passes stop at a duality gap of 0.1·(last change)² "

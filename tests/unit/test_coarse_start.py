@@ -102,7 +102,12 @@ def test_the_json_reports_the_coarse_search(monkeypatch):
     fos = api.factor_of_safety(CASE1, ["material.psi=20", "mesh.max_area=2.0", "strength_reduction.coarse_start=8"])
     c = fos.summary()["coarse_start"]
     assert c["n_triangles"] < fos.n_triangles and fos.trials[0]["rf"] == coarse_guess(c["fos"], 8.0)
-    assert fos.solves == c["solves"] + len(fos.trials) and c["wall_s"] <= fos.wall_s
+    # a trial whose λ is within the guard of 1 is solved twice (`verdict_tol`), so at least one each
+    assert fos.solves >= c["solves"] + len(fos.trials) and c["wall_s"] <= fos.wall_s
+    exact = api.factor_of_safety(
+        CASE1, ["material.psi=20", "mesh.max_area=2.0", "strength_reduction.coarse_start=8", "solver.verdict_tol=1e-6"]
+    )
+    assert exact.solves == exact.summary()["coarse_start"]["solves"] + len(exact.trials)  # one each
     off = api.factor_of_safety(CASE1, ["material.psi=20", "mesh.max_area=2.0", "strength_reduction.coarse_start=0"])
     assert "coarse_start" not in off.summary()
     assert max(fos.bracket[0], off.bracket[0]) <= min(fos.bracket[1], off.bracket[1])

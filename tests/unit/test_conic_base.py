@@ -164,3 +164,23 @@ def test_failures():
 
     with pytest.raises(NumericalFailure):
         NotFinite(ToySettings()).solve(problem(1.0))
+
+
+class ScreeningSettings(ToySettings):
+    verdict_tol: float = 1e-4
+
+
+def test_associated_verdicts_are_screened_at_verdict_tol_and_solved_again_near_one():
+    toy = Toy(ScreeningSettings())
+    clear = toy.stability(problem(1.6))  # λ = 1.25: one limit analysis at verdict_tol
+    assert clear.stable and clear.solves == 1 and toy.calls == [("limit", 1e-4)]
+    toy.calls.clear()
+    near = toy.stability(problem(2.0 / 1.0004))  # |λ − 1| = 4e-4 ≤ 5 × 1e-4: again at limit_tol
+    assert near.stable and near.solves == 2 and toy.calls == [("limit", 1e-4), ("limit", 1e-6)]
+    assert near.info["screened_load_multiplier"] == pytest.approx(1.0004)
+    toy.calls.clear()
+    toy.stability(problem(1.6, associated=False))  # non-associated: λ* of the substitute at limit_tol
+    assert toy.calls[-1] == ("limit", 1e-6)
+    off = Toy(ScreeningSettings(verdict_tol=1e-6))  # at or below limit_tol: no screening
+    off.stability(problem(1.6))
+    assert off.calls == [("limit", 1e-6)]

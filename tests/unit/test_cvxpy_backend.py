@@ -57,8 +57,9 @@ def test_dynamic_step_matches_clarabel(pair):
 
 def test_load_multiplier_matches_clarabel(pair):
     ref, cvx = pair
-    a = ref.backend.stability(ref.increment(1.5, 1.5))
-    b = cvx.backend.stability(cvx.increment(1.5, 1.5))
+    # at limit_tol both (clarabel's FOS trials are screened at its looser verdict_tol first)
+    a = ref.backend.load_multiplier(ref.increment(1.5, 1.5))
+    b = cvx.backend.load_multiplier(cvx.increment(1.5, 1.5))
     assert a.stable and b.stable
     assert abs(b.margin - a.margin) < 1e-6 * (1 + a.margin)
     assert rel(b.mechanism, a.mechanism) < 1e-4  # the mechanism is the limit problem's dual

@@ -43,7 +43,8 @@ def test_cohesive_slope_fos_is_its_load_multiplier_in_three_solves():
     res = factor_of_safety(m)
     lo, hi = res.bracket
     assert res.found and lo <= lam1 <= hi and hi - lo <= m.config.strength_reduction.tolerance
-    assert res.solves <= 3
+    # three trials; the one at the root, λ within the guard of 1, is solved again tight (`verdict_tol`)
+    assert len(res.trials) <= 3 and res.solves <= len(res.trials) + 1
 
 
 def test_associated_search_brackets_the_root_of_lambda():
@@ -91,7 +92,7 @@ def test_cohesion_only_reduction_fos_is_the_load_multiplier():
     res = factor_of_safety(m)
     lo, hi = res.bracket
     assert res.found and lo <= lam1 <= hi and hi - lo <= m.config.strength_reduction.tolerance
-    assert res.solves <= 3
+    assert len(res.trials) <= 3 and res.solves <= len(res.trials) + 1  # as above
 
 
 class _ScriptedLimits:

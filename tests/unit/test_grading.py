@@ -63,7 +63,9 @@ def test_graded_mesh_meets_its_bound_with_fewer_triangles():
 def test_graded_regions_keep_their_edges_and_areas():
     over = {"mesh.max_area": 0.5, "mesh.grading.depth": 0.5, "mesh.grading.transition": 2.0}
     uniform = build_model(pfemkit.load_scene("examples/layered_weak_foundation.toml", {"mesh.max_area": 0.5}))
-    graded = build_model(pfemkit.load_scene("examples/layered_weak_foundation.toml", {**over, "mesh.grading.deep_area": 4.0}))
+    graded = build_model(
+        pfemkit.load_scene("examples/layered_weak_foundation.toml", {**over, "mesh.grading.deep_area": 4.0})
+    )
     assert graded.mesh.n_triangles < uniform.mesh.n_triangles
     for material in np.unique(uniform.element_material):
         a_u = uniform.mesh.areas()[uniform.element_material == material].sum()
@@ -115,7 +117,10 @@ def test_remeshing_keeps_a_graded_mesh_graded():
         bound = g.areas(centroids, mesh_free_surface(mesh, default_fixed_dofs(mesh)))
         assert np.all(mesh.areas() <= bound * (1 + 1e-9))
     assert max(counts[1:]) <= 1.05 * min(counts[1:])  # no accumulation of points from remesh to remesh
-    assert counts[-1] < 0.8 * build_model(pfemkit.load_scene("examples/case1.toml", {"mesh.max_area": 0.5})).mesh.n_triangles
+    assert (
+        counts[-1]
+        < 0.8 * build_model(pfemkit.load_scene("examples/case1.toml", {"mesh.max_area": 0.5})).mesh.n_triangles
+    )
 
 
 def test_area_weighted_statistics():
