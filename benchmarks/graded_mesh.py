@@ -42,7 +42,18 @@ GRID_RUNS, WORKERS = 121, 2
 
 def run(out: Path, overrides: list[str], log: Path) -> float:
     """`pfemkit run` of the scene into `out`; its wall seconds."""
-    args = [sys.executable, "-m", "pfemkit", "run", str(SCENE), "--out", str(out), "--json", "--set", "output.vtu=false"]
+    args = [
+        sys.executable,
+        "-m",
+        "pfemkit",
+        "run",
+        str(SCENE),
+        "--out",
+        str(out),
+        "--json",
+        "--set",
+        "output.vtu=false",
+    ]
     for o in overrides:
         args += ["--set", o]
     t0 = time.perf_counter()
@@ -141,8 +152,10 @@ def main() -> None:
         "gravity_s": u["timed"]["gravity_s"] / g["timed"]["gravity_s"],
     }
     (a.out / "graded_mesh.json").write_text(json.dumps(result, indent=2))
-    print("| mesh | triangles (initial / final) | steps, t stop | D (own) | D area-weighted | max displacement | MI "
-          "| gravity s | s / step | 121-run grid, 2 workers |")
+    print(
+        "| mesh | triangles (initial / final) | steps, t stop | D (own) | D area-weighted | max displacement | MI "
+        "| gravity s | s / step | 121-run grid, 2 workers |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for name in meshes:
         r = result[name]
