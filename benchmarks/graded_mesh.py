@@ -17,7 +17,8 @@ its uniform mesh (`mesh.max_area = 25`, 19,202 triangles) and graded (`[mesh.gra
    waves of 2 runs (2 workers on this machine), each the gravity balance plus the steps to the stop
    of its mesh's run at the seconds of stage 2.
 
-Every run is a `pfemkit` subprocess. Prints a Markdown table and writes DIR/graded_mesh.json.
+Every run is a `pfemkit` subprocess (its peak memory its own). Prints a Markdown table and writes
+DIR/graded_mesh.json.
 Not part of the test suite: the uniform run to its stop takes about 20-40 min here.
 """
 
@@ -27,41 +28,26 @@ import argparse
 import csv
 import json
 import math
-import subprocess
-import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from real_case import pfemkit  # benchmarks/: a pfemkit subprocess, its wall seconds and peak memory
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "examples" / "ca_mengoni_synthetic" / "dynamic.toml"
 GRID_RUNS, WORKERS = 121, 2
 
 
-def run(out: Path, overrides: list[str], log: Path) -> float:
-    """`pfemkit run` of the scene into `out`; its wall seconds."""
-    args = [
-        sys.executable,
-        "-m",
-        "pfemkit",
-        "run",
-        str(SCENE),
-        "--out",
-        str(out),
-        "--json",
-        "--set",
-        "output.vtu=false",
-    ]
+def run(out: Path, overrides: list[str], log: Path) -> tuple[float, float]:
+    """`pfemkit run` of the scene into `out`: (wall s, peak resident MiB of the child)."""
+    args = ["run", str(SCENE), "--out", str(out), "--set", "output.vtu=false"]
     for o in overrides:
         args += ["--set", o]
-    t0 = time.perf_counter()
-    with open(log, "w") as fh:
-        proc = subprocess.run(args, stdout=fh, stderr=subprocess.STDOUT, check=False)
-    if proc.returncode != 0:
-        raise SystemExit(f"{' '.join(args)} exited {proc.returncode} (log {log})")
-    return time.perf_counter() - t0
+    code, _, wall, peak = pfemkit(args, log)
+    if code != 0:
+        raise SystemExit(f"pfemkit {' '.join(args)} exited {code} (log {log})")
+    return wall, peak
 
 
 def history(run_dir: Path) -> list[dict]:
@@ -100,13 +86,14 @@ def figures(run_dir: Path) -> dict:
 
 
 def timed(out: Path, overrides: list[str], steps: int, log: Path) -> dict:
-    wall = run(out, [*overrides, f"time.t_end={steps:g}"], log)
+    wall, peak = run(out, [*overrides, f"time.t_end={steps:g}"], log)
     rows = history(out)
     return {
         "gravity_s": rows[0]["wall_s"],
         "step_s": float(np.mean([r["wall_s"] for r in rows[1:]])),
         "steps": len(rows) - 1,
         "command_s": wall,
+        "peak_mib": peak,
     }
 
 
@@ -154,15 +141,16 @@ def main() -> None:
     (a.out / "graded_mesh.json").write_text(json.dumps(result, indent=2))
     print(
         "| mesh | triangles (initial / final) | steps, t stop | D (own) | D area-weighted | max displacement | MI "
-        "| gravity s | s / step | 121-run grid, 2 workers |"
+        "| gravity s | s / step | peak MiB | 121-run grid, 2 workers |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in meshes:
         r = result[name]
         print(
             f"| {name} | {r['triangles_initial']:,} / {r['triangles_final']:,} | {r['steps']}, {r['t']:g} s "
             f"| {r['D']:.3f} m | {r['D_area_weighted']:.3f} m | {r['max_displacement']:.2f} m | {r['mi']:.4f} "
-            f"| {r['timed']['gravity_s']:.1f} | {r['timed']['step_s']:.1f} | {r['grid_h']:.1f} h |"
+            f"| {r['timed']['gravity_s']:.1f} | {r['timed']['step_s']:.1f} | {r['timed']['peak_mib']:.0f} "
+            f"| {r['grid_h']:.2f} h |"
         )
     q = result["ratios"]
     print(

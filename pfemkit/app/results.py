@@ -152,7 +152,8 @@ class RunResult:
 
     @property
     def mean_displacement(self) -> float:
-        """The seed's D: the mean over the nodes that moved more than 0.1 m (m)."""
+        """The seed's D: the mean over the nodes that moved more than 0.1 m (m), each weighted by its area
+        on a graded mesh (`[mesh.grading]`, whose particles stand for unequal areas)."""
         return mean_displacement(self.state)
 
     @property

@@ -13,7 +13,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from pfemkit.app import output_folder
@@ -211,6 +211,7 @@ def _run(
         "stopped": state.stop_reason == "velocity",
         "max_displacement": max_displacement(state),
         "mean_displacement": mean_displacement(state),
+        "mean_displacement_area_weighted": mean_displacement(replace(state, area_weighted=True)),
         "n_triangles": state.mesh.n_triangles,
         "wall_s": round(wall, 3),
         "backend": loop.model.backend.name,

@@ -65,6 +65,7 @@ class Model:
             v0=v0,
             stress_scale=self.stress_scale,
             sigma_guess=sigma_guess,
+            stress_weights=None if mesh_grading(self.config.mesh) is None else self.ops.stress_node_weights,
             backend_state={} if backend_state is None else dict(backend_state),
         )
 

@@ -108,6 +108,14 @@ def pass_gap(change: float | None) -> float:
     return LOOSE_GAP if change is None else min(LOOSE_GAP, 0.1 * change**2)
 
 
+def relative_change(residual: np.ndarray, sigma: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """‖residual‖ / ‖σ‖ over the stress components, each node weighted by `weights` (one per component)
+    where given (a graded mesh: areas, so that the change is that of the stress field, not of its nodes)."""
+    if weights is None:
+        return float(np.linalg.norm(residual) / max(float(np.linalg.norm(sigma)), 1e-300))
+    return float(np.sqrt(np.dot(weights, residual**2) / max(float(np.dot(weights, sigma**2)), 1e-300)))
+
+
 def _iterate(
     problem: Increment,
     solve_associated: AssociatedSolve,
@@ -149,6 +157,8 @@ def _iterate(
         assert frozen is not None  # a solved increment has its stress
     shape = frozen.shape
     x = frozen.ravel()
+    node_weights = getattr(problem, "stress_weights", None)  # a duck-typed problem may not have it
+    weights = None if node_weights is None else np.repeat(node_weights, shape[1])
     F_hist: list[np.ndarray] = []
     R_hist: list[np.ndarray] = []
     result: IncrementResult | None = None
@@ -176,7 +186,7 @@ def _iterate(
         assert result.sigma is not None  # a solved increment has its stress
         F = result.sigma.ravel()
         residual = F - x
-        change = float(np.linalg.norm(residual) / max(float(np.linalg.norm(F)), 1e-300))
+        change = relative_change(residual, F, weights)
         history.append(change)
         # a pass solved at a gap whose stress error (about √gap/10, see LOOSE_GAP) exceeds tol is
         # not the answer yet, even if its change is below tol: one more pass (the first pass of a

@@ -199,6 +199,9 @@ class Increment:
     v0: np.ndarray | None = None  # (2n,) m/s
     stress_scale: float = 1.0  # Pa, a typical stress (for solver scaling only)
     sigma_guess: np.ndarray | None = None  # a stress field near the answer (iterative schemes)
+    # (n_stress_nodes,) the weights of the stress nodes in the non-associated iteration's change
+    # ‖σ − σ̃‖ / ‖σ‖: their areas on a graded mesh, whose nodes stand for unequal areas; None: equal
+    stress_weights: np.ndarray | None = None
     # what the backend returned in `backend_state` from the previous increment of this run (a dynamic
     # run, or the trials of one strength reduction); empty at the start. The kernel stores it in the
     # run state and its checkpoint, so a backend object keeps no memory between increments and a

@@ -159,5 +159,23 @@ def test_graded_run_weights_its_statistics(tmp_path):
     over = {"mesh.max_area": 0.5, "mesh.grading.depth": 1.0, "mesh.grading.transition": 2.0}
     run = pfemkit.run("examples/case2.toml", {**over, "mesh.grading.deep_area": 2.0, "time.t_end": 1.0}, out=tmp_path)
     assert run.state.area_weighted and run.summary["steps"] == 2
+    assert run.summary["mean_displacement"] == run.summary["mean_displacement_area_weighted"]
     resumed = pfemkit.resume(tmp_path, {"time.t_end": 1.5})
     assert resumed.state.area_weighted and resumed.summary["steps"] == 3
+
+
+def test_graded_increments_weigh_the_nonassociated_change_by_area():
+    from pfemkit.engine.nonassociated import relative_change
+
+    graded = build_model(pfemkit.load_scene("examples/case1.toml", {"mesh.max_area": 0.5, **GRADED}))
+    np.testing.assert_array_equal(graded.increment(1.0, 1.0).stress_weights, graded.ops.stress_node_weights)
+    assert (
+        build_model(pfemkit.load_scene("examples/case1.toml", {"mesh.max_area": 0.5}))
+        .increment(1.0, 1.0)
+        .stress_weights
+        is None
+    )  # uniform: every node alike, as before
+    # two nodes of one component, areas 3 and 1: the change of the field, not of its nodes
+    sigma, residual = np.array([1.0, 1.0]), np.array([0.0, 0.5])
+    assert relative_change(residual, sigma) == pytest.approx(0.5 / np.sqrt(2))
+    assert relative_change(residual, sigma, np.array([3.0, 1.0])) == pytest.approx(np.sqrt(0.25 / 4))
