@@ -89,9 +89,14 @@ ProgramT = TypeVar("ProgramT", bound=Program)
 
 # A limit analysis solved at duality-gap tolerance t had λ within about t/2 of the tight answer near
 # λ = 1 and within 3.5 t·λ far from it (Cases 1 and 2, the water table: docs/benchmarks.md, Tuning
-# notes): its verdict λ ≥ 1 stands where |λ − 1| exceeds this many times t·max(λ, 1), and is solved
-# again at `limit_tol` otherwise
+# notes): its verdict λ ≥ 1 stands where |λ − 1| exceeds this many times t·max(λ, 1); nearer 1 the
+# analysis goes on to `limit_tol`
 VERDICT_GUARD = 5.0
+
+
+def verdict_is_clear(lam: float, tol: float) -> bool:
+    """Whether λ ≥ 1 is decided by a λ known to tolerance `tol` (`VERDICT_GUARD`)."""
+    return bool(np.isfinite(lam)) and abs(lam - 1.0) > VERDICT_GUARD * tol * max(lam, 1.0)
 
 
 class ConicBackend(SolverBackend, Generic[ProgramT]):
@@ -200,15 +205,20 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
 
     # ------------------------------------------------------------------ stability
     def load_multiplier(
-        self, problem: Increment, sigma_frozen: np.ndarray | None = None, tol: float | None = None
+        self,
+        problem: Increment,
+        sigma_frozen: np.ndarray | None = None,
+        tol: float | None = None,
+        verdict_tol: float | None = None,
     ) -> Stability:
         """Limit analysis: the largest λ with Bᵀσ = λ f, σ ∈ K; the mechanism is its dual. Solved at the
-        duality-gap tolerance `tol` (default: the settings' `limit_tol`, where the backend has one)."""
+        duality-gap tolerance `tol` (default: the settings' `limit_tol`, where the backend has one), or,
+        with `verdict_tol`, only until λ ≥ 1 is decided at that looser tolerance (`_run_limit`)."""
         self._stop_if_interrupted()
         self._reset_clock()
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = self._program(problem, cones, "limit")
-        run = self._run(prog, "limit", getattr(self.settings, "limit_tol", None) if tol is None else tol)
+        run = self._run_limit(prog, getattr(self.settings, "limit_tol", None) if tol is None else tol, verdict_tol)
         info = self._limit_info(run)
         if run.status == "unbounded":
             return conic_program.limit_stability(np.inf, info)
@@ -221,13 +231,29 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
             slopes = self._limit_slopes(problem, prog, run)
             if slopes is not None:
                 info["load_multiplier_slopes"] = slopes
-        return conic_program.limit_stability(
+        verdict = conic_program.limit_stability(
             float(run.x[-1]),
             info,
             sigma=prog.sigma(run.x, problem.ops.n_components),
             mechanism=prog.displacement_from_dual(run.z, problem.load.size),
             label=self._limit_label(),
         )
+        verdict.solves = int(run.info.get("limit_runs", 1))
+        return verdict
+
+    def _run_limit(self, prog: ProgramT, tol: float | None, verdict_tol: float | None) -> Run:
+        """The limit program at `tol`; with `verdict_tol` (looser), at that tolerance first and again at
+        `tol` only where λ is too near 1 for it (`verdict_is_clear`: then `info["limit_runs"]` = 2). A
+        backend that can stop its own iteration once the verdict is clear does it in one run instead."""
+        if verdict_tol is None or (tol is not None and verdict_tol <= tol):
+            return self._run(prog, "limit", tol)
+        first = self._run(prog, "limit", verdict_tol)
+        lam = float(first.x[-1]) if first.usable() and first.x is not None else np.nan
+        if not first.usable() or verdict_is_clear(lam, verdict_tol):
+            return first
+        again = self._run(prog, "limit", tol)
+        again.info.update(limit_runs=2, screened_load_multiplier=lam)
+        return again
 
     # whether a stability check runs its passes as `solve` does (`_run_increment` ignores `checking`)
     _checks_repeat_solves: ClassVar[bool] = True
@@ -254,26 +280,11 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         limit = lambda frozen: self.load_multiplier(problem, frozen)  # noqa: E731
         return iteration_stability(result, history, default, extra_info, substitute_limit=limit)
 
-    def _limit_verdict(self, problem: Increment) -> Stability:
-        """The stability of an associated law by its load multiplier: solved at `verdict_tol` first, and
-        again at `limit_tol` only where that λ is too near 1 for its accuracy (`VERDICT_GUARD`)."""
-        screen = getattr(self.settings, "verdict_tol", None)
-        tight = getattr(self.settings, "limit_tol", None)
-        if screen is None or (tight is not None and screen <= tight):
-            return self.load_multiplier(problem)
-        first = self.load_multiplier(problem, tol=screen)
-        lam = first.info.get("load_multiplier")
-        if lam is None or abs(lam - 1.0) > VERDICT_GUARD * screen * max(lam, 1.0):
-            return first  # a clear verdict, an unbounded λ or no admissible stress field
-        again = self.load_multiplier(problem)
-        again.solves += first.solves
-        again.info["screened_load_multiplier"] = lam
-        return again
-
     def stability(self, problem: Increment) -> Stability:
         associated = problem.law.associated
         if associated and self._associated_by_limit():
-            return self._limit_verdict(problem)
+            # a trial's verdict: its λ to `verdict_tol` where that decides λ ≥ 1, to limit_tol otherwise
+            return self.load_multiplier(problem, verdict_tol=getattr(self.settings, "verdict_tol", None))
         self._reset_clock()
         s = self.settings
         check = self._passes(checking=True)

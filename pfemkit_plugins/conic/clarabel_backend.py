@@ -10,8 +10,9 @@ to collapse where an infeasibility certificate is least reliable.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -20,7 +21,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.plugin.contracts import Cone, Increment
 from pfemkit.plugin.hookspecs import hookimpl
 from pfemkit_plugins.conic import conic_program
-from pfemkit_plugins.conic.base import ConicBackend, Kind, NonassociatedSettings, Run, RunStatus
+from pfemkit_plugins.conic.base import ConicBackend, Kind, NonassociatedSettings, Run, RunStatus, verdict_is_clear
 from pfemkit_plugins.conic.limit_sensitivity import load_multiplier_slopes
 
 
@@ -66,8 +67,9 @@ class ClarabelSettings(NonassociatedSettings):
         1e-4,
         gt=0,
         description="FOS trials of associated flow: the limit analysis is solved at this duality-gap "
-        "tolerance first, and again at limit_tol only where |λ − 1| ≤ 5 × it × max(λ, 1), too near 1 for "
-        "its accuracy (about half of it); at or below limit_tol: every trial at limit_tol",
+        "tolerance: the solve stops at the first interior-point iterate that meets it with |λ − 1| > 5 × it × "
+        "max(λ, 1) (λ's error was about half of it near 1), and goes on to limit_tol otherwise; at or below "
+        "limit_tol: every trial at limit_tol",
     )
     inexact_passes: bool = Field(
         True,
@@ -171,7 +173,10 @@ class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
         relaxed: bool = False,
         reuse: _Reuse | None = None,
         max_iter: int | None = None,
+        stop: Callable[[Any], bool] | None = None,
     ) -> Run:
+        """One Clarabel solve; `stop(info) -> bool`, if given, is asked after every interior-point
+        iteration and ends the solve with that iterate as the answer (a criterion of the caller's, met)."""
         import clarabel
 
         t0 = time.perf_counter()
@@ -190,17 +195,35 @@ class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
             solver = clarabel.DefaultSolver(prog.P, prog.q, prog.A, prog.b, cones, settings)
             if reuse is not None and not relaxed:
                 reuse.keep(solver, prog)
+        if stop is not None:
+            solver.set_termination_callback(stop)
         sol = solver.solve()
         wall = time.perf_counter() - t0
         name = _status_name(sol.status)
+        status = "solved" if stop is not None and name == "CallbackTerminated" else _STATUS.get(name, "failed")
         return Run(
-            status=_STATUS.get(name, "failed"),
+            status=status,
             name=name,
             x=np.asarray(sol.x),
             z=np.asarray(sol.z),
             iterations=sol.iterations,
             info={"clarabel_status": name, "solve_s": wall},
         )
+
+    def _run_limit(self, prog: conic_program.ConicProgram, tol: float | None, verdict_tol: float | None) -> Run:
+        """The limit program at `tol`, stopped at the first iterate that meets `verdict_tol` (gap and
+        residuals) with a λ that decides λ ≥ 1 at that tolerance (`verdict_is_clear`): one solve either way,
+        as short as the verdict allows."""
+        if verdict_tol is None or (tol is not None and verdict_tol <= tol):
+            return self._run(prog, "limit", tol)
+
+        def decided(info) -> bool:
+            met = min(info.gap_abs, info.gap_rel) <= verdict_tol and max(info.res_primal, info.res_dual) <= verdict_tol
+            return met and verdict_is_clear(-info.cost_primal, verdict_tol)  # the program minimizes −λ
+
+        run = self._run(prog, "limit", tol, stop=decided)
+        run.info["verdict_at"] = verdict_tol if run.name == "CallbackTerminated" else tol
+        return run
 
     # ------------------------------------------------------------------ increments
     def _session(self) -> _Reuse:
