@@ -32,6 +32,10 @@ from pfemkit.fem.geometry import normalize_polygon, seed_slope
 from pfemkit.plugin.contracts import PluginClass
 from pfemkit.plugin.strict_numbers import StrictNumbers
 
+# kg/m³: four times the densest element (osmium, 22,590), a bound on typos; a density near 1e308 overflows
+# the mass and gravity integrals instead of failing with a message naming the key
+MAX_DENSITY = 1e5
+
 
 class Section(StrictNumbers):
     model_config = ConfigDict(extra="forbid")
@@ -201,9 +205,9 @@ class MaterialSection(PluginSection):
     law: str = Field("mohr-coulomb", description="material plugin name")
     E: float = Field(gt=0, description="Young's modulus, Pa")
     nu: float = Field(ge=0, lt=0.5, description="Poisson's ratio")
-    rho: float = Field(gt=0, description="density, kg/m³ (bulk, above the phreatic line)")
+    rho: float = Field(gt=0, le=MAX_DENSITY, description="density, kg/m³ (bulk, above the phreatic line)")
     rho_sat: float | None = Field(
-        None, gt=0, description="density below the phreatic line, kg/m³, ≥ rho (default: rho)"
+        None, gt=0, le=MAX_DENSITY, description="density below the phreatic line, kg/m³, ≥ rho (default: rho)"
     )
 
     @field_validator("rho_sat")
@@ -368,7 +372,7 @@ class WaterSection(Section):
         description="phreatic line [[x, y], ...], m: x strictly increasing, spanning the domain's x-range; "
         "pore pressure ρw·g·(y_w(x) − y) below it, zero above"
     )
-    rho_w: float = Field(1000.0, ge=0, description="density of the pore water, kg/m³")
+    rho_w: float = Field(1000.0, ge=0, le=MAX_DENSITY, description="density of the pore water, kg/m³")
 
     @field_validator("phreatic")
     @classmethod
@@ -418,10 +422,11 @@ class RegionMaterial(PluginSection):
     law: str | None = Field(None, description="material plugin name (default: that of [material])")
     E: float | None = Field(None, gt=0, description="Young's modulus, Pa")
     nu: float | None = Field(None, ge=0, lt=0.5, description="Poisson's ratio")
-    rho: float | None = Field(None, gt=0, description="density, kg/m³")
+    rho: float | None = Field(None, gt=0, le=MAX_DENSITY, description="density, kg/m³")
     rho_sat: float | None = Field(
         None,
         gt=0,
+        le=MAX_DENSITY,
         description="density below the phreatic line, kg/m³ (default: "
         "[material]'s where the region keeps its rho, else the region's rho)",
     )

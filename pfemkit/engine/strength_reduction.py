@@ -200,8 +200,8 @@ def coarse_start(coarse: Model, progress: Callable[[str], None] | None = None) -
     starts at `rf_start` as without it."""
     say = (lambda m: progress(f"  coarse mesh ({coarse.mesh.n_triangles} triangles): {m}")) if progress else None
     try:
-        # a scene at the edge of double precision (ρ = 1e308) can overflow on the coarser mesh's larger
-        # elements where its own mesh does not: then the coarse mesh says nothing
+        # a model at the edge of double precision (a script's ρ = 1e308; scenes stop at 1e5) can overflow
+        # on the coarser mesh's larger elements where its own mesh does not: then the coarse mesh says nothing
         with TrialWorkers(coarse.backend, 1) as none, np.errstate(over="raise", invalid="raise", divide="raise"):
             return _factor_of_safety(coarse, say, None, none)
     except (NumericalFailure, FloatingPointError) as exc:

@@ -24,7 +24,7 @@ CASES = {
         ["water.phreatic", "x must increase"],
     ),
     "phreatic one point": ({"water": {"phreatic": [[0, 12]]}}, [], ["water.phreatic", "at least two"]),
-    "negative rho_w": ({"water": WATER}, ["water.rho_w=-1000"], ["water.rho_w must be in [0, inf)"]),
+    "negative rho_w": ({"water": WATER}, ["water.rho_w=-1000"], ["water.rho_w must be in [0, 100000]"]),
     "rho_sat below rho": ({}, ["material.rho_sat=1500"], ["material.rho_sat", "must not be below rho"]),
     "unknown water key": ({"water": WATER}, ["water.level=3"], ["unknown key water.level"]),
     "load point off the boundary": (
