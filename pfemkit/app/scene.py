@@ -195,7 +195,7 @@ class MeshSection(Section):
     def _graded_coarser(self) -> MeshSection:
         if self.grading is not None and self.grading.deep_area < self.max_area:
             raise ValueError(
-                f"mesh.grading.deep_area ({self.grading.deep_area:g} m²) must be at least mesh.max_area "
+                f"grading.deep_area ({self.grading.deep_area:g} m²) must be at least max_area "
                 f"({self.max_area:g} m²): the grading coarsens with depth"
             )
         return self
@@ -264,7 +264,13 @@ class TimeSection(Section):
 
 
 class StrengthReductionSection(Section):
-    tolerance: float = Field(0.005, gt=0, le=0.5, description="width of the final RF bracket")
+    tolerance: float = Field(
+        0.005,
+        ge=1e-6,
+        le=0.5,
+        description="width of the final RF bracket (at least 1e-6: the limit analyses' λ is good to about "
+        "that, and a narrower bracket is not a more accurate FOS)",
+    )
     mode: Literal["both", "c", "phi"] = Field(
         "both", description="'both': c/RF and tan(phi)/RF; 'c' or 'phi': only that one, the other at [reduction]"
     )

@@ -94,6 +94,8 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
 # trial lands on either side of the limit with a bracket of 0.6·tol either way
 NEAR_STEP = 0.6
 DOWN_STEP = 0.95  # of the tolerance: the first step down from an unstable trial below the associated bound
+# the narrowest bracket a search makes, relative to its upper end (a few ulps above double precision)
+BRACKET_FLOOR = 1e-12
 # the largest Newton step in log RF taken from the limit analysis' slope (a factor of e^20 ≈ 5e8):
 # a multiplier of almost no strength (c = 1e-304 Pa) extrapolates beyond floating point
 MAX_LOG_STEP = 20.0
@@ -437,6 +439,10 @@ def _search(
         return "hi"
 
     while hi - lo > tol:
+        if hi - lo <= BRACKET_FLOOR * hi:
+            # a tolerance below floating point (a script's config: scenes refuse below 1e-6) would never be
+            # met, every trial landing on an end: the bracket is as narrow as the numbers allow
+            break
         newton = _newton_root(checks, cfg.mode)
         if newton is not None and lo < newton[0] < hi:
             # a Newton root just inside an end says where in the bracket the root is: keep it

@@ -177,6 +177,12 @@ def scene_data(draw, extreme: bool):
         "strength_reduction": {"tolerance": 0.02},
     }
     data["material"]["psi"] = data["material"]["phi"]  # associated: a few solves a search
+    if draw(st.booleans()):  # a graded mesh: max_area near the surface, up to 16 times it at depth
+        data["mesh"]["grading"] = {
+            "depth": L * draw(st.floats(0.0, 0.5)),
+            "transition": L * draw(st.floats(0.0, 1.0)),
+            "deep_area": data["mesh"]["max_area"] * draw(log_uniform(1.0, 16.0)),
+        }
     if extreme:
         for _ in range(draw(st.integers(1, 3))):
             section, key = draw(
@@ -214,6 +220,9 @@ KEYS = [
     "mesh.max_area",
     "mesh.min_angle",
     "mesh.max_triangles",
+    "mesh.grading",
+    "mesh.grading.depth",
+    "mesh.grading.deep_area",
     "geometry.slope.La",
     "geometry.slope.Ld",
     "geometry.polygon",

@@ -11,6 +11,7 @@ import pytest
 from pfemkit.app.build import build_model
 from pfemkit.app.scene import load_scene
 from pfemkit.engine.strength_reduction import factor_of_safety
+from pfemkit.errors import SceneError
 
 CASE1 = Path(__file__).resolve().parents[2] / "examples" / "case1.toml"
 
@@ -229,3 +230,17 @@ def test_a_gravity_balance_that_does_not_settle_still_stops_the_search():
 
     with pytest.raises(NumericalFailure, match="gravity balance"):
         factor_of_safety(replace(model(), backend=_Diverging(1.03, assoc=1.07)))
+
+
+def test_a_tolerance_below_floating_point_ends_at_the_narrowest_bracket():
+    # scenes refuse a tolerance below 1e-6; a script's config is not validated, and a bracket cannot
+    # narrow below a few ulps: the search ends there instead of trying forever
+    from dataclasses import replace
+
+    m = model("material.psi=20", "mesh.max_area=8.0")
+    cfg = m.config.strength_reduction.model_copy(update={"tolerance": 1e-300})
+    res = factor_of_safety(replace(m, config=m.config.model_copy(update={"strength_reduction": cfg})))
+    lo, hi = res.bracket
+    assert res.found and lo < hi <= lo * (1 + 1e-11) and res.solves < 40
+    with pytest.raises(SceneError, match="strength_reduction.tolerance"):
+        load_scene(CASE1, ["strength_reduction.tolerance=1e-9"])

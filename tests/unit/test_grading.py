@@ -81,7 +81,7 @@ def test_graded_regions_keep_their_edges_and_areas():
 def test_deep_area_below_max_area_is_refused_with_its_key():
     with pytest.raises(SceneError) as info:
         pfemkit.load_scene("examples/case1.toml", {**GRADED, "mesh.grading.deep_area": 0.1})
-    assert "mesh.grading.deep_area" in str(info.value)
+    assert "mesh: grading.deep_area" in str(info.value) and "max_area" in str(info.value)
     with pytest.raises(SceneError) as info:
         pfemkit.load_scene("examples/case1.toml", {**GRADED, "mesh.grading.depth": -1.0})
     assert "mesh.grading.depth" in str(info.value)
