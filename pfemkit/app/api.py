@@ -129,7 +129,8 @@ def _coarse_model(loaded: LoadedScene, model: Model) -> Model | None:
     mesh = scene.mesh.model_copy(update=update)
     coarse = replace(loaded, scene=scene.model_copy(update={"mesh": mesh}))
     try:
-        # larger elements can overflow where the scene's own did not (a value near 1e308 that scene validation lets through): no coarse start then
+        # larger elements can overflow where the scene's own did not (a value near 1e308 that the scene's
+        # validation lets through): no coarse start then
         with np.errstate(over="raise", invalid="raise", divide="raise"):
             return build_model(coarse)
     except (FloatingPointError, NumericalFailure):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -143,7 +144,7 @@ def mesh_grading(mesh: MeshConfig) -> Grading | None:
     return Grading(surface_area=mesh.max_area, depth=g.depth, transition=g.transition, deep_area=g.deep_area)
 
 
-def _graded(mesh: Mesh, grading: Grading, config: ModelConfig, kept_edges) -> Mesh:
+def _graded(mesh: Mesh, grading: Grading, config: ModelConfig, kept_edges: Callable[[Mesh], np.ndarray]) -> Mesh:
     """The mesh of deep_area refined towards its free surface, the boundary not held by the supports."""
     surface = mesh_free_surface(mesh, site_fixed_dofs(config, mesh))
     return graded_mesh(mesh, grading, surface, kept_edges, config.mesh.min_angle)

@@ -242,11 +242,16 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         return verdict
 
     def _run_limit(self, prog: ProgramT, tol: float | None, verdict_tol: float | None) -> Run:
-        """The limit program at `tol`; with `verdict_tol` (looser), at that tolerance first and again at
-        `tol` only where λ is too near 1 for it (`verdict_is_clear`: then `info["limit_runs"]` = 2). A
-        backend that can stop its own iteration once the verdict is clear does it in one run instead."""
+        """The limit program at `tol`, or, with a `verdict_tol` looser than it, only until λ ≥ 1 is
+        decided at `verdict_tol` (`_run_to_verdict`)."""
         if verdict_tol is None or (tol is not None and verdict_tol <= tol):
             return self._run(prog, "limit", tol)
+        return self._run_to_verdict(prog, tol, verdict_tol)
+
+    def _run_to_verdict(self, prog: ProgramT, tol: float | None, verdict_tol: float) -> Run:
+        """The limit program at `verdict_tol`, and again at `tol` only where λ is too near 1 for it
+        (`verdict_is_clear`: then `info["limit_runs"]` = 2). A backend that can stop its own iteration
+        once the verdict is clear does it in one run instead."""
         first = self._run(prog, "limit", verdict_tol)
         lam = float(first.x[-1]) if first.usable() and first.x is not None else np.nan
         if not first.usable() or verdict_is_clear(lam, verdict_tol):

@@ -210,12 +210,10 @@ class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
             info={"clarabel_status": name, "solve_s": wall},
         )
 
-    def _run_limit(self, prog: conic_program.ConicProgram, tol: float | None, verdict_tol: float | None) -> Run:
+    def _run_to_verdict(self, prog: conic_program.ConicProgram, tol: float | None, verdict_tol: float) -> Run:
         """The limit program at `tol`, stopped at the first iterate that meets `verdict_tol` (gap and
         residuals) with a λ that decides λ ≥ 1 at that tolerance (`verdict_is_clear`): one solve either way,
         as short as the verdict allows."""
-        if verdict_tol is None or (tol is not None and verdict_tol <= tol):
-            return self._run(prog, "limit", tol)
 
         def decided(info) -> bool:
             met = min(info.gap_abs, info.gap_rel) <= verdict_tol and max(info.res_primal, info.res_dual) <= verdict_tol
