@@ -90,9 +90,10 @@ def uncertified_message(model: Model, rf: float, st: Stability, trials: list[dic
     )
 
 
-# the step above a stable end near the non-associated limit (`_search`), in search tolerances: the
-# trial lands on either side of the limit with a bracket of 0.6·tol either way
-NEAR_STEP = 0.6
+# the step above a stable end near the non-associated limit (`_search`), in search tolerances: just inside
+# one tolerance, so that the trial closes the bracket if it is unstable (the cheap kind) and a stable one
+# (the dear kind) is needed only where the limit is a whole tolerance or more above the end
+NEAR_STEP = 0.95
 DOWN_STEP = 0.95  # of the tolerance: the first step down from an unstable trial below the associated bound
 # the narrowest bracket a search makes, relative to its upper end (a few ulps above double precision)
 BRACKET_FLOOR = 1e-12
@@ -476,7 +477,7 @@ def _search(
         elif root is None and near_limit(lo) and hi - lo > tol:
             # a stable end whose substitute load multiplier is within tol/2 of 1 sits just below a
             # non-associated limit, where bisecting the associated bracket spends an unstable trial far
-            # above: step just past tol/2 instead
+            # above: step just inside one tolerance instead
             end_moved = narrow(lo + NEAR_STEP * tol)
         else:
             end_moved = narrow(0.5 * (lo + hi))

@@ -211,11 +211,11 @@ def test_scaled_and_translated_together(reference, k, offset):
 @pytest.mark.slow
 @pytest.mark.parametrize("k, offset", [(1.0, (5e6 + 0.3, 1e7 + 0.7)), (3.28084, (3.7, 1.1))])
 def test_moving_the_shipped_case2_leaves_the_nonassociated_fos_unchanged(k, offset):
-    # the shipped Case 2 (psi = 0, fine mesh): FOS 1.932 at the origin
+    # the shipped Case 2 (psi = 0, fine mesh): FOS 1.929 at the origin
     f0, n0 = fos(case2(psi=0.0, max_area=0.16))
     f, n = fos(case2(offset=offset, k=k, psi=0.0, max_area=0.16))
     assert n == n0 == 893
-    assert f0 == pytest.approx(1.932, abs=5e-4)
+    assert f0 == pytest.approx(1.929, abs=5e-4)
     assert f == pytest.approx(f0, rel=1e-6)
 
 
