@@ -233,11 +233,24 @@ def _factor_of_safety(
                 start = None  # the associated bracket places the first trial
         init = initial_stress(model) if balance is None else balance.result()
     result = _search(model, progress, assoc, start, init, workers)
+    if assoc is not None and assoc.found and result.found and result.bracket[0] > assoc.bracket[0]:
+        assoc = _raised_to(assoc, result.bracket[0])
     result.associated = assoc
     result.wall_s = time.perf_counter() - t0  # the associated search and the initial state included
     if assoc is not None:
         result.solves += assoc.solves
     return result
+
+
+def _raised_to(assoc: FosResult, rf: float) -> FosResult:
+    """The associated bracket with its stable end raised to `rf`, where the non-associated law stands: a
+    non-associated law collapses at most at its associated counterpart's load (Radenkovic's theorem), so
+    the associated FOS is at least `rf`, and the two figures printed side by side cannot contradict it
+    (a slope of zero cohesion, whose two limits nearly coincide, put the non-associated midpoint above
+    the associated one)."""
+    lo, hi = rf, assoc.bracket[1]
+    note = f"stable end raised from {assoc.bracket[0]:.4f} to {rf:.4f}, where the non-associated law stands"
+    return replace(assoc, fos=0.5 * (lo + hi), bracket=(lo, hi), detail="; ".join(filter(None, [assoc.detail, note])))
 
 
 def _down_step(rf: float, steps_down: int, tol: float) -> float:

@@ -151,6 +151,39 @@ def test_nonassociated_search_below_its_associated_bound_steps_down_from_an_unst
         assert len(stable) <= 4
 
 
+class _ZeroCohesion(_ScriptedLimits):
+    """A slope of zero cohesion: the associated load multiplier is unbounded where the slope stands and
+    about 0 where it does not (no margin to interpolate), the non-associated limit is the associated one
+    (a planar slip: ψ does not enter), and a stable non-associated check's substitute λ* stays near 1.05."""
+
+    def stability(self, problem):
+        from pfemkit.plugin.contracts import Stability
+
+        rf = float(problem.rfc[0])
+        if problem.law.associated:
+            stable = rf <= self.assoc
+            lam = np.inf if stable else 1e-5
+            return Stability(stable=stable, margin=lam - 1.0, info={"load_multiplier": lam})
+        stable = rf <= self.limit
+        info = {"substitute_load_multiplier": 1.05} if stable else {}
+        return Stability(stable=stable, margin=0.05 if stable else None, solves=20 if stable else 5, info=info)
+
+
+def test_the_associated_figure_is_never_below_the_nonassociated_one():
+    # the two limits coincide and both searches bisect: the non-associated one ended with its stable end
+    # above the associated one's (as zero-cohesion sand did: 1.4034 against 1.4026); the associated
+    # bracket then starts there (Radenkovic: the associated limit is at least the non-associated one)
+    from dataclasses import replace
+
+    m = replace(model(), backend=_ZeroCohesion(1.40, assoc=1.40))
+    res = factor_of_safety(m)
+    assoc = res.associated
+    assert res.found and assoc is not None and assoc.found
+    lo, hi = res.bracket
+    assert lo <= 1.40 < hi and assoc.bracket[0] <= 1.40 < assoc.bracket[1]
+    assert "raised" in assoc.detail and assoc.bracket == (lo, hi) and assoc.fos == res.fos
+
+
 class _NearLimit(_ScriptedLimits):
     """Stable non-associated checks report a substitute load multiplier just above 1 (within tol/2),
     as they do just below a non-associated limit."""
