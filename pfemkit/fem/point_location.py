@@ -8,7 +8,6 @@ found in none are retried with more candidates before they fall back to the near
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from pfemkit.fem.mesh import Mesh
 
@@ -56,6 +55,10 @@ def locate_in(
         return element, bary, inside
     if m == 0:
         raise ValueError("cannot locate points in a mesh without triangles")
+    # scipy.spatial costs a quarter of a second to import, and a factor of safety without mesh
+    # adaptivity never locates a point: imported where it is used
+    from scipy.spatial import cKDTree
+
     corners = vertices[tri]  # (m, 3, 2)
     proper = _proper(corners)
     tree = cKDTree(corners.mean(axis=1))
