@@ -78,3 +78,10 @@ print(json.dumps([m for m in ("clarabel", "cvxpy", "osqp") if m in sys.modules])
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+@pytest.mark.slow
+def test_a_static_solve_loads_no_point_search_or_plotting():
+    # scipy.spatial (a quarter of a second to import) is for locating points and remeshing, matplotlib
+    # for figures: a factor of safety or a gravity balance needs neither
+    assert loaded_after_solve("clarabel", ["scipy.spatial", "matplotlib"]) == []
