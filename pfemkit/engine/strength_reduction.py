@@ -62,7 +62,9 @@ def _secant_root(checks: dict[float, Stability]):
     """Root of log λ interpolated linearly in log RF through the two trials nearest it (λ falls
     roughly as a power of RF); None where margins do not allow it."""
     known = [
-        (r, c.margin) for r, c in checks.items() if c.margin is not None and np.isfinite(c.margin) and c.margin > -1
+        (r, c.margin)
+        for r, c in checks.items()
+        if c.margin is not None and np.isfinite(c.margin) and 1.0 + c.margin >= MIN_INFORMATIVE_LAMBDA
     ]
     if len(known) < 2:
         return None
@@ -100,12 +102,16 @@ BRACKET_FLOOR = 1e-12
 # the largest Newton step in log RF taken from the limit analysis' slope (a factor of e^20 ≈ 5e8):
 # a multiplier of almost no strength (c = 1e-304 Pa) extrapolates beyond floating point
 MAX_LOG_STEP = 20.0
+# a load multiplier below this says "no admissible stress field at any appreciable load", not how far the
+# root is: a slope of zero cohesion has λ = ∞ where it stands and λ = 0 where it does not (the solver returns
+# 1e-5 or so), and a slope or secant through such a λ points nowhere (it stepped down by tol/2 at a time)
+MIN_INFORMATIVE_LAMBDA = 1e-3
 
 
 def _log_slope(st: Stability, mode: ReductionMode) -> float | None:
     """d log λ / d log RF of a limit analysis that reports its slopes (`load_multiplier_slopes`), else None."""
     slopes, lam = st.info.get("load_multiplier_slopes"), st.info.get("load_multiplier")
-    if slopes is None or lam is None or not (np.isfinite(lam) and lam > 0):
+    if slopes is None or lam is None or not (np.isfinite(lam) and lam >= MIN_INFORMATIVE_LAMBDA):
         return None
     d = slopes[0] + slopes[1] if mode == "both" else (slopes[0] if mode == "c" else slopes[1])
     return d / lam if np.isfinite(d) and d < 0 else None

@@ -169,6 +169,38 @@ class _ZeroCohesion(_ScriptedLimits):
         return Stability(stable=stable, margin=0.05 if stable else None, solves=20 if stable else 5, info=info)
 
 
+class _ZeroCohesionSlopes(_ZeroCohesion):
+    """Associated checks of zero cohesion as a limit analysis returns them: where the slope does not stand
+    λ is the solver's zero (about 1e-5), with a sensitivity that points just below the trial."""
+
+    def stability(self, problem):
+        st = super().stability(problem)
+        lam = st.info["load_multiplier"]
+        if problem.law.associated and np.isfinite(lam):
+            st.info["load_multiplier_slopes"] = (-2500.0 * lam, -2500.0 * lam)
+        return st
+
+
+def test_a_load_multiplier_of_numerical_zero_does_not_steer_the_search():
+    # zero cohesion: λ = ∞ where the slope stands, ~0 where it does not; the Newton step and the secant
+    # through such λ pointed just below the unstable trial, and the search stepped down by tol/2 at a
+    # time (sand, φ = 35°: 24 solves); with both ends known it bisects
+    from dataclasses import replace
+
+    base = model()
+    m = replace(base, law=base.law.associated_counterpart(), backend=_ZeroCohesionSlopes(0.0, assoc=1.40))
+    res = factor_of_safety(m)
+    assert res.found and res.bracket[0] <= 1.40 < res.bracket[1]
+    lo = hi = None
+    for trial in res.trials:
+        if lo is not None and hi is not None:
+            assert trial["rf"] == pytest.approx(0.5 * (lo + hi), rel=1e-12)
+        if trial["stable"]:
+            lo = trial["rf"]
+        else:
+            hi = trial["rf"]
+
+
 def test_the_associated_figure_is_never_below_the_nonassociated_one():
     # the two limits coincide and both searches bisect: the non-associated one ended with its stable end
     # above the associated one's (as zero-cohesion sand did: 1.4034 against 1.4026); the associated
