@@ -464,12 +464,14 @@ def _search(
             # met, every trial landing on an end: the bracket is as narrow as the numbers allow
             break
         newton = _newton_root(checks, cfg.mode)
+        beyond = False  # the substitute margins put the non-associated root at or above the unstable end
         if newton is not None and lo < newton[0] < hi:
             # a Newton root just inside an end says where in the bracket the root is: keep it
             root = min(max(newton[0], lo + 0.1 * tol), hi - 0.1 * tol)
         else:
             root = _secant_root(checks)
             if root is not None and not lo + 0.1 * tol < root < hi - 0.1 * tol:
+                beyond = not model.law.associated and root >= hi - 0.1 * tol
                 root = None  # at or beyond an end already tried: says nothing new, bisect
         if near_limit(lo) and hi - lo <= 2 * tol:
             # just below a non-associated limit with the bracket under 2·tol: the midpoint closes it
@@ -498,6 +500,11 @@ def _search(
             # non-associated limit, where bisecting the associated bracket spends an unstable trial far
             # above: step just inside one tolerance instead
             end_moved = narrow(lo + NEAR_STEP * tol)
+        elif beyond and repeats < 2:
+            # the stable trials' margins fall too slowly to reach 0 below the unstable end (a slope of
+            # zero cohesion, whose λ* stays near 1.05 up to its limit): the root is most likely just below
+            # that end, where a trial closes the bracket if it is stable
+            end_moved = narrow(max(hi - DOWN_STEP * tol, 0.5 * (lo + hi)))
         else:
             end_moved = narrow(0.5 * (lo + hi))
         repeats = repeats + 1 if end_moved == last_end else 0

@@ -201,6 +201,35 @@ def test_a_load_multiplier_of_numerical_zero_does_not_steer_the_search():
             hi = trial["rf"]
 
 
+class _SlowMargins(_ZeroCohesion):
+    """Non-associated margins that fall too slowly to reach 0 below the limit (λ* − 1 = 0.06 − 0.3·(RF − 1.35),
+    as zero-cohesion sand's λ* stays near 1.05 up to its limit)."""
+
+    def stability(self, problem):
+        st = super().stability(problem)
+        if not problem.law.associated and st.stable:
+            st.margin = 0.06 - 0.3 * (float(problem.rfc[0]) - 1.35)
+            st.info["substitute_load_multiplier"] = 1.0 + st.margin
+        return st
+
+
+def test_margins_that_put_the_root_beyond_the_unstable_end_aim_just_below_it():
+    # two stable trials whose λ* secant reaches 1 far above the unstable end: the next trial is 0.95·tol
+    # under that end (it closes the bracket if stable), not the midpoint (zero-cohesion sand: 4 → 3 trials)
+    from dataclasses import replace
+
+    m = replace(model(), backend=_SlowMargins(1.399, assoc=1.40))
+    res = factor_of_safety(m)
+    tol = m.config.strength_reduction.tolerance
+    assert res.found and res.bracket[0] <= 1.399 < res.bracket[1]
+    nonassoc = [t for t in res.trials if t["detail"] != "associated counterpart unstable"]
+    stable = [t["rf"] for t in nonassoc if t["stable"]]
+    assert len(stable) >= 3
+    hi = res.associated.bracket[1]
+    assert stable[2] == pytest.approx(max(hi - 0.95 * tol, 0.5 * (stable[1] + hi)), rel=1e-12)
+    assert len(nonassoc) == 3 and res.bracket[1] == hi
+
+
 def test_the_associated_figure_is_never_below_the_nonassociated_one():
     # the two limits coincide and both searches bisect: the non-associated one ended with its stable end
     # above the associated one's (as zero-cohesion sand did: 1.4034 against 1.4026); the associated
