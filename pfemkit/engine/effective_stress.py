@@ -66,8 +66,11 @@ class EffectiveStress(MaterialLaw):
         out = []
         for cone in self.inner.yield_cones(rfc, rff):
             G = cone.G_per_node(n)
-            h = np.asarray(cone.h, dtype=float) - self.p[:, None] * np.einsum("nkj,j->nk", G, self._m)
-            out.append(Cone(G=cone.G, h=h))
+            shift = -self.p[:, None] * np.einsum("nkj,j->nk", G, self._m)
+            h = np.asarray(cone.h, dtype=float) + shift
+            # the pore pressure is the water's weight: a limit analysis scales it with the loads
+            load = shift if cone.h_load is None else shift + cone.h_load
+            out.append(Cone(G=cone.G, h=h, h_load=load))
         return out
 
     def flow_cones(self, rfc, rff) -> list[Cone] | None:

@@ -23,14 +23,18 @@ def merge_cones(parts: list[tuple[np.ndarray, list[Cone]]], n: int, ns: int) -> 
         dim = max(cones[i].dim for _, cones in parts if i < len(cones))
         G = np.zeros((n, dim, ns))
         h = np.zeros((n, dim))
+        loaded = any(i < len(cones) and cones[i].h_load is not None for _, cones in parts)
+        h_load = np.zeros((n, dim)) if loaded else None
         for idx, cones in parts:
             if i < len(cones):
                 k = cones[i].dim
                 G[idx, :k] = cones[i].G_per_node(idx.size)
                 h[idx, :k] = cones[i].h
+                if h_load is not None and cones[i].h_load is not None:
+                    h_load[idx, :k] = cones[i].h_load
             else:
                 h[idx, 0] = 1.0
-        out.append(Cone(G=G, h=h))
+        out.append(Cone(G=G, h=h, h_load=h_load))
     return out
 
 

@@ -44,10 +44,17 @@ class Cone:
     k = 1 is a half-space, s[0] ≥ 0 (a linear constraint such as a tension cut-off).
 
     G is (k, ns) when the same for every node or (n, k, ns); h is (n, k).
+
+    `h_load` (n, k), where given, is the part of h that the loads make and that a limit analysis
+    scales with them: the shift of a cone by the pore pressure, which the weight of the water makes
+    (`engine.effective_stress`). With the load multiplied by λ the cone is then
+    (h − h_load) + λ·h_load − Gσ, so that λ = 0 is admissible (σ = 0) and λ ≥ 1 decides the problem
+    at λ = 1; everywhere else h is the cone.
     """
 
     G: np.ndarray
     h: np.ndarray
+    h_load: np.ndarray | None = None
 
     @property
     def dim(self) -> int:

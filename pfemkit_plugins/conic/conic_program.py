@@ -68,8 +68,9 @@ def cone_runs(dims: list[int]) -> list[tuple[int, int]]:
     return [(int(dims[i]), int(j - i)) for i, j in zip(starts, ends)]
 
 
-def cone_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, row0: int, n_cols: int):
-    """A and b rows of s = ĥ − Ĝσ̂ ∈ Q for every node of every cone block, node-major per block."""
+def cone_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, row0: int, n_cols: int, lam_col: int | None = None):
+    """A and b rows of s = ĥ − Ĝσ̂ ∈ Q for every node of every cone block, node-major per block. With
+    `lam_col` (the column of a limit analysis' λ), a cone's `h_load` scales with λ: s = ĥ − ĥ_load + λ ĥ_load − Ĝσ̂."""
     rows, cols, vals, b, dims = [], [], [], [], []
     r = row0
     for cone in cones:
@@ -81,7 +82,14 @@ def cone_rows(cones: list[Cone], n_nodes: int, ns: int, S: float, row0: int, n_c
         rows.append(R.ravel())
         cols.append(Cc.ravel())
         vals.append(np.ascontiguousarray(G).ravel())
-        b.append((cone.h / S).ravel())
+        h = np.broadcast_to(cone.h, (n_nodes, k))
+        if lam_col is not None and cone.h_load is not None:
+            load = np.broadcast_to(cone.h_load, (n_nodes, k))
+            h = h - load
+            rows.append((r + np.arange(n_nodes * k)).ravel())
+            cols.append(np.full(n_nodes * k, lam_col))
+            vals.append(-(load / S).ravel())
+        b.append((h / S).ravel())
         dims.extend([k] * n_nodes)
         r += n_nodes * k
     A = sp.csc_matrix(
@@ -134,7 +142,7 @@ def build(problem: Increment, cones: list[Cone], kind: str) -> ConicProgram:
             q = q_sigma
             A_eq = Bt
             b_eq = problem.load[free] / (S * h_bar)
-    A_cone, b_cone, dims = cone_rows(cones, n_nodes, ns, S, 0, n_cols)
+    A_cone, b_cone, dims = cone_rows(cones, n_nodes, ns, S, 0, n_cols, n_cols - 1 if has_lambda else None)
     A = sp.vstack([A_eq, A_cone], format="csc")
     b = np.concatenate([b_eq, b_cone])
     return ConicProgram(

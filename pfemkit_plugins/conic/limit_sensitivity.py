@@ -33,7 +33,10 @@ def load_multiplier_slopes(
     z_cone = np.asarray(z)[prog.n_eq :]
 
     def rows(rfc, rff):
-        A, b, _ = conic_program.cone_rows(problem.law.cones(rfc, rff), n_nodes, ns, prog.S, 0, n_cols)
+        cones = problem.law.cones(rfc, rff)
+        A, b, _ = conic_program.cone_rows(
+            cones, n_nodes, ns, prog.S, 0, n_cols, n_cols - 1 if prog.has_lambda else None
+        )
         return A, b
 
     A0, b0 = rows(problem.rfc, problem.rff)

@@ -188,3 +188,41 @@ def test_wrapper_is_the_law_at_effective_stress(law):
         sub.yield_function(sigma[5:9], rfc[5:9], rff[5:9]), law_eff.yield_function(sigma, rfc, rff)[5:9]
     )
     assert with_pore_pressure(law_eff, None) is inner
+
+
+def _wet_sand(max_area: float = 4.0):
+    """Zero-cohesion sand (φ = 35°, a 1:2 slope) with a water table that leaves the face at the toe."""
+    from pathlib import Path
+
+    from pfemkit.app.build import build_model
+    from pfemkit.app.scene import load_data
+
+    data = {
+        "geometry": {"polygon": [[0, 0], [60, 0], [60, 5], [40, 5], [20, 15], [0, 15]]},
+        "mesh": {"max_area": max_area},
+        "material": {
+            "law": "mohr-coulomb",
+            "E": 1.0e8,
+            "nu": 0.3,
+            "rho": 1900.0,
+            "rho_sat": 2050.0,
+            "c": 0.0,
+            "phi": 35.0,
+            "psi": 35.0,
+        },
+        "water": {"phreatic": [[0, 10], [20, 10], [40, 5], [60, 5]]},
+    }
+    return build_model(load_data(data, "<test>", Path.cwd()))
+
+
+@pytest.mark.parametrize("rf", [0.7, 1.2])
+def test_a_limit_analysis_with_pore_pressure_decides_the_problem_at_its_own_load(rf):
+    # the pore pressure is the water's weight: scaled with the loads, λ = 0 is admissible and λ ≥ 1 is
+    # feasibility at λ = 1. With p held fixed, wet sand's limit analysis was unbounded (stable) at every
+    # RF, its weight outgrowing the water's, while the problem itself had no solution from RF 1.02 on:
+    # an associated FOS of 1.3999, the dry slope's, against 1.0006 (on this coarse mesh about 0.85)
+    model = _wet_sand()
+    problem = model.increment(rf, rf)
+    limit = model.backend.load_multiplier(problem)
+    static = model.backend.solve(problem)
+    assert limit.stable == (static.status == "solved") == (rf < 1.0)
