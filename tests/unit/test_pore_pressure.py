@@ -190,7 +190,7 @@ def test_wrapper_is_the_law_at_effective_stress(law):
     assert with_pore_pressure(law_eff, None) is inner
 
 
-def _wet_sand(max_area: float = 4.0):
+def _wet_sand(max_area: float = 4.0, psi: float = 35.0):
     """Zero-cohesion sand (φ = 35°, a 1:2 slope) with a water table that leaves the face at the toe."""
     from pathlib import Path
 
@@ -208,7 +208,7 @@ def _wet_sand(max_area: float = 4.0):
             "rho_sat": 2050.0,
             "c": 0.0,
             "phi": 35.0,
-            "psi": 35.0,
+            "psi": psi,
         },
         "water": {"phreatic": [[0, 10], [20, 10], [40, 5], [60, 5]]},
     }
@@ -226,3 +226,17 @@ def test_a_limit_analysis_with_pore_pressure_decides_the_problem_at_its_own_load
     limit = model.backend.load_multiplier(problem)
     static = model.backend.solve(problem)
     assert limit.stable == (static.status == "solved") == (rf < 1.0)
+
+
+def test_a_wet_substitute_admits_zero_stress_at_zero_load():
+    # a limit analysis of the non-associated substitute (λ*, which judges stalled iterations) scales its
+    # pore-pressure parts with the loads too: at λ = 0 the cones (h − h_load) − G·0 hold σ = 0, so λ* ≥ 1
+    # decides the substitute at its own load (with p fixed the apex plane of zero-cohesion sand,
+    # 2c cos φ − 2p sin φ < 0, refused σ = 0, and λ* could exceed 1 where the substitute had no solution)
+    model = _wet_sand(psi=0.0)
+    rf = np.full(model.ops.n_stress_nodes, 1.1)
+    frozen = model.backend.solve(model.increment(0.7, 0.7)).sigma
+    cones = model.law.cones(rf, rf, frozen)
+    for cone in cones:
+        s = cone.h - (0.0 if cone.h_load is None else cone.h_load)
+        assert np.all(s[:, 0] >= np.linalg.norm(s[:, 1:], axis=1) - 1e-9 * max(1.0, float(np.abs(cone.h).max())))
