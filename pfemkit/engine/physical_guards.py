@@ -40,17 +40,24 @@ def check_finite(state: RunState, after: str) -> None:
         )
 
 
-def check_area(state: RunState, bound: float) -> None:
+def check_area(state: RunState, bound: float, cohesionless: bool = False) -> None:
+    """`cohesionless`: some material has no cohesion, whose runs gain area for a reason of their own
+    (docs/pfem.md, Area conservation): the message says so."""
     if bound <= 0:
         return
     area = state.mesh.area()
     change = area / state.area_initial - 1.0
     if not abs(change) <= bound:  # NaN fails too
+        hint = (
+            "a material without cohesion gains area where it flows at zero stress (docs/pfem.md, Area "
+            "conservation): give it a small cohesion, e.g. 1 kPa"
+            if cohesionless and change > 0
+            else "try a smaller time.dt or mesh.max_area, or check E and the strength"
+        )
         raise NumericalFailure(
             f"{_where(state.step, state.t)}: the domain's area is {area:.6g} m², {100 * change:+.3g} % "
             f"of the initial {state.area_initial:.6g} m², beyond time.max_area_change = {bound:g}: "
-            "the run left physical bounds (try a smaller time.dt or mesh.max_area, or check "
-            "E and the strength)"
+            f"the run left physical bounds ({hint})"
         )
 
 
