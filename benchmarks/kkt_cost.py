@@ -139,7 +139,7 @@ def main() -> None:
     Hb = np.zeros((m, per_element, per_element))
     Hb[H.row // per_element, H.row % per_element, H.col % per_element] = H.data
 
-    def hessian_blocks() -> np.ndarray:
+    def hessian_blocks() -> sp.csr_matrix:
         return (P[:n_sigma, :n_sigma] + G.T @ W2 @ G).tocsr()
 
     def schur() -> np.ndarray:

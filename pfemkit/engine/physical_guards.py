@@ -17,6 +17,7 @@ import numpy as np
 
 from pfemkit.engine.state import RunState
 from pfemkit.errors import NumericalFailure
+from pfemkit.plugin.contracts import MaterialLaw
 
 
 def _where(step: int, t: float) -> str:
@@ -40,14 +41,15 @@ def check_finite(state: RunState, after: str) -> None:
         )
 
 
-def check_area(state: RunState, bound: float, cohesionless: bool = False) -> None:
-    """`cohesionless`: some material has no cohesion, whose runs gain area for a reason of their own
-    (docs/pfem.md, Area conservation): the message says so."""
+def check_area(state: RunState, bound: float, law: MaterialLaw | None = None) -> None:
+    """`law`: the step's material; where some of it has no cohesion, a run gains area for a reason of
+    its own (docs/pfem.md, Area conservation), and the message says so."""
     if bound <= 0:
         return
     area = state.mesh.area()
     change = area / state.area_initial - 1.0
     if not abs(change) <= bound:  # NaN fails too
+        cohesionless = law is not None and bool(np.min(law.reference_strength().cohesion) <= 0)
         hint = (
             "a material without cohesion gains area where it flows at zero stress (docs/pfem.md, Area "
             "conservation): give it a small cohesion, e.g. 1 kPa"

@@ -44,16 +44,17 @@ def substitute(
         floor = np.zeros(n) if offset is None else -np.einsum("nj,nj->n", Gf[:, 0], offset)
         frozen = h[:, 0] - np.einsum("nj,nj->n", Gy[:, 0] - Gf[:, 0], sigma_frozen)
         h_sub[:, 0] = np.maximum(frozen, floor)
+        # the pore pressure's part of each h, which a limit analysis scales with the loads (`Cone.h_load`):
+        # the yield cone's in its own rows and its apex plane, and where the frozen apex is taken; the
+        # whole floor (the offset is the pore pressure's) where that is
+        y_load = None if y.h_load is None else np.broadcast_to(y.h_load, h.shape)
         load = None
-        if y.h_load is not None:
-            # the pore pressure's part of each h, which a limit analysis scales with the loads (`Cone.h_load`):
-            # the yield cone's in its own rows and where the frozen apex is taken, the whole floor (the
-            # offset is the pore pressure's) where that is
-            load = np.array(np.broadcast_to(y.h_load, h.shape))
+        if y_load is not None:
+            load = np.array(y_load)
             load[:, 0] = np.where(frozen >= floor, load[:, 0], floor)
         shifted.append(Cone(G=Gf, h=h_sub, h_load=load))
         if y.dim > 1:
-            plane_load = None if y.h_load is None else np.array(np.broadcast_to(y.h_load, h.shape)[:, :1])
+            plane_load = None if y_load is None else np.array(y_load[:, :1])
             planes.append(Cone(G=Gy[:, :1].copy(), h=h[:, :1].copy(), h_load=plane_load))
     return shifted + planes
 

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tomllib
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -236,10 +237,11 @@ def test_guards_name_non_finite_fields_and_jumps():
     grown = RunState(**{**state.__dict__, "area_initial": 0.9})
     with pytest.raises(NumericalFailure, match="smaller time.dt"):
         guards.check_area(grown, 0.05)
+    sand = SimpleNamespace(reference_strength=lambda: SimpleNamespace(cohesion=np.array([0.0, 5e3])))
     with pytest.raises(NumericalFailure, match=r"\+11.1 %.*without cohesion.*small cohesion"):
-        guards.check_area(grown, 0.05, cohesionless=True)
+        guards.check_area(grown, 0.05, sand)
     with pytest.raises(NumericalFailure, match="smaller time.dt"):  # a loss of area is not that
-        guards.check_area(shrunk, 0.05, cohesionless=True)
+        guards.check_area(shrunk, 0.05, sand)
     with pytest.raises(NumericalFailure, match="step 4.*moved 0.3 m"):
         guards.check_jump(4, 2.0, np.array([[0.3, 0.0]]), 1.0, 0.25)
     guards.check_jump(4, 2.0, np.array([[0.2, 0.0]]), 1.0, 0.25)
