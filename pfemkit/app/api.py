@@ -22,7 +22,7 @@ from pfemkit.app.build import build_model
 from pfemkit.app.results import FactorOfSafety, RunResult
 from pfemkit.app.scene import LoadedScene, default_scene_data, load_data, read_scene_data
 from pfemkit.engine import adaptive, strength_reduction
-from pfemkit.engine.model import Model
+from pfemkit.engine.model import Model, densities
 from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
@@ -191,7 +191,7 @@ def factor_of_safety(
         mechanism_rf=None if mech is None else mech[0],
         mechanism=None if mech is None else mech[1],
         plastic_strain=None if mech is None else mech[2],
-        pore_pressure=node_pore_pressure(loaded.scene, model.mesh),
+        pore_pressure=node_pore_pressure(loaded.scene, model.mesh, densities(model)),
         adapt=None
         if adapted is None
         else {

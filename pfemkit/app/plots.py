@@ -87,15 +87,12 @@ def plot_field(
 
 
 def plot_pore_pressure(path: str | Path, mesh: Mesh, p: np.ndarray, scene, outline: np.ndarray | None = None) -> Path:
-    """Pore pressure (kPa) over the slope with the phreatic line drawn on it."""
-    line = np.asarray(scene.water.phreatic, float)
-    return plot_field(
-        path,
-        mesh,
-        np.asarray(p) / 1e3,
-        f"pore pressure (ρw = {scene.water.rho_w:g} kg/m³)",
-        "p (kPa)",
-        outline=outline,
-        cmap="Blues",
-        lines=[(line, {"color": "b", "lw": 1.2, "label": "phreatic line"})],
-    )
+    """Pore pressure (kPa) over the slope with the phreatic line drawn on it (or its r_u in the title)."""
+    w = scene.water
+    if w.phreatic is None:
+        title, lines = f"pore pressure (r_u = {w.ru:g})", None
+    else:
+        line = np.asarray(w.phreatic, float)
+        title = f"pore pressure (ρw = {w.rho_w:g} kg/m³)"
+        lines = [(line, {"color": "b", "lw": 1.2, "label": "phreatic line"})]
+    return plot_field(path, mesh, np.asarray(p) / 1e3, title, "p (kPa)", outline=outline, cmap="Blues", lines=lines)

@@ -25,6 +25,7 @@ from pfemkit.app.vtk_output import write_pvd, write_vtu
 from pfemkit.engine import checkpoint
 from pfemkit.engine.dynamics import Loop, gravity_balance, run
 from pfemkit.engine.initial_state import GRAVITY_BALANCE
+from pfemkit.engine.model import Model, densities
 from pfemkit.engine.site_conditions import node_pore_pressure
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.fem.fields import nodal_average
@@ -40,7 +41,7 @@ class Resumed:
     frames: list[tuple[float, str]] = field(default_factory=list)
 
 
-def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]], scene: Scene) -> None:
+def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]], scene: Scene, model: Model) -> None:
     mesh = state.mesh
     name = f"frame_{state.step:05d}.vtu"
     point_data = {
@@ -49,7 +50,7 @@ def write_frame(out: Path, state: RunState, frames: list[tuple[float, str]], sce
         "PEEQ": nodal_average(mesh, state.peeq),
         "stress": nodal_average(mesh, state.sigma),
     }
-    p = node_pore_pressure(scene, mesh)
+    p = node_pore_pressure(scene, mesh, densities(model, state.element_material))
     if p is not None:
         point_data["pore_pressure"] = p  # Pa, where the particles are now (the phreatic line is fixed)
     cell_data = {"material": state.element_material} if state.element_material.size else None
@@ -149,7 +150,7 @@ def _run(
     scene_store = {"file": loaded.file, "data": loaded.raw}
     if out is not None and resumed_from is None:
         if cfg.vtu:
-            write_frame(out, state, frames, sc)
+            write_frame(out, state, frames, sc, loop.model)
         checkpoint.write(out, state, scene_store, frames)
 
     totals = {"assembly_s": 0.0, "solve_s": 0.0, "remesh_s": 0.0, "map_s": 0.0}
@@ -174,7 +175,7 @@ def _run(
                 )
             if out is not None:
                 if cfg.vtu and (state.step % cfg.every == 0 or state.stop_reason):
-                    write_frame(out, state, frames, sc)
+                    write_frame(out, state, frames, sc, loop.model)
                 if state.step % cfg.checkpoint_every == 0 or state.stop_reason:
                     checkpoint.write(out, state, scene_store, frames)
             progress_bar.update(min(state.t, loop.time.t_end) - progress_bar.n)
@@ -192,7 +193,7 @@ def _run(
         history.close()
     if out is not None:
         if cfg.vtu and state.step > 0 and (not frames or frames[-1][1] != f"frame_{state.step:05d}.vtu"):
-            write_frame(out, state, frames, sc)
+            write_frame(out, state, frames, sc, loop.model)
         checkpoint.write(out, state, scene_store, frames)
         if cfg.plots:
             from pfemkit.app.run_plots import plot_peeq, plot_profile, plot_velocity
@@ -200,7 +201,7 @@ def _run(
             plot_profile(out / "profile.png", state)
             plot_peeq(out / "peeq.png", state)
             plot_velocity(out / "velocity.png", history.columns(), loop.time.stop_velocity)
-            p = node_pore_pressure(sc, state.mesh)
+            p = node_pore_pressure(sc, state.mesh, densities(loop.model, state.element_material))
             if p is not None:
                 from pfemkit.app.plots import plot_pore_pressure
 

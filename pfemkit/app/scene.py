@@ -380,9 +380,17 @@ def _plain_name(v: str | None) -> str | None:
 
 
 class WaterSection(Section):
-    phreatic: list[tuple[float, float]] = Field(
+    phreatic: list[tuple[float, float]] | None = Field(
+        None,
         description="phreatic line [[x, y], ...], m: x strictly increasing, spanning the domain's x-range; "
-        "pore pressure ρw·g·(y_w(x) − y) below it, zero above"
+        "pore pressure ρw·g·(y_w(x) − y) below it, zero above (give it or ru)",
+    )
+    ru: float | None = Field(
+        None,
+        ge=0,
+        lt=1,
+        description="pore pressure ratio r_u (Bishop & Morgenstern): p = r_u·σ_v, σ_v the weight of the soil "
+        "column above the point per unit area, Pa/Pa (give it or phreatic)",
     )
     rho_w: float = Field(1000.0, ge=0, le=MAX_DENSITY, description="density of the pore water, kg/m³")
 
@@ -391,8 +399,17 @@ class WaterSection(Section):
     def _increasing(cls, v):
         from pfemkit.fem.pore_pressure import check_phreatic
 
-        check_phreatic(np.asarray(v, dtype=float))
+        if v is not None:
+            check_phreatic(np.asarray(v, dtype=float))
         return v
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.phreatic is None) == (self.ru is None):
+            raise ValueError(
+                "give exactly one of 'phreatic' (a water table, [[x, y], ...] m) or 'ru' (a pore pressure ratio)"
+            )
+        return self
 
 
 class LoadSection(Section):
@@ -658,17 +675,29 @@ def _check_mesh_size(scene: Scene, file: str | None) -> None:
 
 
 def check_against_domain(scene: Scene, file: str | None = None) -> None:
-    """What a section can only be checked against the domain: the phreatic line spans its x-range,
-    load points lie on its boundary."""
+    """What a section can only be checked against the domain or another section: the phreatic line
+    spans its x-range, load points lie on its boundary, no saturated density beside a pore pressure
+    ratio (r_u is defined on the bulk weight of the column)."""
     from pfemkit.fem.loads import check_on_boundary
     from pfemkit.fem.pore_pressure import check_phreatic
 
     poly = scene.geometry.vertices()
-    if scene.water is not None:
+    if scene.water is not None and scene.water.phreatic is not None:
         try:
             check_phreatic(np.asarray(scene.water.phreatic, float), (float(poly[:, 0].min()), float(poly[:, 0].max())))
         except ValueError as exc:
             raise SceneError(f"water.phreatic {exc}", key="water.phreatic", file=file) from None
+    if scene.water is not None and scene.water.ru is not None:
+        given = [("material.rho_sat", scene.material.rho_sat)]
+        given += [(f"regions.{i}.material.rho_sat", r.material.rho_sat) for i, r in enumerate(scene.regions)]
+        for key, value in given:
+            if value is not None:
+                raise SceneError(
+                    f"{key}: a saturated density applies below a phreatic line; with water.ru the pore "
+                    "pressure is r_u times the weight of the column at its bulk density rho (remove one of them)",
+                    key=key,
+                    file=file,
+                )
     for i, load in enumerate(scene.loads):
         for name, point in (("from", load.from_), ("to", load.to)):
             try:

@@ -83,7 +83,8 @@ class RemeshConfig(Protocol):
 
 
 class WaterConfig(Protocol):
-    phreatic: list[tuple[float, float]]  # m, x strictly increasing
+    phreatic: list[tuple[float, float]] | None  # m, x strictly increasing (or ru)
+    ru: float | None  # pore pressure ratio, p = ru·σ_v (or phreatic)
     rho_w: float  # kg/m³
 
 

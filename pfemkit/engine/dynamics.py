@@ -39,7 +39,15 @@ from pfemkit.engine import physical_guards as guards
 from pfemkit.engine.config import RunConfig, SiteConfig, TimeConfig
 from pfemkit.engine.effective_stress import skeleton_stress, total_stress
 from pfemkit.engine.initial_state import initial_stress
-from pfemkit.engine.model import Model, checked_answer, finite_answer, material_arrays, mesh_grading, on_mesh
+from pfemkit.engine.model import (
+    Model,
+    checked_answer,
+    densities,
+    finite_answer,
+    material_arrays,
+    mesh_grading,
+    on_mesh,
+)
 from pfemkit.engine.particle_materials import carried, initial_masks, remeshed_materials
 from pfemkit.engine.site_conditions import site_fixed_dofs, site_law, site_operators
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
@@ -298,7 +306,9 @@ def remesh(
         )
         law = loop.model.materials.law(em)
         out = {"material": masks, "element_material": em}
-    law = site_law(law, loop.config, new)  # the pore pressure where the new stress nodes are
+    law = site_law(
+        law, loop.config, new, densities(loop.model, out["element_material"])
+    )  # the pore pressure where the new stress nodes are
     sigma = total_stress(sigma, law)
     rfc, rff = loop.factors(t, peeq, law)
     outside = law.yield_function(sigma, rfc, rff) > tolerance
@@ -424,7 +434,8 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
         remeshed_at = mesh.nodes[: mesh.n_corners].copy()
         after = "the remesh and mapping"
     else:
-        fields["sigma"] = total_stress(fields["sigma"], site_law(model.law, loop.config, mesh))
+        rho = densities(loop.model, s.element_material)
+        fields["sigma"] = total_stress(fields["sigma"], site_law(model.law, loop.config, mesh, rho))
     new = replace(
         s,
         mesh=mesh,

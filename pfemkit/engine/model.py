@@ -130,7 +130,7 @@ def build_model(
         D_inv, rho, rho_sat = materials.elements(element_material)
         E = float(materials.E[0])
     ops = site_operators(config, mesh, D_inv, polygon, rho=rho, rho_sat=rho_sat)
-    law = site_law(law, config, mesh)
+    law = site_law(law, config, mesh, rho)
     S = stress_scale(mesh, float(np.max(rho)), config.gravity.g, law.cohesion, E)
     return Model(
         config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon, materials, element_material
@@ -166,14 +166,20 @@ def material_arrays(
     return model.materials.elements(element_material)
 
 
+def densities(model: Model, element_material: np.ndarray | None = None) -> float | np.ndarray:
+    """The elements' bulk densities, kg/m³: one for one material, (m,) with regions (`element_material`:
+    the current mesh's, default the model's)."""
+    return material_arrays(model, element_material)[1]
+
+
 def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarray | None) -> Model:
     """The model on another mesh of the same body (a PFEM step): the law on that mesh's pore pressure
     and, with regions, the law and the compliance of the elements' materials; the fixed dofs and the
     stress scale are the caller's."""
     if model.materials is None:
-        return replace(model, mesh=mesh, ops=ops, law=site_law(model.law, model.config, mesh))
+        return replace(model, mesh=mesh, ops=ops, law=site_law(model.law, model.config, mesh, densities(model)))
     assert element_material is not None  # with materials the caller passes the new mesh's
-    law = site_law(model.materials.law(element_material), model.config, mesh)
+    law = site_law(model.materials.law(element_material), model.config, mesh, densities(model, element_material))
     return replace(
         model,
         mesh=mesh,

@@ -20,7 +20,7 @@ from pfemkit.fem.assembly import Operators, assemble
 from pfemkit.fem.boundary import fixed_dofs
 from pfemkit.fem.loads import polygon_with_points, seismic_load, surface_load
 from pfemkit.fem.mesh import Mesh
-from pfemkit.fem.pore_pressure import element_density, free_water_load, pore_pressure
+from pfemkit.fem.pore_pressure import element_density, free_water_load, pore_pressure, ratio_pore_pressure
 from pfemkit.plugin.contracts import MaterialLaw
 
 
@@ -36,25 +36,47 @@ def bounds_of(mesh: Mesh) -> np.ndarray:
     return np.array([x.min(), x.max(), y.min()])
 
 
-def stress_node_pore_pressure(scene: SiteConfig, mesh: Mesh) -> np.ndarray | None:
-    """p (Pa) at every stress node (element corners), or None without `[water]`."""
+def corner_pore_pressure(scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray) -> np.ndarray | None:
+    """p (Pa) at every corner node (n_corners,), or None without `[water]`; `rho` (kg/m³, one or one
+    per element): the densities the overburden of `water.ru` weighs (unused with a phreatic line)."""
     w = scene.water
     if w is None:
         return None
-    return pore_pressure(mesh.stress_node_coordinates(), np.asarray(w.phreatic, float), w.rho_w, scene.gravity.g)
+    if w.ru is not None:
+        return ratio_pore_pressure(mesh, w.ru, rho, scene.gravity.g)
+    assert w.phreatic is not None  # one of the two (WaterSection)
+    return pore_pressure(mesh.nodes[: mesh.n_corners], np.asarray(w.phreatic, float), w.rho_w, scene.gravity.g)
 
 
-def node_pore_pressure(scene: SiteConfig, mesh: Mesh) -> np.ndarray | None:
-    """p (Pa) at every mesh node (for output), or None without `[water]`."""
+def stress_node_pore_pressure(scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray) -> np.ndarray | None:
+    """p (Pa) at every stress node (element corners), or None without `[water]` (`rho`: as
+    `corner_pore_pressure`)."""
+    p = corner_pore_pressure(scene, mesh, rho)
+    return None if p is None else p[mesh.corner_triangles].ravel()
+
+
+def node_pore_pressure(scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray) -> np.ndarray | None:
+    """p (Pa) at every mesh node (for output; a mid-side node has the mean of its edge's corners with
+    `water.ru`), or None without `[water]`."""
     w = scene.water
     if w is None:
         return None
-    return pore_pressure(mesh.nodes, np.asarray(w.phreatic, float), w.rho_w, scene.gravity.g)
+    if w.phreatic is not None:
+        return pore_pressure(mesh.nodes, np.asarray(w.phreatic, float), w.rho_w, scene.gravity.g)
+    corner = corner_pore_pressure(scene, mesh, rho)
+    assert corner is not None
+    out = np.zeros(mesh.nodes.shape[0])
+    out[: mesh.n_corners] = corner
+    t = mesh.triangles
+    for mid, (i, j) in zip(range(3, 6), ((0, 1), (1, 2), (2, 0))):
+        out[t[:, mid]] = 0.5 * (corner[t[:, i]] + corner[t[:, j]])
+    return out
 
 
-def site_law(law: MaterialLaw, scene: SiteConfig, mesh: Mesh) -> MaterialLaw:
-    """The material on effective stress with this mesh's pore pressure (the plain law without water)."""
-    return with_pore_pressure(law, stress_node_pore_pressure(scene, mesh))
+def site_law(law: MaterialLaw, scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray) -> MaterialLaw:
+    """The material on effective stress with this mesh's pore pressure (the plain law without water);
+    `rho`: the elements' densities (kg/m³), which `water.ru`'s overburden weighs."""
+    return with_pore_pressure(law, stress_node_pore_pressure(scene, mesh, rho))
 
 
 def site_fixed_dofs(scene: SiteConfig, mesh: Mesh, bounds: np.ndarray | None = None) -> np.ndarray:
@@ -82,7 +104,7 @@ def site_operators(
     (kg/m³, scalars or per element): the densities above and below the phreatic line (default:
     `[material]`'s)."""
     w = scene.water
-    phreatic = None if w is None else np.asarray(w.phreatic, float)
+    phreatic = None if w is None or w.phreatic is None else np.asarray(w.phreatic, float)
     m = scene.material
     g = scene.gravity.g
     rho = element_density(mesh, m.rho if rho is None else rho, m.rho_sat if rho is None else rho_sat, phreatic)
@@ -93,7 +115,6 @@ def site_operators(
         f += seismic_load(ops.f, s.kh, s.kv)
     for load in scene.loads:
         f += surface_load(mesh, load, polygon, initial_corners)
-    if w is not None:
-        assert phreatic is not None  # set from w above
+    if w is not None and phreatic is not None:
         f += free_water_load(mesh, phreatic, w.rho_w, g, bounds_of(mesh) if bounds is None else bounds)
     return replace(ops, f=f)

@@ -1,4 +1,5 @@
-"""Groundwater from a phreatic line: hydrostatic pore pressure, saturated density, free water.
+"""Groundwater from a phreatic line (hydrostatic pore pressure, saturated density, free water) or
+from a pore pressure ratio r_u.
 
 The phreatic line y_w(x) is a polyline fixed in space (m, x strictly increasing, spanning the
 domain's x-range). Below it the pore pressure is hydrostatic, p = ρw g (y_w(x) − y), above it
@@ -14,6 +15,10 @@ density per element. The same density gives the mass: the pore water moves with 
 
 Free water: where the line lies above the ground surface, the water standing on it pushes
 on the submerged surface with p = ρw g (y_w(x) − y), normal to it (`free_water_load`).
+
+Pore pressure ratio (Bishop & Morgenstern 1960): p = r_u σ_v, σ_v = ∫ ρ g dy the weight of the
+column of soil above the point (`overburden`), the element densities as they are; no free water
+and no saturated density (r_u is defined on the bulk unit weight of the column).
 """
 
 from __future__ import annotations
@@ -56,6 +61,54 @@ def pore_pressure(points: np.ndarray, phreatic: np.ndarray, rho_w: float, g: flo
     pts = np.asarray(points, dtype=float)
     head = water_level(phreatic, pts[..., 0]) - pts[..., 1]
     return rho_w * g * np.maximum(head, 0.0)
+
+
+def overburden(mesh: Mesh, rho: float | np.ndarray, g: float) -> np.ndarray:
+    """σ_v (Pa) at every corner node (n_corners,): ∫ ρ g dy along the vertical from the node up through
+    the body, element by element (`rho`: kg/m³, one or one per element), exact for straight-sided
+    elements. The vertical through a node runs along element edges, so it is taken just to the right
+    of the node (elements with x_min ≤ x < x_max) and just to its left (x_min < x ≤ x_max), and the
+    larger column kept: the two are equal inside the body, and on a wall or a vertical face only the
+    side with soil has one."""
+    corners = mesh.nodes[mesh.corner_triangles]  # (m, 3, 2)
+    density = np.broadcast_to(np.asarray(rho, dtype=float), (mesh.n_triangles,))
+    points = mesh.nodes[: mesh.n_corners]
+    order = np.argsort(points[:, 0], kind="stable")
+    xs = points[order, 0]
+    x_lo, x_hi = corners[..., 0].min(axis=1), corners[..., 0].max(axis=1)
+    columns = []
+    for side in ("right", "left"):
+        first = np.searchsorted(xs, x_lo, side="left" if side == "right" else "right")
+        last = np.searchsorted(xs, x_hi, side="left" if side == "right" else "right")
+        counts = np.maximum(last - first, 0)
+        tri = np.repeat(np.arange(mesh.n_triangles), counts)
+        offset = np.arange(tri.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        node = order[np.repeat(first, counts) + offset]
+        below = points[node, 1] < corners[tri, :, 1].max(axis=1)  # a triangle loads only the nodes below it
+        tri, node = tri[below], node[below]
+        columns.append(_column_weight(corners[tri], points[node], density[tri] * g, node, mesh.n_corners))
+    return np.maximum(columns[0], columns[1])
+
+
+def _column_weight(tri: np.ndarray, points: np.ndarray, weight: np.ndarray, node: np.ndarray, n: int) -> np.ndarray:
+    """Σ over (triangle, point) pairs of ρg times the length of the vertical through the point inside
+    the triangle and above the point, summed per point (n,)."""
+    a, b = tri, np.roll(tri, -1, axis=1)  # the three edges (pairs, 3, 2)
+    dx = b[..., 0] - a[..., 0]
+    x = points[:, None, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (x - a[..., 0]) / dx
+    crosses = (dx != 0) & (t >= 0) & (t <= 1)
+    y = a[..., 1] + np.where(crosses, t, 0.0) * (b[..., 1] - a[..., 1])
+    top = np.where(crosses, y, -np.inf).max(axis=1)
+    bottom = np.where(crosses, y, np.inf).min(axis=1)
+    length = np.where(crosses.any(axis=1), np.clip(top - np.maximum(bottom, points[:, 1]), 0.0, None), 0.0)
+    return np.bincount(node, weights=weight * length, minlength=n)
+
+
+def ratio_pore_pressure(mesh: Mesh, ru: float, rho: float | np.ndarray, g: float) -> np.ndarray:
+    """p = r_u σ_v (Pa) at every corner node (n_corners,)."""
+    return ru * overburden(mesh, rho, g)
 
 
 def _subtriangle_centroids(n: int) -> np.ndarray:

@@ -39,7 +39,7 @@ def test_run_with_a_water_table_stops_and_conserves_area_like_the_dry_one():
     loss_dry = abs(dry[-1][0].mesh.area() - s_dry.area_initial) / s_dry.area_initial
     assert loss_wet < 1e-3 and loss_dry < 1e-3
     # the phreatic line stays in space: p is that of the particles' current positions
-    p = stress_node_pore_pressure(loop.config, final.mesh)
+    p = stress_node_pore_pressure(loop.config, final.mesh, loop.config.material.rho)
     y = final.mesh.stress_node_coordinates()
     yw = np.interp(y[:, 0], [0, 5, 15, 20], [5, 5, 2, 2])
     np.testing.assert_allclose(p, 1000.0 * 9.81 * np.maximum(yw - y[:, 1], 0.0))
@@ -65,8 +65,8 @@ def test_particles_carry_their_effective_stress_through_the_water_table(monkeypa
     new, record = dynamics.advance(loop, state)
     assert record["substeps"] == 1 and len(solved) == 1
     m = np.array([1.0, 1.0, 0.0])
-    p_old = stress_node_pore_pressure(loop.config, state.mesh)
-    p_new = stress_node_pore_pressure(loop.config, new.mesh)
+    p_old = stress_node_pore_pressure(loop.config, state.mesh, loop.config.material.rho)
+    p_new = stress_node_pore_pressure(loop.config, new.mesh, loop.config.material.rho)
     assert np.max(np.abs(p_new - p_old)) > 10.0  # the particles moved through the pressure field
     np.testing.assert_allclose(
         new.sigma + p_new[:, None] * m, solved[0].sigma + p_old[:, None] * m, rtol=0, atol=1e-9 * state.stress_scale

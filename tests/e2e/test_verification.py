@@ -48,6 +48,13 @@ def test_cohesionless_slope_is_the_infinite_slope_dry_and_submerged():
     assert submerged == pytest.approx(dry, rel=1e-4)
 
 
+def test_cohesionless_slope_with_a_pore_pressure_ratio_is_the_infinite_slope():
+    # p = r_u γ z on a plane at vertical depth z: σ'_n = γ z (cos²β − r_u), τ = γ z sinβ cosβ
+    beta, ru = np.arctan(0.5), 0.2
+    exact = np.tan(np.radians(35.0)) / np.tan(beta) * (1.0 - ru / np.cos(beta) ** 2)
+    assert fos("infinite_slope_sand_ru", {"strength_reduction.tolerance": 5e-4}) == pytest.approx(exact, rel=5e-4)
+
+
 def test_vertical_cut_in_undrained_clay_within_the_published_bounds():
     gamma_h_over_c = 2000.0 * 9.81 * 10.0 / 5.0e4
     stability_number = fos("vertical_cut") * gamma_h_over_c
