@@ -156,6 +156,12 @@ def fixed_dofs(mesh: Mesh, bounds: np.ndarray, config: SiteConfig | None = None)
     return site_fixed_dofs(config, mesh, bounds)
 
 
+def reference_points(mesh: Mesh, displacement: np.ndarray) -> np.ndarray:
+    """Where the soil at each stress node started (m·3, 2), m: its corner particle less its displacement."""
+    k = mesh.n_corners
+    return (mesh.nodes[:k] - displacement[:k])[mesh.corner_triangles].reshape(-1, 2)
+
+
 def operators(loop: Loop, mesh: Mesh, step: int, state: RunState | None = None) -> Operators:
     """Operators on the current mesh with the whole external load (`site_conditions.site_operators`):
     the walls are those of the initial mesh, and surface loads stay on the particles that started
@@ -306,9 +312,9 @@ def remesh(
         )
         law = loop.model.materials.law(em)
         out = {"material": masks, "element_material": em}
-    law = site_law(
-        law, loop.config, new, densities(loop.model, out["element_material"])
-    )  # the pore pressure where the new stress nodes are
+    # the law where the new stress nodes' soil started, on the pore pressure where they are
+    rho = densities(loop.model, out["element_material"])
+    law = site_law(law, loop.config, new, rho, reference_points(new, displacement))
     sigma = total_stress(sigma, law)
     rfc, rff = loop.factors(t, peeq, law)
     outside = law.yield_function(sigma, rfc, rff) > tolerance
@@ -379,7 +385,11 @@ def _advance(loop: Loop, s: RunState, dt: float, depth: int) -> tuple[RunState, 
     times = {"assembly_s": time.perf_counter() - tw}
     t_new = s.t + dt
     em = s.element_material if loop.model.materials is not None else None
-    model = replace(on_mesh(loop.model, s.mesh, ops, em), fixed=fixed, stress_scale=s.stress_scale)
+    model = replace(
+        on_mesh(loop.model, s.mesh, ops, em, reference_points(s.mesh, s.displacement)),
+        fixed=fixed,
+        stress_scale=s.stress_scale,
+    )
     rfc, rff = loop.factors(t_new, s.peeq, model.law)
     t0 = time.perf_counter()
     res = model.backend.solve(

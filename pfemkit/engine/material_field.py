@@ -63,6 +63,13 @@ class MaterialField(MaterialLaw):
     def bound_nodes(self) -> int:
         return self.node_material.size
 
+    def at_points(self, points: np.ndarray) -> MaterialField:
+        """Each material's law bound to its own nodes' points (a law whose parameters vary in space)."""
+        laws = list(self.laws)
+        for i, idx in self.groups:
+            laws[i] = self.laws[i].at_points(np.asarray(points)[idx])
+        return self if all(a is b for a, b in zip(laws, self.laws)) else MaterialField(laws, self.node_material)
+
     @property
     def associated(self) -> bool:
         return all(self.laws[i].associated for i, _ in self.groups)

@@ -172,14 +172,24 @@ def densities(model: Model, element_material: np.ndarray | None = None) -> float
     return material_arrays(model, element_material)[1]
 
 
-def on_mesh(model: Model, mesh: Mesh, ops: Operators, element_material: np.ndarray | None) -> Model:
-    """The model on another mesh of the same body (a PFEM step): the law on that mesh's pore pressure
-    and, with regions, the law and the compliance of the elements' materials; the fixed dofs and the
-    stress scale are the caller's."""
+def on_mesh(
+    model: Model,
+    mesh: Mesh,
+    ops: Operators,
+    element_material: np.ndarray | None,
+    reference: np.ndarray | None = None,
+) -> Model:
+    """The model on another mesh of the same body (a PFEM step): the law at that mesh's stress nodes
+    (`reference`: where their soil started, default where they are) on its pore pressure and, with
+    regions, the law and the compliance of the elements' materials; the fixed dofs and the stress
+    scale are the caller's."""
     if model.materials is None:
-        return replace(model, mesh=mesh, ops=ops, law=site_law(model.law, model.config, mesh, densities(model)))
+        law = site_law(model.law, model.config, mesh, densities(model), reference)
+        return replace(model, mesh=mesh, ops=ops, law=law)
     assert element_material is not None  # with materials the caller passes the new mesh's
-    law = site_law(model.materials.law(element_material), model.config, mesh, densities(model, element_material))
+    law = site_law(
+        model.materials.law(element_material), model.config, mesh, densities(model, element_material), reference
+    )
     return replace(
         model,
         mesh=mesh,

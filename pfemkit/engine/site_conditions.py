@@ -15,7 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from pfemkit.engine.config import LoadConfig, SiteConfig
-from pfemkit.engine.effective_stress import with_pore_pressure
+from pfemkit.engine.effective_stress import EffectiveStress, with_pore_pressure
 from pfemkit.fem.assembly import Operators, assemble
 from pfemkit.fem.boundary import fixed_dofs
 from pfemkit.fem.loads import polygon_with_points, seismic_load, surface_load
@@ -73,10 +73,16 @@ def node_pore_pressure(scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray) -
     return out
 
 
-def site_law(law: MaterialLaw, scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray) -> MaterialLaw:
-    """The material on effective stress with this mesh's pore pressure (the plain law without water);
-    `rho`: the elements' densities (kg/m³), which `water.ru`'s overburden weighs."""
-    return with_pore_pressure(law, stress_node_pore_pressure(scene, mesh, rho))
+def site_law(
+    law: MaterialLaw, scene: SiteConfig, mesh: Mesh, rho: float | np.ndarray, reference: np.ndarray | None = None
+) -> MaterialLaw:
+    """The material at this mesh's stress nodes (`MaterialLaw.at_points`: where their soil started,
+    `reference` (m·3, 2) m, default where they are) on effective stress with the mesh's pore pressure
+    (the plain law without water); `rho`: the elements' densities (kg/m³), which `water.ru`'s
+    overburden weighs."""
+    base = law.inner if isinstance(law, EffectiveStress) else law
+    base = base.at_points(mesh.stress_node_coordinates() if reference is None else reference)
+    return with_pore_pressure(base, stress_node_pore_pressure(scene, mesh, rho))
 
 
 def site_fixed_dofs(scene: SiteConfig, mesh: Mesh, bounds: np.ndarray | None = None) -> np.ndarray:

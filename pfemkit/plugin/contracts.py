@@ -134,6 +134,13 @@ class MaterialLaw(ABC):
         non-associated substitute's apex clip in that frame, where the law's strength ends."""
         return None
 
+    def at_points(self, points: np.ndarray) -> MaterialLaw:
+        """The law at stress nodes whose soil started at `points` (n, 2), m (the reference configuration:
+        in a dynamic run the particles' initial positions), for a law whose parameters vary in space
+        (a strength growing with depth), bound to those n nodes (`bound_nodes`). The kernel calls it for
+        every mesh. Default: the law itself (the same parameters everywhere)."""
+        return self
+
     # ---------------------------------------------------------------- derived by the kernel
     def unloaded_stress(self, n_nodes: int) -> np.ndarray:
         """(n, ns) the total stress at which the stress the law sees, σ + s (`stress_offset`), is zero:

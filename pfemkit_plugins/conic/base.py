@@ -143,6 +143,11 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         """Whether the stability of an associated law is its load multiplier (else its static problem)."""
         return True
 
+    def _retry_limit(self, prog: ProgramT, run: Run) -> Run:
+        """A limit analysis that ended without an answer, run once more the way the backend retries a
+        stalled solve (default: not retried, `run` as it was)."""
+        return run
+
     def _limit_info(self, run: Run) -> dict[str, Any]:
         return {**run.info, "iterations": run.iterations}
 
@@ -219,6 +224,8 @@ class ConicBackend(SolverBackend, Generic[ProgramT]):
         cones = problem.law.cones(problem.rfc, problem.rff, sigma_frozen)
         prog = self._program(problem, cones, "limit")
         run = self._run_limit(prog, getattr(self.settings, "limit_tol", None) if tol is None else tol, verdict_tol)
+        if run.status not in ("unbounded", "infeasible") and not run.usable():
+            run = self._retry_limit(prog, run)
         info = self._limit_info(run)
         if run.status == "unbounded":
             return conic_program.limit_stability(np.inf, info)

@@ -263,6 +263,17 @@ class ClarabelBackend(ConicBackend[conic_program.ConicProgram]):
             info.update(clarabel_status=run.name, solve_s=wall, retried=True)
         return replace(run, info=info, tried=tried)
 
+    def _retry_limit(self, prog: conic_program.ConicProgram, run: Run) -> Run:
+        # a limit analysis far from λ = 1 can end NumericalError where one with the retry's stronger
+        # static regularization solves (a column of clay on a slab 500 times stronger, λ = 0.25)
+        again = self._run(prog, "limit", relaxed=True)
+        again.info.update(
+            retried=True,
+            solve_s=run.info["solve_s"] + again.info["solve_s"],
+            first_attempt=f"{run.name} after {run.iterations} iterations",
+        )
+        return again
+
     def _beyond_limit(self, problem: Increment, sigma_frozen, tried: list[str]) -> bool:
         """Whether the load multiplier of the (substitute) problem is at or below 1."""
         lim = self.load_multiplier(problem, sigma_frozen)

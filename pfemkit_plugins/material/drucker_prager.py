@@ -73,7 +73,7 @@ class DruckerPrager(FrictionalLaw):
 
     def parameters(self, rfc, rff):
         s = self.settings
-        c, phi, psi = reduced_strength(s.c, s.phi, s.psi, rfc, rff)
+        c, phi, psi = reduced_strength(self.node_cohesion, s.phi, s.psi, rfc, rff)
         alpha, k, beta = (np.atleast_1d(a) for a in dp_parameters(c, phi, psi, s.match))
         n = np.broadcast_shapes(alpha.shape, k.shape, beta.shape)
         return tuple(np.broadcast_to(a, n) for a in (alpha, k, beta))

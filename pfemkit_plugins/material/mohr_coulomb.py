@@ -40,7 +40,7 @@ class MohrCoulomb(FrictionalLaw):
 
     def _reduced(self, rfc, rff):
         s = self.settings
-        c, phi, psi = reduced_strength(s.c, s.phi, s.psi, rfc, rff)
+        c, phi, psi = reduced_strength(self.node_cohesion, s.phi, s.psi, rfc, rff)
         n = np.broadcast_shapes(np.shape(c), np.shape(phi))
         return tuple(np.broadcast_to(a, n) for a in (c, phi, psi))
 

@@ -55,6 +55,14 @@ def test_cohesionless_slope_with_a_pore_pressure_ratio_is_the_infinite_slope():
     assert fos("infinite_slope_sand_ru", {"strength_reduction.tolerance": 5e-4}) == pytest.approx(exact, rel=5e-4)
 
 
+def test_clay_column_whose_strength_grows_as_its_weight_yields_at_every_depth_at_once():
+    # c_u = k z, σy = −ρ g z: F = 2 k / (ρ g)
+    exact = 2.0 * 1.0e4 / (2000.0 * 9.81)
+    assert fos("clay_column_strength_with_depth", {"strength_reduction.tolerance": 5e-4}) == pytest.approx(
+        exact, rel=5e-4
+    )
+
+
 def test_vertical_cut_in_undrained_clay_within_the_published_bounds():
     gamma_h_over_c = 2000.0 * 9.81 * 10.0 / 5.0e4
     stability_number = fos("vertical_cut") * gamma_h_over_c
