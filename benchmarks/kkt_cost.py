@@ -16,6 +16,10 @@ program Clarabel is given (`conic_program.build`) and times, in one process:
                        the Schur complement S = B̂ᵀ H⁻¹ B̂ + R̂ R̂ᵀ on the free dofs assembled element
                        by element into a fixed pattern, and its qdldl refactorization
 
+  condensed_*_cholmod  the same condensed system refactorized by CHOLMOD's supernodal Cholesky
+                       (S is positive definite), through kvxopt's wheel, which bundles SuiteSparse
+                       (`pip install kvxopt`; scikit-sparse has no wheel here): skipped without it
+
 W⁻² is a stand-in (a positive diagonal on the cone rows): the pattern and so the cost are those of
 any iterate. The condensed figures are a lower bound on such a backend's iteration (no cone algebra,
 line search or right-hand sides); Clarabel's include everything. Needs `qdldl` (installed with the
@@ -83,6 +87,20 @@ def best(f, repeat: int) -> float:
         f()
         times.append(time.perf_counter() - t)
     return min(times)
+
+
+def cholmod_refactor_s(S: sp.csc_matrix, repeat: int) -> float | None:
+    """CHOLMOD's supernodal numeric Cholesky of S on its symbolic analysis (None without kvxopt)."""
+    try:
+        from kvxopt import cholmod, spmatrix
+    except ImportError:
+        print("kvxopt is not installed: no CHOLMOD figures (pip install kvxopt)")
+        return None
+    lower = sp.tril(S).tocoo()
+    A = spmatrix(lower.data.tolist(), lower.row.tolist(), lower.col.tolist(), size=S.shape)
+    cholmod.options["supernodal"] = 2  # supernodal always: what a backend would choose at these sizes
+    factor = cholmod.symbolic(A)
+    return best(lambda: cholmod.numeric(A, factor), repeat)
 
 
 def main() -> None:
@@ -168,6 +186,11 @@ def main() -> None:
     }
     res["condensed_total_s"] = sum(res[k] for k in ("condensed_hessian_s", "condensed_schur_s", "condensed_refactor_s"))
     res["ratio_clarabel_to_condensed"] = res["clarabel_iteration_s"] / res["condensed_total_s"]
+    cholmod_refactor = cholmod_refactor_s(S, a.repeat)
+    if cholmod_refactor is not None:
+        res["condensed_refactor_cholmod_s"] = cholmod_refactor
+        res["condensed_total_cholmod_s"] = res["condensed_total_s"] - res["condensed_refactor_s"] + cholmod_refactor
+        res["ratio_clarabel_to_condensed_cholmod"] = res["clarabel_iteration_s"] / res["condensed_total_cholmod_s"]
     for k, v in res.items():
         print(f"{k:28s} {v:.4g}" if isinstance(v, float) else f"{k:28s} {v}")
     a.out.mkdir(parents=True, exist_ok=True)
