@@ -9,6 +9,7 @@ from pfemkit.app.build import build_loop
 from pfemkit.app.scene import load_scene
 from pfemkit.engine import dynamics
 from pfemkit.engine.site_conditions import stress_node_pore_pressure
+from pfemkit.fem.pore_pressure import overburden
 
 CASE2 = Path(__file__).resolve().parents[2] / "examples" / "case2.toml"
 BASE = ["mesh.max_area=0.5", "reduction.rfc=1.6", "reduction.rff=1.6"]
@@ -43,6 +44,21 @@ def test_run_with_a_water_table_stops_and_conserves_area_like_the_dry_one():
     y = final.mesh.stress_node_coordinates()
     yw = np.interp(y[:, 0], [0, 5, 15, 20], [5, 5, 2, 2])
     np.testing.assert_allclose(p, 1000.0 * 9.81 * np.maximum(yw - y[:, 1], 0.0))
+
+
+@pytest.mark.slow
+def test_run_with_a_pore_pressure_ratio_weighs_the_column_above_each_particle_now():
+    loop, s0, steps = run_all(["water.ru=0.15"])
+    final, dry = steps[-1][0], run_all([])[2][-1][0]
+    assert final.stop_reason == "velocity"
+    # the pore pressure weakens the slope: at the same factors it moves further than the dry one
+    k, kd = final.mesh.n_corners, dry.mesh.n_corners
+    assert np.linalg.norm(final.displacement[:k], axis=1).max() > np.linalg.norm(dry.displacement[:kd], axis=1).max()
+    assert abs(final.mesh.area() - s0.area_initial) / s0.area_initial < 1e-3
+    p = stress_node_pore_pressure(loop.config, final.mesh, loop.config.material.rho)
+    column = overburden(final.mesh, loop.config.material.rho, loop.config.gravity.g)
+    np.testing.assert_allclose(p, 0.15 * column[final.mesh.corner_triangles].ravel())
+    assert p.max() > 0.15 * 0.9 * 1850.0 * 9.81 * 7.0  # the deepest particles carry nearly the whole 7 m
 
 
 @pytest.mark.slow
