@@ -158,6 +158,13 @@ class AdaptSection(Section):
         description="'dissipation': ∫ σ':ε̇ dA of the collapse mechanism per element; 'strain-rate': "
         "∫ ε̇_eq dA (taken anyway where the mechanism dissipates nothing)",
     )
+    fos_change: float | None = Field(
+        None,
+        gt=0,
+        lt=1,
+        description="stop refining once the associated FOS has changed by less than this fraction of it in two "
+        "cycles in a row (cycles is then the most); default: all cycles",
+    )
 
 
 class GradingSection(Section):

@@ -64,6 +64,17 @@ def _row(cycle: int, model: Model, res: FosResult, wall: float) -> dict[str, Any
     }
 
 
+def _fos_changes(rows: list[dict[str, Any]]) -> list[float]:
+    """|FOS_k − FOS_k−1| / FOS_k from one cycle's search to the next (while both found one)."""
+    out = []
+    for a, b in zip(rows, rows[1:]):
+        fa, fb = a.get("fos"), b.get("fos")
+        if fa is None or fb is None or not (math.isfinite(fa) and math.isfinite(fb)) or fb == 0:
+            return []
+        out.append(abs(fb - fa) / abs(fb))
+    return out
+
+
 def adaptive_factor_of_safety(
     model: Model,
     rebuild: Callable[[Mesh], Model],
@@ -95,6 +106,16 @@ def adaptive_factor_of_safety(
         if res.found and math.isfinite(res.fos):
             # the next mesh's FOS is near: starting there saves the first trials' climb from rf_start
             start = res.fos
+        changes = _fos_changes(rows)
+        if config.fos_change is not None and len(changes) >= 2 and max(changes[-2:]) < config.fos_change:
+            # two changes in a row, because one can be small by chance on a coarse mesh (Case 1 from
+            # 16 m²: 0.09 %, then 1.7 %); the changes shrank by 0.25-0.9 a cycle on the measured
+            # slopes, so refining further may still move the FOS by a few times the last one
+            detail = (
+                f"cycle {cycle}: the FOS changed by {changes[-2]:.2%} and {changes[-1]:.2%} in the last two "
+                "cycles, less than mesh.adapt.fos_change"
+            )
+            break
         critical = res.critical
         if critical is None or critical.mechanism is None:
             # e.g. no cohesion: λ is unbounded at every stable RF. The unstable end's mechanism (what

@@ -38,6 +38,7 @@ class AdaptConfig(Protocol):
     area_ratio: float  # a refined element's area bound over its area, (0, 1)
     min_area: float | None  # m², no area bound below it
     indicator: Literal["dissipation", "strain-rate"]
+    fos_change: float | None  # stop refining once the FOS changes by less than this fraction (None: all cycles)
 
 
 class MaterialConfig(Protocol):

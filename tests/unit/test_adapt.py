@@ -175,6 +175,21 @@ def test_refinement_stops_before_exceeding_max_triangles():
     assert r.n_triangles == uniform.n_triangles
 
 
+def test_refinement_stops_once_the_fos_settles_in_two_cycles_in_a_row():
+    # Case 1 from 16 m² (associated): the FOS changes by 0.09 %, 1.7 %, 1.1 %, 0.62 %, 0.28 % cycle by
+    # cycle; a single small change (the first) is no sign of a converged mesh, two in a row below 1.3 % are
+    scene = {"mesh.max_area": 16.0, "material.psi": 20.0, "mesh.adapt.cycles": 5, "mesh.adapt.fos_change": 0.013}
+    r = pfemkit.factor_of_safety(CASE1, scene)
+    rows = r.adapt["cycles"]
+    changes = [abs(b["fos"] - a["fos"]) / b["fos"] for a, b in zip(rows, rows[1:])]
+    assert changes[0] < 0.013 < changes[1], f"not the sequence this test is about: {changes}"
+    assert max(changes[-2:]) < 0.013 and not any(max(p) < 0.013 for p in zip(changes[:-2], changes[1:-1]))
+    assert len(rows) < 6 and "less than mesh.adapt.fos_change" in r.adapt["detail"]
+    # the final search is the last cycle's (associated), on its mesh: not run twice
+    assert (r.fos, r.n_triangles) == (rows[-1]["fos"], rows[-1]["n_triangles"])
+    assert r.solves == sum(row["solves"] for row in rows)
+
+
 def test_a_soil_without_cohesion_has_no_mechanism_to_refine_on():
     # λ = ∞ at every stable RF: the FOS is tan φ / tan β = 1.4004 on the coarse mesh, as without adapt
     scene = {"mesh.max_area": 16.0, "material.c": 0.0, "material.phi": 35.0, "material.psi": 35.0}
@@ -193,6 +208,7 @@ def test_a_soil_without_cohesion_has_no_mechanism_to_refine_on():
         ("mesh.adapt.area_ratio=1", "mesh.adapt.area_ratio must be in (0, 1) (got 1)"),
         ("mesh.adapt.cycle=2", "unknown key mesh.adapt.cycle"),
         ("mesh.adapt.indicator=energy", "mesh.adapt.indicator"),
+        ("mesh.adapt.fos_change=0", "mesh.adapt.fos_change must be in (0, 1) (got 0)"),
     ],
 )
 def test_adapt_keys_are_validated_naming_the_key(override, message):
