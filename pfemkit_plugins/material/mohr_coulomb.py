@@ -14,6 +14,12 @@ cylinder: unlimited tension), so the substitute also carries the apex plane of t
 (σx+σy) sinφ ≤ 2c cosφ, a half-space (`Cone` of dimension 1) whose flow is volumetric: the
 tension cut-off that the Newton backend's return mapping has at the apex (`apex_flow`).
 Without it, stress nodes pulled into tension can end beyond the true apex (docs/formulation.md §6).
+
+Tension cut-off (`tension_cutoff` T): the largest principal stress σ1 ≤ T, a second cone per node of
+the same form, sqrt((σx−σy)² + 4τxy²) ≤ 2T − (σx+σy), with associated flow (a crack opens normal to
+σ1) and T reduced with c by RFC. It matters where T is below the apex c·cot φ; note that the apex
+itself does not move under strength reduction (c/F over tan φ/F), so without a cut-off a body held
+in isotropic tension never fails by reducing its strength.
 """
 
 from __future__ import annotations
@@ -30,6 +36,12 @@ class MohrCoulombSettings(FrictionalSettings):
     c: float = Field(ge=0.0, description="cohesion, Pa")
     phi: float = Field(ge=0.0, lt=90.0, description="friction angle, degrees")
     psi: float = Field(0.0, ge=0.0, lt=90.0, description="dilation angle, degrees; psi == phi is associated flow")
+    tension_cutoff: float | None = Field(
+        None,
+        ge=0.0,
+        description="largest principal stress allowed (tension positive), Pa, reduced with c by RFC; "
+        "default: none (the Mohr-Coulomb apex c·cot φ)",
+    )
 
 
 class MohrCoulomb(FrictionalLaw):
@@ -56,16 +68,23 @@ class MohrCoulomb(FrictionalLaw):
         h[:, 0] = h0
         return Cone(G=G, h=h)
 
+    def _cutoff(self, rfc, n: int) -> list[Cone]:
+        """σ1 ≤ T / RFC as a cone of unit friction (none without a `tension_cutoff`)."""
+        t = self.settings.tension_cutoff
+        if t is None:
+            return []
+        return [self._cone(np.ones(n), np.broadcast_to(2.0 * t / np.asarray(rfc, dtype=float), (n,)))]
+
     def yield_cones(self, rfc, rff):
         c, phi, _ = self._reduced(rfc, rff)
-        return [self._cone(np.sin(phi), 2 * c * np.cos(phi))]
+        return [self._cone(np.sin(phi), 2 * c * np.cos(phi))] + self._cutoff(rfc, phi.shape[0])
 
     def flow_cones(self, rfc, rff):
-        """The plastic potential sqrt((σx−σy)² + 4τ²) + (σx+σy) sinψ."""
+        """The plastic potential sqrt((σx−σy)² + 4τ²) + (σx+σy) sinψ (and the cut-off's own cone)."""
         if self.associated:
             return None
         c, phi, psi = self._reduced(rfc, rff)
-        return [self._cone(np.sin(psi), 2 * c * np.cos(phi))]
+        return [self._cone(np.sin(psi), 2 * c * np.cos(phi))] + self._cutoff(rfc, phi.shape[0])
 
 
 @hookimpl

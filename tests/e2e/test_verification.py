@@ -63,6 +63,12 @@ def test_clay_column_whose_strength_grows_as_its_weight_yields_at_every_depth_at
     )
 
 
+@pytest.mark.parametrize("psi", [20.0, 0.0])
+def test_block_pulled_apart_fails_at_its_tension_cutoff(psi):
+    # σ1 ≤ T/F with σy = t: F = T / t, whatever the flow rule
+    assert fos("pulled_block_tension_cutoff", {"material.psi": psi}) == pytest.approx(5.0e3 / 4.0e3, rel=2e-3)
+
+
 def test_vertical_cut_in_undrained_clay_within_the_published_bounds():
     gamma_h_over_c = 2000.0 * 9.81 * 10.0 / 5.0e4
     stability_number = fos("vertical_cut") * gamma_h_over_c
