@@ -23,7 +23,7 @@ from pfemkit.app.results import FactorOfSafety, RunResult
 from pfemkit.app.scene import LoadedScene, default_scene_data, load_data, read_scene_data
 from pfemkit.engine import adaptive, strength_reduction
 from pfemkit.engine.model import Model, densities
-from pfemkit.engine.site_conditions import node_pore_pressure
+from pfemkit.engine.site_conditions import node_pore_pressure, seismic_towards
 from pfemkit.errors import NumericalFailure
 from pfemkit.fem.fields import equivalent_strain, nodal_average, plastic_strain
 
@@ -140,6 +140,17 @@ def _coarse_model(loaded: LoadedScene, model: Model) -> Model | None:
         return None
 
 
+def _seismic_line(kh: float, towards: str) -> str:
+    """The progress line of a seismic coefficient: limit-equilibrium codes apply kh in the failure's
+    direction, pfemkit's acts along +x as the scene says, so a kh pushing into the slope is pointed out."""
+    sign = "+" if kh > 0 else "-"
+    hint = ""
+    if towards == "into the slope":
+        other = "-" if kh > 0 else "+"
+        hint = f" (its face looks towards {other}x: kh {'<' if kh > 0 else '>'} 0 pushes it towards its toe)"
+    return f"seismic.kh = {kh:g} (along {sign}x): {towards}{hint}"
+
+
 def factor_of_safety(
     scene: SceneSource = None, overrides: Overrides = None, *, progress: Progress | None = None
 ) -> FactorOfSafety:
@@ -153,12 +164,15 @@ def factor_of_safety(
     loaded = load_scene(scene, overrides)
     model = build_model(loaded)
     mesh_cfg = loaded.scene.mesh
+    towards = seismic_towards(loaded.scene, model.mesh)
     if progress:
         progress(
             f"{loaded.file}: {model.mesh.n_triangles} triangles, material {model.law.name} "
             f"({'associated' if model.law.associated else 'non-associated'}), backend {model.backend.name}"
             + (f", {mesh_cfg.adapt.cycles} mesh adaptivity cycles" if mesh_cfg.adapt.cycles else "")
         )
+        if towards is not None:
+            progress(_seismic_line(loaded.scene.seismic.kh, towards))
     adapted = None
     if mesh_cfg.adapt.cycles:
         adapted = adaptive.adaptive_factor_of_safety(
@@ -192,6 +206,7 @@ def factor_of_safety(
         mechanism=None if mech is None else mech[1],
         plastic_strain=None if mech is None else mech[2],
         pore_pressure=node_pore_pressure(loaded.scene, model.mesh, densities(model)),
+        seismic_towards=towards,
         adapt=None
         if adapted is None
         else {

@@ -59,6 +59,8 @@ class FactorOfSafety:
     mechanism: np.ndarray | None = field(default=None, repr=False)
     plastic_strain: np.ndarray | None = field(default=None, repr=False)
     pore_pressure: np.ndarray | None = field(default=None, repr=False)  # (n,) Pa at the nodes, with [water]
+    # where [seismic] kh pushes the slope: "out of the slope", "into the slope", across both ways; None without kh
+    seismic_towards: str | None = None
     # with mesh.adapt.cycles > 0: {"cycles": one row per mesh (n_triangles, fos, bracket, solves, ...),
     # "solves", "wall_s": of all of them, "detail": why refining stopped early, or ""}
     adapt: dict[str, Any] | None = None
@@ -93,6 +95,8 @@ class FactorOfSafety:
                 "solves": c.solves,
                 "wall_s": round(c.wall_s, 3),
             }
+        if self.seismic_towards is not None:
+            out["seismic_towards"] = self.seismic_towards
         if not self.found:
             out["detail"] = self.search.detail
         if self.adapt is not None:

@@ -26,7 +26,7 @@ from pfemkit.engine import checkpoint
 from pfemkit.engine.dynamics import Loop, gravity_balance, run
 from pfemkit.engine.initial_state import GRAVITY_BALANCE
 from pfemkit.engine.model import Model, densities
-from pfemkit.engine.site_conditions import node_pore_pressure
+from pfemkit.engine.site_conditions import node_pore_pressure, seismic_towards
 from pfemkit.engine.state import RunState, max_displacement, mean_displacement, mean_velocity
 from pfemkit.fem.fields import nodal_average
 
@@ -76,10 +76,12 @@ def _bar(loop: Loop, state: RunState, show: bool):
 def _describe(loaded: LoadedScene, loop: Loop) -> str:
     m, sc = loop.model, loaded.scene
     remesh = f"{sc.remesh.method} every {sc.remesh.every}" if loop.remesher else "off"
+    towards = seismic_towards(sc, m.mesh)
     return (
         f"{loaded.file}: {m.mesh.n_triangles} triangles, material {m.law.name} "
         f"({'associated' if m.law.associated else 'non-associated'}), backend {m.backend.name}, "
         f"weakening {loop.weakening_name}, remeshing {remesh}"
+        + ("" if towards is None else f"; seismic.kh = {sc.seismic.kh:g}: {towards}")
     )
 
 

@@ -18,7 +18,7 @@ from pfemkit.engine.config import LoadConfig, SiteConfig
 from pfemkit.engine.effective_stress import EffectiveStress, with_pore_pressure
 from pfemkit.fem.assembly import Operators, assemble
 from pfemkit.fem.boundary import fixed_dofs
-from pfemkit.fem.loads import polygon_with_points, seismic_load, surface_load
+from pfemkit.fem.loads import polygon_with_points, seismic_direction, seismic_load, surface_facing, surface_load
 from pfemkit.fem.mesh import Mesh
 from pfemkit.fem.pore_pressure import element_density, free_water_load, pore_pressure, ratio_pore_pressure
 from pfemkit.plugin.contracts import MaterialLaw
@@ -83,6 +83,12 @@ def site_law(
     base = law.inner if isinstance(law, EffectiveStress) else law
     base = base.at_points(mesh.stress_node_coordinates() if reference is None else reference)
     return with_pore_pressure(base, stress_node_pore_pressure(scene, mesh, rho))
+
+
+def seismic_towards(scene: SiteConfig, mesh: Mesh) -> str | None:
+    """Where `[seismic] kh` pushes the slope ("out of the slope", "into the slope", or across a surface
+    facing both ways), None without kh: kh acts along +x whichever way the slope faces."""
+    return seismic_direction(scene.seismic.kh, surface_facing(mesh, bounds_of(mesh)))
 
 
 def site_fixed_dofs(scene: SiteConfig, mesh: Mesh, bounds: np.ndarray | None = None) -> np.ndarray:

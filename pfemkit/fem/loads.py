@@ -56,6 +56,28 @@ def surface_edge_mask(mesh: Mesh, edges: np.ndarray, bounds: np.ndarray) -> np.n
     return ~(on_left | on_right | on_base)
 
 
+def surface_facing(mesh: Mesh, bounds: np.ndarray) -> float:
+    """Which way the ground surface looks, in [−1, 1]: Σ n_x·L / Σ |n_x|·L over its edges (n the outward
+    normal, L the length): +1 where every inclined edge looks towards +x (a slope whose toe lies at
+    larger x), −1 towards −x, near 0 for a surface that faces both ways as much (a valley) or none."""
+    edges = boundary_edges(mesh)
+    edges = edges[surface_edge_mask(mesh, edges, bounds)]
+    a, b = mesh.nodes[edges[:, 0]], mesh.nodes[edges[:, 1]]
+    nx_length = b[:, 1] - a[:, 1]  # n_x · L of the edge a → b (domain on its left)
+    total = float(np.sum(np.abs(nx_length)))
+    return float(np.sum(nx_length) / total) if total > 0 else 0.0
+
+
+def seismic_direction(kh: float, facing: float) -> str | None:
+    """Where a horizontal pseudo-static force kh·ρ·g along +x pushes a surface of `facing`
+    (`surface_facing`): "out of the slope", "into the slope" or "across a surface facing both ways"."""
+    if kh == 0.0:
+        return None
+    if abs(facing) < 0.5:
+        return "across a surface facing both ways"
+    return "out of the slope" if kh * facing > 0 else "into the slope"
+
+
 def edge_forces(
     mesh: Mesh,
     edges: np.ndarray,
