@@ -35,6 +35,8 @@ from pfemkit.plugin.strict_numbers import StrictNumbers
 # kg/m³: four times the densest element (osmium, 22,590), a bound on typos; a density near 1e308 overflows
 # the mass and gravity integrals instead of failing with a message naming the key
 MAX_DENSITY = 1e5
+# a soil's density is 1000-2500 kg/m³: below 100, the value is a unit weight in kN/m³ (γ = 20 → ρ = 2039)
+MIN_SOIL_DENSITY = 100.0
 
 
 class Section(StrictNumbers):
@@ -212,9 +214,14 @@ class MaterialSection(PluginSection):
     law: str = Field("mohr-coulomb", description="material plugin name")
     E: float = Field(gt=0, description="Young's modulus, Pa")
     nu: float = Field(ge=0, lt=0.5, description="Poisson's ratio")
-    rho: float = Field(gt=0, le=MAX_DENSITY, description="density, kg/m³ (bulk, above the phreatic line)")
+    rho: float = Field(
+        ge=MIN_SOIL_DENSITY, le=MAX_DENSITY, description="density, kg/m³ (bulk, above the phreatic line)"
+    )
     rho_sat: float | None = Field(
-        None, gt=0, le=MAX_DENSITY, description="density below the phreatic line, kg/m³, ≥ rho (default: rho)"
+        None,
+        ge=MIN_SOIL_DENSITY,
+        le=MAX_DENSITY,
+        description="density below the phreatic line, kg/m³, ≥ rho (default: rho)",
     )
 
     @field_validator("rho_sat")
@@ -458,10 +465,10 @@ class RegionMaterial(PluginSection):
     law: str | None = Field(None, description="material plugin name (default: that of [material])")
     E: float | None = Field(None, gt=0, description="Young's modulus, Pa")
     nu: float | None = Field(None, ge=0, lt=0.5, description="Poisson's ratio")
-    rho: float | None = Field(None, gt=0, le=MAX_DENSITY, description="density, kg/m³")
+    rho: float | None = Field(None, ge=MIN_SOIL_DENSITY, le=MAX_DENSITY, description="density, kg/m³")
     rho_sat: float | None = Field(
         None,
-        gt=0,
+        ge=MIN_SOIL_DENSITY,
         le=MAX_DENSITY,
         description="density below the phreatic line, kg/m³ (default: "
         "[material]'s where the region keeps its rho, else the region's rho)",
@@ -605,6 +612,11 @@ def _messages(exc: ValidationError, model: type[BaseModel], prefix: tuple = ()) 
         elif typ in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
             rng = _constraint_text(model, tuple(err["loc"]))
             msg = f"{key} must be in {rng} (got {given!r})" if rng else f"{key}: {err['msg']} (got {given!r})"
+            if loc[-1] in ("rho", "rho_sat") and isinstance(given, int | float) and 0 < given < MIN_SOIL_DENSITY:
+                msg += (
+                    f": a density in kg/m³, not a unit weight (γ = {given:g} kN/m³ is ρ = 1000·γ/g = "
+                    f"{1000 * given / 9.81:.0f} kg/m³)"
+                )
         elif typ in ("float_parsing", "float_type", "int_parsing", "int_type", "int_from_float", "bool_for_number"):
             kind = "an integer" if typ.startswith("int") else "a number"
             msg = f"{key} must be {kind} (got {_toml(given)})"

@@ -1,4 +1,4 @@
-"""Bad `[water]`, `[[loads]]`, `[seismic]`, `[boundary]` and `material.rho_sat` input: exit 2 naming the key."""
+"""Bad `[water]`, `[[loads]]`, `[seismic]`, `[boundary]`, `material.rho` and `rho_sat` input: exit 2 naming the key."""
 
 import tomllib
 
@@ -26,6 +26,16 @@ CASES = {
     "phreatic one point": ({"water": {"phreatic": [[0, 12]]}}, [], ["water.phreatic", "at least two"]),
     "negative rho_w": ({"water": WATER}, ["water.rho_w=-1000"], ["water.rho_w must be in [0, 100000]"]),
     "rho_sat below rho": ({}, ["material.rho_sat=1500"], ["material.rho_sat", "must not be below rho"]),
+    "rho given as a unit weight": (
+        {},
+        ["material.rho=20"],
+        ["material.rho must be in [100, 100000] (got 20)", "not a unit weight", "2039 kg/m³"],
+    ),
+    "region rho given as a unit weight": (
+        {"regions": [{"name": "base", "polygon": [[0, 0], [45, 0], [45, 3], [0, 3]], "material": {"rho": 19.0}}]},
+        [],
+        ["regions.0.material.rho", "not a unit weight", "1937 kg/m³"],
+    ),
     "unknown water key": ({"water": WATER}, ["water.level=3"], ["unknown key water.level"]),
     "load point off the boundary": (
         {"loads": [{**CREST, "from": [5.0, 10.0]}]},
