@@ -194,6 +194,16 @@ class MeshSection(Section):
     adapt: AdaptSection = Field(
         default_factory=AdaptSection, description="mesh adaptivity of the static FOS ([mesh.adapt])"
     )
+    fan_rays: int = Field(
+        0,
+        ge=0,
+        le=90,
+        description="a fan of this many rays (element edges) at each end point of a surface load, spread over "
+        "the domain's angle there, so that the stress fan of a traction jump is resolved; 0: none",
+    )
+    fan_radius: float | None = Field(
+        None, gt=0, description="length of the fan's rays, m (default: that of the shortest load ending at the point)"
+    )
     grading: GradingSection | None = Field(
         None,
         description="a mesh graded with depth below the free surface ([mesh.grading]): max_area near the "
@@ -202,6 +212,11 @@ class MeshSection(Section):
 
     @model_validator(mode="after")
     def _graded_coarser(self) -> MeshSection:
+        if self.fan_rays and (self.grading is not None or self.adapt.cycles):
+            raise ValueError(
+                "fan_rays: a fan is kept only on the first mesh, and mesh.grading and mesh.adapt refine it "
+                "away: use it on a uniform mesh (fan_rays = 0 with grading or adapt)"
+            )
         if self.grading is not None and self.grading.deep_area < self.max_area:
             raise ValueError(
                 f"grading.deep_area ({self.grading.deep_area:g} m²) must be at least max_area "

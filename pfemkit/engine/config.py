@@ -25,6 +25,8 @@ class GradingConfig(Protocol):
 class MeshConfig(Protocol):
     max_area: float  # m², Triangle's area constraint (also the remesher's element size)
     min_angle: float  # degrees
+    fan_rays: int  # rays of a fan at each surface load's end points (0: none; `fem.fans`)
+    fan_radius: float | None  # m, their length (None: the shortest load's at the point)
 
     @property
     def grading(self) -> GradingConfig | None: ...  # None (or absent): a uniform mesh of max_area

@@ -15,6 +15,7 @@ from pfemkit.errors import NumericalFailure
 from pfemkit.fem.adapt import constraint_edges
 from pfemkit.fem.assembly import Operators
 from pfemkit.fem.elasticity import compliance
+from pfemkit.fem.fans import fan_lines
 from pfemkit.fem.grading import Grading, graded_mesh, mesh_free_surface
 from pfemkit.fem.mesh import Mesh, MeshError, triangulate_polygon
 from pfemkit.fem.regions import element_materials, triangulate_regions
@@ -102,10 +103,13 @@ def build_model(
     polygon = domain_polygon(vertices, config.loads)
     grading = mesh_grading(config.mesh)
     area = config.mesh.max_area if grading is None else grading.deep_area
+    fans = load_fans(config, polygon) if mesh is None else []
     try:
+        if fans and materials is None:
+            mesh, _ = triangulate_regions(polygon, [], area, config.mesh.min_angle, fans)
         if materials is not None:
             if mesh is None:
-                mesh, element_material = triangulate_regions(polygon, regions or [], area, config.mesh.min_angle)
+                mesh, element_material = triangulate_regions(polygon, regions or [], area, config.mesh.min_angle, fans)
                 if grading is not None:
                     mesh = _graded(
                         mesh, grading, config, lambda m: constraint_edges(m, element_materials(m, regions or []))
@@ -135,6 +139,30 @@ def build_model(
     return Model(
         config, mesh, ops, law, backend, site_fixed_dofs(config, mesh), D_inv, S, polygon, materials, element_material
     )
+
+
+def load_fans(config: ModelConfig, polygon: np.ndarray) -> list[np.ndarray]:
+    """The rays of `mesh.fan_rays` at the end points of the surface loads (`fem.fans`), each
+    `mesh.fan_radius` long (by default as long as the shortest load that ends at its point), and at
+    most half the way to the next fan's point, so that no two fans cross."""
+    rays = int(getattr(config.mesh, "fan_rays", 0) or 0)
+    if rays == 0 or not config.loads:
+        return []
+    radius = getattr(config.mesh, "fan_radius", None)
+    ends: dict[tuple[float, float], float] = {}
+    for load in config.loads:
+        length = float(np.hypot(load.to[0] - load.from_[0], load.to[1] - load.from_[1]))
+        for a, b in (load.from_, load.to):
+            ends[(float(a), float(b))] = min(ends.get((float(a), float(b)), np.inf), length)
+    points = np.array(list(ends))
+    lines: list[np.ndarray] = []
+    for i, (point, length) in enumerate(ends.items()):
+        apart = np.delete(np.linalg.norm(points - points[i], axis=1), i)
+        r = float(radius) if radius is not None else length
+        if apart.size:
+            r = min(r, 0.5 * float(apart.min()))
+        lines += fan_lines(polygon, [point], rays, r)
+    return lines
 
 
 def mesh_grading(mesh: MeshConfig) -> Grading | None:

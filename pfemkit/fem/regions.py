@@ -39,13 +39,14 @@ def clipped_regions(domain: np.ndarray, regions: Sequence[Any], file: str | None
     return out
 
 
-def _pslg(domain: np.ndarray, clipped: list) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and segments of the domain boundary and the region boundaries, noded together."""
+def _pslg(domain: np.ndarray, clipped: list, extra: Sequence[np.ndarray] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and segments of the domain boundary, the region boundaries and the `extra` polylines
+    (e.g. `fans.fan_lines`), noded together."""
     from shapely.geometry import LineString, Polygon
     from shapely.geometry.base import BaseMultipartGeometry
     from shapely.ops import unary_union
 
-    lines = [Polygon(domain).exterior] + [g.boundary for g in clipped]
+    lines = [Polygon(domain).exterior] + [g.boundary for g in clipped] + [LineString(e) for e in extra]
     noded = unary_union(lines)  # splits every line where another crosses or touches it
     parts = list(noded.geoms) if isinstance(noded, BaseMultipartGeometry) else [noded]
     coords, segments, k = [], [], 0
@@ -81,11 +82,12 @@ def element_materials(mesh: Mesh, clipped: list) -> np.ndarray:
 
 
 def triangulate_regions(
-    domain: np.ndarray, clipped: list, max_area: float, min_angle: float = 30.0
+    domain: np.ndarray, clipped: list, max_area: float, min_angle: float = 30.0, extra: Sequence[np.ndarray] = ()
 ) -> tuple[Mesh, np.ndarray]:
-    """Quality mesh of the domain whose edges follow every region boundary, and its element materials.
+    """Quality mesh of the domain whose edges follow every region boundary (and the `extra` polylines),
+    and its element materials.
 
     Meshed in the canonical frame, as a polygon without regions (`pfemkit.fem.frame`)."""
-    vertices, segments = _pslg(domain, clipped)
+    vertices, segments = _pslg(domain, clipped, extra)
     mesh = triangulate_pslg(vertices, segments, domain, max_area, min_angle)
     return mesh, element_materials(mesh, clipped)

@@ -40,6 +40,18 @@ def test_strip_footing_on_weightless_mohr_coulomb_soil():
     assert fos("weightless_footing_mc") == pytest.approx(prandtl_factor(5.0e4, 20.0, 2.0e5), rel=5e-3)
 
 
+def test_strip_footing_on_weightless_cohesionless_soil_with_fans_at_its_edges():
+    # N_q(φ_F) = q / q0 = 10, tan φ_F = tan φ / F
+    tan_phi = np.tan(np.radians(30.0))
+
+    def nq(F: float) -> float:
+        p = np.arctan(tan_phi / F)
+        return float(np.exp(np.pi * np.tan(p)) * np.tan(np.pi / 4 + p / 2) ** 2)
+
+    exact = brentq(lambda F: nq(F) - 10.0, 1.0, 2.0)
+    assert fos("weightless_footing_nq") == pytest.approx(exact, rel=3e-3)
+
+
 def test_cohesionless_slope_is_the_infinite_slope_dry_and_submerged():
     exact = np.tan(np.radians(35.0)) / 0.5  # a 1:2 slope
     dry, submerged = fos("infinite_slope_sand_dry"), fos("infinite_slope_sand_submerged")
