@@ -8,9 +8,10 @@ that meet there; a quality mesh puts a bounded number of them at a boundary poin
 size (its angles are at least `min_angle`), so refining it does not resolve the fan. Measured on a
 weightless cohesionless strip footing (q/q0 = 10, φ = 30°, exact F = 1.2734): 1.2314, 1.2533,
 1.2542 on uniform meshes of 0.4, 0.2 and 0.1 m², 1.2740, 1.2740, 1.2753 with 17 rays. On cohesive
-footings a fan overshoots instead, by a fixed amount whatever the rays and the element size (Prandtl on
-clay +0.66 %, weightless Mohr–Coulomb +0.46 %; docs/verification.md): an option for cohesionless soil,
-where mesh adaptivity has no mechanism to refine on, not a default.
+footings a fan overshoots instead, whatever the rays and the element size but growing with the rays'
+length (Prandtl on clay +0.66 % with rays of B/2, +0.03 % of 0.15 B, −0.73 % of 0.05 B; weightless
+Mohr–Coulomb +0.46 %; docs/verification.md): an option for cohesionless soil, where mesh adaptivity has
+no mechanism to refine on, not a default.
 
 `fan_lines` gives the rays: `rays` straight lines from the point, spread evenly over the angle the
 domain has there (none along the boundary itself), each `radius` long or stopped short of the
