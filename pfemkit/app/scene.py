@@ -588,6 +588,8 @@ def _constraint_text(model: type[BaseModel], loc: tuple) -> str | None:
     cls: type[BaseModel] | None = model
     info = None
     for part in loc:
+        if isinstance(part, int):  # an entry of an array of tables: its table's fields follow
+            continue
         if not (isinstance(cls, type) and issubclass(cls, BaseModel)) or part not in cls.model_fields:
             return None
         info = cls.model_fields[part]

@@ -34,7 +34,7 @@ CASES = {
     "region rho given as a unit weight": (
         {"regions": [{"name": "base", "polygon": [[0, 0], [45, 0], [45, 3], [0, 3]], "material": {"rho": 19.0}}]},
         [],
-        ["regions.0.material.rho", "not a unit weight", "1937 kg/m³"],
+        ["regions.0.material.rho must be in [100, 100000] (got 19.0)", "not a unit weight", "1937 kg/m³"],
     ),
     "unknown water key": ({"water": WATER}, ["water.level=3"], ["unknown key water.level"]),
     "load point off the boundary": (
