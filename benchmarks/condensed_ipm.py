@@ -211,21 +211,13 @@ class Factor:
         cholmod.numeric(st.S, st.F)
 
     def apply_W2inv(self, r):
-        st = self.st
-        out = np.zeros_like(r)
-        out[st.q_rows] = np.einsum("nij,nj->ni", self.Wi2, r[st.q_rows])
-        out[st.r_rows] = self.wr2 * r[st.r_rows]
-        return out
+        return apply_W(self.st, self.Wi2, self.wr2, r)
 
     def hinv(self, v):
         return np.einsum("eij,ej->ei", self.Hinv, v.reshape(-1, PER_EL)).ravel()
 
     def apply_W2(self, r):
-        st = self.st
-        out = np.zeros_like(r)
-        out[st.q_rows] = np.einsum("nij,nj->ni", self.W2, r[st.q_rows])
-        out[st.r_rows] = self.wrsq * r[st.r_rows]
-        return out
+        return apply_W(self.st, self.W2, self.wrsq, r)
 
     def solve(self, r1, r2, r3, refine=3, rtol=1e-12):
         """The condensed solve, refined on the full KKT residual until it is below rtol of the right side."""
@@ -255,6 +247,7 @@ class Factor:
 
 
 def apply_W(st, W, wr, v):
+    """A block-diagonal scaling of the cone rows: W (nq, 3, 3) on the second-order cones, wr on the half-spaces."""
     out = np.zeros_like(v)
     out[st.q_rows] = np.einsum("nij,nj->ni", W, v[st.q_rows])
     out[st.r_rows] = wr * v[st.r_rows]

@@ -105,8 +105,6 @@ def build_model(
     area = config.mesh.max_area if grading is None else grading.deep_area
     fans = load_fans(config, polygon) if mesh is None else []
     try:
-        if fans and materials is None:
-            mesh, _ = triangulate_regions(polygon, [], area, config.mesh.min_angle, fans)
         if materials is not None:
             if mesh is None:
                 mesh, element_material = triangulate_regions(polygon, regions or [], area, config.mesh.min_angle, fans)
@@ -119,7 +117,10 @@ def build_model(
                 element_material = element_materials(mesh, regions or [])
             law = materials.law(element_material)
         elif mesh is None:
-            mesh = triangulate_polygon(polygon, area, config.mesh.min_angle)
+            if fans:  # the rays are segments of the graph, as region edges are
+                mesh, _ = triangulate_regions(polygon, [], area, config.mesh.min_angle, fans)
+            else:
+                mesh = triangulate_polygon(polygon, area, config.mesh.min_angle)
             if grading is not None:
                 mesh = _graded(mesh, grading, config, constraint_edges)
     except MeshError as exc:
@@ -152,8 +153,9 @@ def load_fans(config: ModelConfig, polygon: np.ndarray) -> list[np.ndarray]:
     ends: dict[tuple[float, float], float] = {}
     for load in config.loads:
         length = float(np.hypot(load.to[0] - load.from_[0], load.to[1] - load.from_[1]))
-        for a, b in (load.from_, load.to):
-            ends[(float(a), float(b))] = min(ends.get((float(a), float(b)), np.inf), length)
+        for x, y in (load.from_, load.to):
+            point = (float(x), float(y))
+            ends[point] = min(ends.get(point, np.inf), length)
     points = np.array(list(ends))
     lines: list[np.ndarray] = []
     for i, (point, length) in enumerate(ends.items()):
@@ -161,7 +163,7 @@ def load_fans(config: ModelConfig, polygon: np.ndarray) -> list[np.ndarray]:
         r = float(radius) if radius is not None else length
         if apart.size:
             r = min(r, 0.5 * float(apart.min()))
-        lines += fan_lines(polygon, [point], rays, r)
+        lines += fan_lines(polygon, point, rays, r)
     return lines
 
 

@@ -39,38 +39,32 @@ def interior_angle(polygon: np.ndarray, i: int) -> tuple[float, float]:
     return start, sweep
 
 
-def fan_lines(polygon: np.ndarray, points: list, rays: int, radius: float) -> list[np.ndarray]:
-    """The rays (each a (2, 2) array: from the point, to its end) of a fan at every point that is a
-    vertex of `polygon` (m); `rays` ≥ 1 of them per point, `radius` m long at most."""
+def fan_lines(polygon: np.ndarray, point, rays: int, radius: float) -> list[np.ndarray]:
+    """The rays (each a (2, 2) array: from the point, to its end) of a fan at `point`, a vertex of
+    `polygon` (m; none elsewhere): `rays` ≥ 1 of them, `radius` m long at most."""
     from shapely.geometry import LineString, Point, Polygon
 
     p = normalize_polygon(np.asarray(polygon, dtype=float))
+    q = np.asarray(point, dtype=float)
+    d = np.linalg.norm(p - q, axis=1)
+    i = int(np.argmin(d))
+    if d[i] > 1e-9 * float(np.ptp(p, axis=0).max()):
+        return []
     domain = Polygon(p)
-    boundary = domain.exterior
-    tol = 1e-9 * float(np.ptp(p, axis=0).max())
+    start, sweep = interior_angle(p, i)
     out: list[np.ndarray] = []
-    seen: list[np.ndarray] = []
-    for point in points:
-        q = np.asarray(point, dtype=float)
-        d = np.linalg.norm(p - q, axis=1)
-        i = int(np.argmin(d))
-        if d[i] > tol or any(np.linalg.norm(q - s) <= tol for s in seen):
-            continue
-        seen.append(q)
-        start, sweep = interior_angle(p, i)
-        for k in range(1, rays + 1):
-            theta = start + sweep * k / (rays + 1)
-            u = np.array([np.cos(theta), np.sin(theta)])
-            end = q + radius * u
-            hit = LineString([q + 1e-6 * radius * u, end]).intersection(boundary)
-            if not hit.is_empty:
-                # the first crossing of the boundary along the ray
-                first = min(
-                    (np.asarray(g.coords)[0] for g in getattr(hit, "geoms", [hit])),
-                    key=lambda x: float(np.linalg.norm(x - q)),
-                )
-                end = q + STOP_SHORT * (first - q)
-            if not domain.contains(Point(*(0.5 * (q + end)))):
-                continue
+    for k in range(1, rays + 1):
+        theta = start + sweep * k / (rays + 1)
+        u = np.array([np.cos(theta), np.sin(theta)])
+        end = q + radius * u
+        hit = LineString([q + 1e-6 * radius * u, end]).intersection(domain.exterior)
+        if not hit.is_empty:
+            # the first crossing of the boundary along the ray
+            first = min(
+                (np.asarray(g.coords)[0] for g in getattr(hit, "geoms", [hit])),
+                key=lambda x: float(np.linalg.norm(x - q)),
+            )
+            end = q + STOP_SHORT * (first - q)
+        if domain.contains(Point(*(0.5 * (q + end)))):
             out.append(np.array([q, end]))
     return out

@@ -17,15 +17,15 @@ BOX = np.array([[0, 0], [20, 0], [20, 10], [11, 10], [9, 10], [0, 10]], float)
 def test_rays_spread_evenly_over_the_domain_angle_and_stay_inside():
     start, sweep = interior_angle(BOX, 3)  # (11, 10): from the direction of (9, 10), counter-clockwise
     assert start == pytest.approx(np.pi) and sweep == pytest.approx(np.pi)
-    rays = fan_lines(BOX, [(11.0, 10.0)], 5, 1.0)
+    rays = fan_lines(BOX, (11.0, 10.0), 5, 1.0)
     assert len(rays) == 5
     angles = np.sort([np.arctan2(*(r[1] - r[0])[::-1]) % (2 * np.pi) for r in rays])
     np.testing.assert_allclose(angles, np.pi + np.pi * np.arange(1, 6) / 6)  # none along the surface
     np.testing.assert_allclose([np.linalg.norm(r[1] - r[0]) for r in rays], 1.0)
     # a ray that would leave the domain stops short of the boundary it meets
-    long = fan_lines(BOX, [(11.0, 10.0)], 1, 50.0)[0]
+    long = fan_lines(BOX, (11.0, 10.0), 1, 50.0)[0]
     assert long[1] == pytest.approx([11.0, 10.0 - STOP_SHORT * 10.0])
-    assert fan_lines(BOX, [(5.0, 5.0)], 3, 1.0) == []  # not a vertex of the domain: no fan
+    assert fan_lines(BOX, (5.0, 5.0), 3, 1.0) == []  # not a vertex of the domain: no fan
 
 
 def test_the_footing_mesh_has_its_fans_and_the_corner_elements_are_thin():
